@@ -1,0 +1,29 @@
+# auvctl: set-up, tests and benchmarks. `make test` builds its own environment from nothing.
+PYTHON ?= python3
+VENV ?= .venv
+# torch comes first and pinned, from the CPU wheel on disk; override e.g. TORCH_SPEC="torch==2.13.0+cpu".
+TORCH_SPEC ?= torch==2.13.0
+PIP_FLAGS ?= --disable-pip-version-check
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install test bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install $(PIP_FLAGS) -q --upgrade pip setuptools wheel
+	$(BIN)/python -m pip install $(PIP_FLAGS) -q "$(TORCH_SPEC)"
+	$(BIN)/python -m pip install $(PIP_FLAGS) -q -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: install
+	$(BIN)/python -m pytest -q
+
+bench: install
+	$(BIN)/python benchmarks/bench_sim.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,31 @@
+"""Compose configs from the package's YAML tree (``pkg://auvctl.conf``) with Hydra's Compose API."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from auvctl.schema import register_configs, validate
+
+CONFIG_MODULE = "auvctl.conf"
+
+
+def compose_raw(config_name: str = "simulate", overrides: Sequence[str] = ()) -> Any:
+    """The composed DictConfig, types checked, values not yet validated."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    if GlobalHydra.instance().is_initialized():
+        GlobalHydra.instance().clear()
+    with initialize_config_module(config_module=CONFIG_MODULE, version_base=None):
+        return compose(config_name=config_name, overrides=list(overrides))
+
+
+def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ()) -> Any:
+    """The composed config as schema objects, every value rule checked (raises ConfigError)."""
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.to_object(compose_raw(config_name, overrides))
+    validate(cfg)
+    return cfg

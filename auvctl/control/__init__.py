@@ -1,0 +1,38 @@
+"""Controllers: the interface, SMC and IISMC, and building one from its config."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from auvctl.control.base import Controller
+from auvctl.control.options import Compensation, Switching
+from auvctl.control.sliding_mode import IISMC, SMC, SlidingModeController
+
+if TYPE_CHECKING:
+    from auvctl.sim.runner import Scenario
+
+__all__ = ["IISMC", "SMC", "Compensation", "Controller", "SlidingModeController", "Switching", "build_controller"]
+
+
+def _smc(cfg: Any, model, dt: float, disturbance) -> SMC:
+    return SMC(model, dt, lam1=cfg.lam1, xi=cfg.xi, lam=cfg.lam, switching=cfg.switching, width=cfg.width,
+               compensation=cfg.compensation, disturbance=disturbance)
+
+
+def _iismc(cfg: Any, model, dt: float, disturbance) -> IISMC:
+    return IISMC(model, dt, lam1=cfg.lam1, mu=cfg.mu, xi=cfg.xi, lam=cfg.lam, beta=cfg.beta, a=cfg.a,
+                 boundary_layer=cfg.boundary_layer, switching=cfg.switching, width=cfg.width,
+                 compensation=cfg.compensation, disturbance=disturbance)
+
+
+def build_controller(cfg: Any, scenario: Scenario) -> Controller:
+    """The controller a controller config describes, computing with its own model (the plant's if null)."""
+    from auvctl.schema import IISMCConfig, SMCConfig
+    from auvctl.vehicle import AUV
+
+    builders = {SMCConfig: _smc, IISMCConfig: _iismc}
+    build = builders.get(type(cfg))
+    if build is None:
+        raise TypeError(f"no controller is registered for config type {type(cfg).__name__}")
+    model = scenario.plant.model if cfg.model is None else AUV.from_config(cfg.model).model
+    return build(cfg, model, scenario.dt, scenario.disturbance)

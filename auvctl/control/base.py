@@ -1,0 +1,24 @@
+"""The controller interface every controller implements, built-in or a user's own."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from auvctl.scenario.trajectory import Reference
+
+
+class Controller(ABC):
+    """Maps the measured state, the reference and the time to a generalized force command.
+
+    The simulator calls ``reset()`` once before an episode, then ``command()`` once per
+    control step with the *measured* (noisy) state; the command is held over the step.
+    """
+
+    def reset(self) -> None:
+        """Clear internal state (integrators, filters) before an episode."""
+
+    @abstractmethod
+    def command(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference) -> np.ndarray:
+        """tau_cmd (6,), body frame [N, N m], for measured eta, nu at time t."""

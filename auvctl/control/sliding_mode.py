@@ -1,0 +1,253 @@
+"""Sliding-mode computed-torque controllers: SMC and IISMC (spec 6, paper Eqs. 4-15).
+
+Both laws are one generalized integral sliding-mode law with per-DOF gains,
+
+    s     = lam e + lam1 e_dot + mu z,            z_dot = G(e)             (Eqs. 4, 8, 9)
+    s_dot = -xi m(|s|) sw(s) - c lam e                                      (Eqs. 6, 12, 13)
+    m(|s|) = |s|^a outside the boundary layer |s| > Phi, Phi^(a-1) |s| inside,
+
+so that the commanded error acceleration is
+
+    e_ddot_cmd = (-xi m(|s|) sw(s) - c lam e - lam e_dot - mu G(e)) / lam1          (Eq. 14)
+
+and the force is computed torque, tau = M nu_dot_cmd + C nu + D nu + g - tau_d_hat (Eq. 15).
+SMC is the case mu = 0, a = 0, Phi = 0, c = 0 (constant-rate reaching law s_dot = -xi sw(s));
+IISMC is c = 1 with Table 3's mu, beta, a and Phi = 1. The numbers live in one (9, 6) gain
+array whose rows are indexed by the constants below, so that a batch of controllers is one
+(B, 9, 6) array and DIISMC can rewrite the gains between policy steps.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from auvctl.control.base import Controller
+from auvctl.control.options import Compensation, Switching
+from auvctl.control.tracking_error import tracking_errors_into
+from auvctl.scenario.disturbance import DisturbanceParams, SinusoidalDisturbance, disturbance_into
+from auvctl.scenario.trajectory import Reference
+from auvctl.vehicle.kinematics import j_dot_into, j_inverse_apply_into
+from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into
+
+# Rows of the gain array.
+LAM, LAM1, MU, XI, BETA, POWER, LAYER, ERROR_FEEDBACK, WIDTH = range(9)
+N_GAIN_ROWS = 9
+
+
+class ControlScratch(NamedTuple):
+    """Work arrays of one controller evaluation, allocated once per episode."""
+
+    jac: np.ndarray  # (6, 6)
+    e: np.ndarray  # (6,) each below
+    e_dot: np.ndarray
+    e_nu: np.ndarray
+    e_ddot: np.ndarray
+    vec: np.ndarray
+    nu_dot: np.ndarray
+    bias: np.ndarray
+    work: np.ndarray
+    tau_d_hat: np.ndarray
+
+
+@njit(cache=True)
+def new_control_scratch() -> ControlScratch:
+    return ControlScratch(np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
+                          np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6))
+
+
+@njit(cache=True)
+def switching_function(s: float, width: float, kind: int) -> float:
+    """sw(s): sign(s) with sign(0) = 0, sat(s / width) or tanh(s / width) (spec 6)."""
+    if kind == 0:
+        if s > 0.0:
+            return 1.0
+        if s < 0.0:
+            return -1.0
+        return 0.0
+    if kind == 1:
+        return min(max(s / width, -1.0), 1.0)
+    return math.tanh(s / width)
+
+
+@njit(cache=True)
+def integral_error_function(e: float, beta: float) -> float:
+    """G(e) = beta sin(pi e / (2 beta)) for |e| < beta, beta sgn(e) otherwise (paper Eq. 9)."""
+    if abs(e) < beta:
+        return beta * math.sin(math.pi * e / (2.0 * beta))
+    return beta if e > 0.0 else -beta
+
+
+@njit(cache=True)
+def reaching_magnitude(abs_s: float, power: float, layer: float) -> float:
+    """m(|s|) = |s|^a outside the boundary layer, Phi^(a-1) |s| inside (paper Eq. 13, spec 6).
+
+    The two branches meet at |s| = Phi, so the reaching law is continuous. Phi = 0 leaves
+    only the outer branch, and a = 0 there gives the constant-rate law of SMC.
+    """
+    if abs_s > layer:
+        return abs_s**power
+    if layer > 0.0:
+        return layer ** (power - 1.0) * abs_s
+    return 0.0
+
+
+@njit(cache=True)
+def reaching_law(s: float, e: float, gains: np.ndarray, i: int, switching: int) -> float:
+    """s_dot = -xi m(|s|) sw(s) - c lam e for DOF i (paper Eqs. 6 and 12)."""
+    sw = switching_function(s, gains[WIDTH, i], switching)
+    m = reaching_magnitude(abs(s), gains[POWER, i], gains[LAYER, i])
+    return -gains[XI, i] * m * sw - gains[ERROR_FEEDBACK, i] * gains[LAM, i] * e
+
+
+@njit(cache=True)
+def sliding_surface(e: float, e_dot: float, z: float, gains: np.ndarray, i: int) -> float:
+    """s = lam e + lam1 e_dot + mu z (paper Eq. 8; Eq. 4 with mu = 0)."""
+    return gains[LAM, i] * e + gains[LAM1, i] * e_dot + gains[MU, i] * z
+
+
+@njit(cache=True)
+def error_acceleration_into(
+    e: np.ndarray, e_dot: np.ndarray, z: np.ndarray, gains: np.ndarray, switching: int,
+    e_ddot: np.ndarray, g_of_e: np.ndarray,
+) -> None:
+    """e_ddot_cmd making s_dot equal the reaching law, and G(e) for the integrator (paper Eq. 14)."""
+    for i in range(6):
+        g = integral_error_function(e[i], gains[BETA, i])
+        s = sliding_surface(e[i], e_dot[i], z[i], gains, i)
+        s_dot = reaching_law(s, e[i], gains, i, switching)
+        e_ddot[i] = (s_dot - gains[LAM, i] * e_dot[i] - gains[MU, i] * g) / gains[LAM1, i]
+        g_of_e[i] = g
+
+
+@njit(cache=True)
+def computed_torque_into(
+    eta: np.ndarray, nu: np.ndarray, eta_d_ddot: np.ndarray, e_ddot: np.ndarray,
+    tau_d_hat: np.ndarray, model: VehicleModel, scratch: ControlScratch, out: np.ndarray,
+) -> None:
+    """tau = M J^-1 (eta_d_ddot + e_ddot_cmd - J_dot nu) + C nu + D nu + g - tau_d_hat (paper Eq. 15)."""
+    jac, vec, nu_dot = scratch.jac, scratch.vec, scratch.nu_dot
+    j_dot_into(eta, nu, jac)
+    for i in range(6):
+        acc = eta_d_ddot[i] + e_ddot[i]
+        for j in range(6):
+            acc -= jac[i, j] * nu[j]
+        vec[i] = acc
+    j_inverse_apply_into(eta, vec, nu_dot)
+    generalized_bias_into(model, eta, nu, scratch.work, scratch.bias)
+    m = model.mass_matrix
+    for i in range(6):
+        acc = scratch.bias[i] - tau_d_hat[i]
+        for j in range(6):
+            acc += m[i, j] * nu_dot[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def disturbance_estimate_into(
+    t: float, compensation: int, disturbance: DisturbanceParams, out: np.ndarray
+) -> None:
+    """tau_d_hat per ``compensation``: zero, or the true Eq. 28 value at t_k (spec 4).
+
+    Process noise is never fed forward. An observer plugs in here.
+    """
+    if compensation == 1:
+        disturbance_into(t, disturbance, out)
+    else:
+        out[:] = 0.0
+
+
+@njit(cache=True)
+def sliding_mode_control_into(
+    t: float, eta: np.ndarray, nu: np.ndarray,
+    eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray,
+    z: np.ndarray, gains: np.ndarray, switching: int, compensation: int,
+    model: VehicleModel, disturbance: DisturbanceParams, scratch: ControlScratch,
+    tau_out: np.ndarray, g_of_e: np.ndarray,
+) -> None:
+    """One control step from the measured state: tau_cmd and G(e) (the caller does z += Ts G(e))."""
+    tracking_errors_into(eta, nu, eta_d, eta_d_dot, scratch.jac, scratch.e, scratch.e_dot, scratch.e_nu)
+    error_acceleration_into(scratch.e, scratch.e_dot, z, gains, switching, scratch.e_ddot, g_of_e)
+    disturbance_estimate_into(t, compensation, disturbance, scratch.tau_d_hat)
+    computed_torque_into(eta, nu, eta_d_ddot, scratch.e_ddot, scratch.tau_d_hat, model, scratch, tau_out)
+
+
+def _per_dof(value: float | list[float] | np.ndarray) -> np.ndarray:
+    return np.broadcast_to(np.asarray(value, dtype=np.float64), (6,)).copy()
+
+
+class SlidingModeController(Controller):
+    """A controller of the generalized law above. The simulator runs its law compiled.
+
+    ``model`` is the controller's own copy of the vehicle (a mismatch with the plant is
+    allowed); ``disturbance`` is what ``compensation=feedforward`` feeds forward.
+    """
+
+    def __init__(
+        self, gains: np.ndarray, model: VehicleModel, dt: float,
+        switching: Switching = Switching.sign,
+        compensation: Compensation = Compensation.feedforward,
+        disturbance: SinusoidalDisturbance | None = None,
+    ) -> None:
+        self.gains = np.ascontiguousarray(gains, dtype=np.float64).reshape(N_GAIN_ROWS, 6)
+        self.model = model
+        self.dt = float(dt)
+        self.switching = Switching(switching)
+        self.compensation = Compensation(compensation)
+        self.disturbance = disturbance or SinusoidalDisturbance.none()
+        self.z = np.zeros(6)
+        self._scratch = new_control_scratch()
+        self._g = np.zeros(6)
+
+    @staticmethod
+    def gain_array(
+        lam: float | list[float], lam1: float | list[float], xi: float | list[float],
+        mu: float | list[float] = 0.0, beta: float | list[float] = 1.0, power: float | list[float] = 0.0,
+        layer: float | list[float] = 0.0, error_feedback: float = 0.0, width: float | list[float] = 0.1,
+    ) -> np.ndarray:
+        """The (9, 6) gain array; scalars apply to every DOF."""
+        rows = [lam, lam1, mu, xi, beta, power, layer, error_feedback, width]
+        return np.stack([_per_dof(r) for r in rows])
+
+    def reset(self) -> None:
+        self.z[:] = 0.0
+
+    def command(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference) -> np.ndarray:
+        tau = np.empty(6)
+        sliding_mode_control_into(
+            float(t), np.ascontiguousarray(eta, dtype=np.float64), np.ascontiguousarray(nu, dtype=np.float64),
+            ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, self.z, self.gains, int(self.switching),
+            int(self.compensation), self.model, self.disturbance.params, self._scratch, tau, self._g,
+        )
+        self.z += self.dt * self._g
+        return tau
+
+
+class SMC(SlidingModeController):
+    """Sliding mode control with the constant-rate reaching law s_dot = -xi sw(s) (paper Eqs. 4-7)."""
+
+    def __init__(
+        self, model: VehicleModel, dt: float, lam1: float | list[float] = 5.0, xi: float | list[float] = 0.03,
+        lam: float | list[float] = 10.0, switching: Switching = Switching.sign, width: float = 0.1,
+        compensation: Compensation = Compensation.feedforward, disturbance: SinusoidalDisturbance | None = None,
+    ) -> None:
+        gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, width=width)
+        super().__init__(gains, model, dt, switching, compensation, disturbance)
+
+
+class IISMC(SlidingModeController):
+    """Improved integral SMC (paper Eqs. 8-15) with Table 3's representative gains as defaults."""
+
+    def __init__(
+        self, model: VehicleModel, dt: float, lam1: float | list[float] = 5.0, mu: float | list[float] = 2.0,
+        xi: float | list[float] = 0.03, lam: float | list[float] = 10.0, beta: float | list[float] = 0.03,
+        a: float | list[float] = 0.2, boundary_layer: float | list[float] = 1.0,
+        switching: Switching = Switching.sign, width: float = 0.1,
+        compensation: Compensation = Compensation.feedforward, disturbance: SinusoidalDisturbance | None = None,
+    ) -> None:
+        gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, mu=mu, beta=beta, power=a,
+                                layer=boundary_layer, error_feedback=1.0, width=width)
+        super().__init__(gains, model, dt, switching, compensation, disturbance)

@@ -1,0 +1,15 @@
+"""Errors auvctl reports to its users."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """An invalid configuration value: names the key, the value and the rule it breaks."""
+
+    def __init__(self, key: str, value: Any, rule: str) -> None:
+        self.key = key
+        self.value = value
+        self.rule = rule
+        super().__init__(f"{key}={value!r}: {rule}")

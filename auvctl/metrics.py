@@ -1,0 +1,120 @@
+"""Table-4 statistics of tracking errors and control metrics (spec 8).
+
+Error statistics are accumulated online, sample by sample, by the compiled simulation loop
+(so a 1,000-member batch needs no stored time series); :func:`error_metrics` turns the
+accumulators into the table. Samples are t_k = k Ts, k = 0 ... N, both ends included,
+computed from the true state.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit
+
+from auvctl.control.tracking_error import CHANNELS
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+# Columns of the per-channel accumulator (12, N_ERROR_STATS).
+MEAN, M2, MIN, MAX, SUMSQ, SUMABS, FIRSTABS, LASTABS = range(8)
+N_ERROR_STATS = 8
+# Columns of the control accumulator (N_CONTROL_STATS,).
+EFFORT, EFFORT_NET, CHATTERING = range(3)
+N_CONTROL_STATS = 3
+
+POSE_CHANNELS = CHANNELS[:6]
+METRIC_COLUMNS = ("std", "min", "max", "rmse", "iae", "max_abs")
+
+
+@njit(cache=True)
+def accumulate_error_into(stats: np.ndarray, n_before: int, channel: int, value: float) -> None:
+    """Add one sample to a channel's accumulator: Welford mean/M2, bounds, sums (spec 8)."""
+    a = abs(value)
+    if n_before == 0:
+        stats[channel, MEAN] = value
+        stats[channel, M2] = 0.0
+        stats[channel, MIN] = value
+        stats[channel, MAX] = value
+        stats[channel, SUMSQ] = value * value
+        stats[channel, SUMABS] = a
+        stats[channel, FIRSTABS] = a
+        stats[channel, LASTABS] = a
+        return
+    n = n_before + 1
+    delta = value - stats[channel, MEAN]
+    stats[channel, MEAN] += delta / n
+    stats[channel, M2] += delta * (value - stats[channel, MEAN])
+    stats[channel, MIN] = min(stats[channel, MIN], value)
+    stats[channel, MAX] = max(stats[channel, MAX], value)
+    stats[channel, SUMSQ] += value * value
+    stats[channel, SUMABS] += a
+    stats[channel, LASTABS] = a
+
+
+def error_metrics(stats: np.ndarray, n_samples: int, dt: float) -> pd.DataFrame:
+    """The per-channel table: std (population), min, max, rmse, iae (trapezoid), max |e|."""
+    import pandas as pd
+
+    n = max(int(n_samples), 1)
+    iae = dt * (stats[:, SUMABS] - 0.5 * (stats[:, FIRSTABS] + stats[:, LASTABS])) if n_samples > 1 else np.zeros(12)
+    table = {
+        "std": np.sqrt(np.maximum(stats[:, M2], 0.0) / n),
+        "min": stats[:, MIN],
+        "max": stats[:, MAX],
+        "rmse": np.sqrt(stats[:, SUMSQ] / n),
+        "iae": iae,
+        "max_abs": np.maximum(np.abs(stats[:, MIN]), np.abs(stats[:, MAX])),
+    }
+    frame = pd.DataFrame(table, index=pd.Index(CHANNELS, name="channel"))
+    if n_samples == 0:
+        frame[:] = np.nan
+    return frame
+
+
+def control_metrics(stats: np.ndarray) -> dict[str, float]:
+    """Effort sum ||tau||^2 Ts, the same net of the hover wrench g(eta), and chattering sum |du_p|."""
+    return {"effort": float(stats[EFFORT]), "effort_net": float(stats[EFFORT_NET]),
+            "chattering": float(stats[CHATTERING])}
+
+
+def pose_rms(metrics: pd.DataFrame) -> float:
+    """RMS of the six pose-error RMSEs: one absolute tracking figure (spec 8)."""
+    return float(np.sqrt(np.mean(metrics.loc[list(POSE_CHANNELS), "rmse"].to_numpy() ** 2)))
+
+
+def mean_std(metrics: pd.DataFrame) -> float:
+    """The mean of the 12 channels' standard deviations (spec 8)."""
+    return float(metrics["std"].mean())
+
+
+def improvement(baseline: pd.DataFrame, candidate: pd.DataFrame, stat: str = "std", floor: float = 1e-3) -> pd.DataFrame:
+    """Per channel: baseline, candidate, % improvement (baseline - candidate) / baseline.
+
+    ``below_floor`` flags channels whose baseline is under ``floor``: there the relative
+    figure explodes and means little (spec 8).
+    """
+    import pandas as pd
+
+    base = baseline[stat].astype(float)
+    cand = candidate[stat].astype(float).reindex(base.index)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pct = 100.0 * (base - cand) / base
+    return pd.DataFrame({"baseline": base, "candidate": cand, "improvement_pct": pct, "below_floor": base.abs() < floor})
+
+
+def headline(baseline: pd.DataFrame, candidate: pd.DataFrame, stat: str = "std") -> float:
+    """The paper's headline: the mean over the 12 channels of the % improvement in ``stat``."""
+    return float(improvement(baseline, candidate, stat)["improvement_pct"].mean())
+
+
+def paper_table4() -> pd.DataFrame:
+    """The paper's Table 4 (std and the two printed bound magnitudes), indexed by (controller, channel)."""
+    import pandas as pd
+
+    with resources.files("auvctl.data").joinpath("table4.csv").open() as fh:
+        table = pd.read_csv(fh, comment="#")
+    return table.set_index(["controller", "channel"]).sort_index()

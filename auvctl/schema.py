@@ -1,0 +1,321 @@
+"""Typed configuration schemas (OmegaConf structured configs) and their value rules.
+
+OmegaConf checks types, unknown keys and unknown group options when Hydra composes;
+value rules are checked by :func:`validate`, which walks a config object and raises one
+:class:`~auvctl.errors.ConfigError` naming the full key, the value and the rule.
+Defaults reproduce the paper (Table 2 vehicle, Table 3 gains, Sec. 4 simulation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+from omegaconf import MISSING
+
+from auvctl.control.options import Compensation, Switching
+from auvctl.errors import ConfigError
+
+Violation = tuple[str, Any, str]  # (field, value, rule)
+
+
+def _vector(value: Any, width: int) -> np.ndarray | None:
+    """``value`` as a float vector of ``width`` (a scalar broadcasts), or None if it is not one."""
+    try:
+        arr = np.asarray(list(value) if not np.isscalar(value) else value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if arr.ndim == 0:
+        return np.full(width, float(arr))
+    if arr.shape != (width,):
+        return None
+    return arr
+
+
+def _check_vector(name: str, value: Any, width: int, rule: str, ok) -> Iterator[Violation]:
+    """Yield a violation unless ``value`` is a scalar or a ``width``-vector all of whose entries pass ``ok``."""
+    arr = _vector(value, width)
+    if arr is None:
+        yield name, value, f"must be a number or a list of {width} numbers"
+    elif not np.all(np.isfinite(arr)) or not np.all(ok(arr)):
+        yield name, value, rule
+
+
+def _check_list(name: str, value: Any, width: int, rule: str, ok) -> Iterator[Violation]:
+    """Like :func:`_check_vector` but a list of exactly ``width`` is required."""
+    if np.isscalar(value):
+        yield name, value, f"must be a list of {width} numbers"
+    else:
+        yield from _check_vector(name, value, width, rule, ok)
+
+
+@dataclass
+class InertiaConfig:
+    """Moments and products of inertia about the centre of gravity [kg m^2] (Table 2)."""
+
+    ixx: float = 0.01
+    iyy: float = 0.154
+    izz: float = 0.068
+    ixy: float = 0.0032
+    iyz: float = 0.0036
+    ixz: float = 0.0
+
+    def matrix(self) -> np.ndarray:
+        """I_g, the products of inertia entering with a minus sign (spec 1)."""
+        return np.array([[self.ixx, -self.ixy, -self.ixz],
+                         [-self.ixy, self.iyy, -self.iyz],
+                         [-self.ixz, -self.iyz, self.izz]], dtype=np.float64)
+
+    def check(self) -> Iterator[Violation]:
+        for name in ("ixx", "iyy", "izz"):
+            value = getattr(self, name)
+            if not value > 0:
+                yield name, value, "must be > 0"
+        if not np.all(np.linalg.eigvalsh(self.matrix()) > 0):
+            products = {k: getattr(self, k) for k in ("ixy", "iyz", "ixz")}
+            yield "ixy", products, "the inertia matrix I_g must be positive definite"
+
+
+@dataclass
+class ThrusterConfig:
+    """Six-thruster layout of spec 2; alpha and the arms are assumptions (the paper gives none)."""
+
+    alpha_deg: float = 45.0  # tilt of T1, T2, T5, T6 from the body z-axis
+    l1: float = 0.10  # lateral arm of the tilted thrusters [m]
+    l2: float = 0.15  # longitudinal arm of the tilted thrusters [m]
+    l4: float = 0.10  # lateral arm of T3, T4 [m]
+    full_geometry: bool = False  # keep the tilted thrusters' yaw moment the paper's matrix drops
+    max_thrust: Optional[float] = None  # per-thruster saturation [N]; null = off (the paper)
+
+    def check(self) -> Iterator[Violation]:
+        if not 0.0 < self.alpha_deg < 90.0:
+            yield "alpha_deg", self.alpha_deg, "must be in (0, 90) degrees (T_p is singular otherwise)"
+        for name in ("l1", "l2", "l4"):
+            value = getattr(self, name)
+            if not value > 0:
+                yield name, value, "must be > 0"
+        if self.max_thrust is not None and not self.max_thrust > 0:
+            yield "max_thrust", self.max_thrust, "must be > 0 or null (no saturation)"
+
+
+@dataclass
+class VehicleConfig:
+    """Rigid body, hydrodynamics and thrusters (spec 1-2); all magnitudes positive, SI units."""
+
+    name: str = "paper"
+    mass: float = 10.0  # [kg]
+    gravity: float = 9.81  # [m/s^2]
+    rho: float = 1040.0  # water density [kg/m^3]
+    volume: float = 0.0145  # displaced volume Delta [m^3]
+    inertia: InertiaConfig = field(default_factory=InertiaConfig)
+    r_g: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # centre of gravity [m]
+    r_b: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # centre of buoyancy [m]
+    added_mass: list[float] = field(default_factory=lambda: [11.68, 19.87, 43.6, 0.78, 1.53, 0.082])
+    linear_damping: list[float] = field(default_factory=lambda: [22.78, 26.8, 46.87, 1.56, 3.06, 0.82])
+    quadratic_damping: list[float] = field(default_factory=lambda: [22.89, 32.6, 55.6, 2.46, 3.06, 1.23])
+    size: list[float] = field(default_factory=lambda: [0.44, 0.3, 0.19])  # L x W x H [m], for figures
+    thrusters: ThrusterConfig = field(default_factory=ThrusterConfig)
+
+    def check(self) -> Iterator[Violation]:
+        for name in ("mass", "gravity", "rho", "volume"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                yield name, value, "must be > 0"
+        for name in ("r_g", "r_b"):
+            yield from _check_list(name, getattr(self, name), 3, "must be finite", lambda a: True)
+        for name in ("added_mass", "linear_damping", "quadratic_damping"):
+            yield from _check_list(name, getattr(self, name), 6, "entries must be >= 0 (magnitudes)",
+                                   lambda a: a >= 0)
+        yield from _check_list("size", self.size, 3, "entries must be > 0", lambda a: a > 0)
+        if not any(True for _ in self.inertia.check()) and not any(True for _ in self.thrusters.check()):
+            yield from self._check_assembled()
+
+    def _check_assembled(self) -> Iterator[Violation]:
+        """Rules on the assembled model: M positive definite, saturation above what hover needs."""
+        from auvctl.vehicle import AUV
+
+        auv = AUV.from_config(self, validate=False)
+        if not np.all(np.linalg.eigvalsh(auv.mass_matrix()) > 0):
+            yield "added_mass", self.added_mass, "the mass matrix M = M_RB + M_A must be positive definite"
+        hover = auv.hover_thrust()
+        limit = self.thrusters.max_thrust
+        if limit is not None and np.max(np.abs(hover)) > limit:
+            yield ("thrusters.max_thrust", limit,
+                   f"must be at least {np.max(np.abs(hover)):.2f} N, what a thruster needs to hover")
+
+
+@dataclass
+class HelixConfig:
+    """The helix of Eq. 27 (spec 3)."""
+
+    radius: float = 2.0  # R [m]
+    period: float = 20.0  # T2 [s]
+    sink_rate: float = 0.1  # v_z [m/s], positive = descending (NED)
+
+    def check(self) -> Iterator[Violation]:
+        if not self.radius > 0:
+            yield "radius", self.radius, "must be > 0"
+        if not self.period > 0:
+            yield "period", self.period, "must be > 0"
+        if not math.isfinite(self.sink_rate):
+            yield "sink_rate", self.sink_rate, "must be finite"
+
+
+@dataclass
+class DisturbanceConfig:
+    """tau_d,i = bias_i + sin_amplitude_i sin(sin_frequency_i t) + cos_amplitude_i cos(cos_frequency_i t) (Eq. 28)."""
+
+    name: str = "paper"
+    bias: list[float] = field(default_factory=lambda: [0.4, 0.1, 0.1, 0.4, 0.4, 0.4])
+    sin_amplitude: list[float] = field(default_factory=lambda: [0.4, 0.3, 0.2, 0.2, 0.3, 0.4])
+    sin_frequency: list[float] = field(default_factory=lambda: [0.18, 0.12, 0.18, 0.06, 0.25, 0.18])
+    cos_amplitude: list[float] = field(default_factory=lambda: [0.2, 0.2, 0.3, 0.3, 0.2, 0.3])
+    cos_frequency: list[float] = field(default_factory=lambda: [0.25, 0.18, 0.06, 0.18, 0.12, 0.12])
+
+    def check(self) -> Iterator[Violation]:
+        for f in ("bias", "sin_amplitude", "sin_frequency", "cos_amplitude", "cos_frequency"):
+            yield from _check_list(f, getattr(self, f), 6, "must be finite", lambda a: True)
+
+
+@dataclass
+class NoiseConfig:
+    """Gaussian noise (spec 4): on the measured [eta, nu] (12 channels) and added to tau_d (6)."""
+
+    std: Any = 0.001  # sensor noise std, a number or 12 numbers
+    process_std: Any = 0.0  # process noise std on tau_d [N, N m], a number or 6 numbers
+
+    def check(self) -> Iterator[Violation]:
+        yield from _check_vector("std", self.std, 12, "must be >= 0", lambda a: a >= 0)
+        yield from _check_vector("process_std", self.process_std, 6, "must be >= 0", lambda a: a >= 0)
+
+
+def _check_gains(obj: Any, positive: tuple[str, ...], non_negative: tuple[str, ...] = ()) -> Iterator[Violation]:
+    for name in positive:
+        yield from _check_vector(name, getattr(obj, name), 6, "must be > 0", lambda a: a > 0)
+    for name in non_negative:
+        yield from _check_vector(name, getattr(obj, name), 6, "must be >= 0", lambda a: a >= 0)
+
+
+@dataclass
+class SMCConfig:
+    """Sliding mode control, constant-rate reaching law (Table 3: lam1 5, xi 0.03, lam 10)."""
+
+    name: str = "smc"
+    lam1: Any = 5.0
+    xi: Any = 0.03
+    lam: Any = 10.0
+    switching: Switching = Switching.sign
+    width: float = 0.1  # boundary width w of sat(s / w) and tanh(s / w)
+    compensation: Compensation = Compensation.feedforward
+    model: Optional[VehicleConfig] = None  # the controller's own vehicle model; null = the plant's
+
+    def check(self) -> Iterator[Violation]:
+        yield from _check_gains(self, ("lam1", "xi", "lam"))
+        if not self.width > 0:
+            yield "width", self.width, "must be > 0"
+
+
+@dataclass
+class IISMCConfig:
+    """Improved integral SMC (Table 3: lam1 5, mu 2, xi 0.03, lam 10, beta 0.03, a 0.2)."""
+
+    name: str = "iismc"
+    lam1: Any = 5.0
+    mu: Any = 2.0
+    xi: Any = 0.03
+    lam: Any = 10.0
+    beta: Any = 0.03
+    a: Any = 0.2
+    boundary_layer: Any = 1.0  # Phi of Eq. 13
+    switching: Switching = Switching.sign
+    width: float = 0.1
+    compensation: Compensation = Compensation.feedforward
+    model: Optional[VehicleConfig] = None
+
+    def check(self) -> Iterator[Violation]:
+        yield from _check_gains(self, ("lam1", "xi", "lam", "beta", "boundary_layer"), ("mu",))
+        yield from _check_vector("a", self.a, 6, "must be in (0, 1)", lambda v: (v > 0) & (v < 1))
+        if not self.width > 0:
+            yield "width", self.width, "must be > 0"
+
+
+@dataclass
+class SimConfig:
+    """Fixed-step simulation and its divergence limits (spec 7)."""
+
+    dt: float = 0.01  # Ts [s]
+    duration: float = 20.0  # [s]; evaluation 20 s, training 10 s
+    pitch_limit_deg: float = 85.0  # |theta| at which the episode stops as diverged
+    position_limit: float = 5.0  # position-error norm [m] at which it stops as diverged
+    eta0: list[float] = field(default_factory=lambda: [0.0] * 6)
+    nu0: list[float] = field(default_factory=lambda: [0.0] * 6)
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def check(self) -> Iterator[Violation]:
+        if not 0.0 < self.dt <= 0.1:
+            yield "dt", self.dt, "must be in (0, 0.1] s"
+        elif not self.duration > 0:
+            yield "duration", self.duration, "must be > 0"
+        elif abs(self.duration / self.dt - self.n_steps) > 1e-6 * max(1, self.n_steps):
+            yield "duration", self.duration, f"must be a whole number of steps dt={self.dt}"
+        if not 0.0 < self.pitch_limit_deg < 90.0:
+            yield "pitch_limit_deg", self.pitch_limit_deg, "must be in (0, 90) degrees"
+        if not self.position_limit > 0:
+            yield "position_limit", self.position_limit, "must be > 0"
+        yield from _check_list("eta0", self.eta0, 6, "must be finite", lambda a: True)
+        yield from _check_list("nu0", self.nu0, 6, "must be finite", lambda a: True)
+
+
+@dataclass
+class SimulateConfig:
+    """Root config of one closed-loop episode."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    trajectory: HelixConfig = field(default_factory=HelixConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    controller: Any = MISSING  # one of CONTROLLER_SCHEMAS, chosen by the controller group
+    sim: SimConfig = field(default_factory=SimConfig)
+    seed: int = 0
+
+
+CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig}
+
+
+def violations(obj: Any, prefix: str = "") -> Iterator[Violation]:
+    """Every rule ``obj`` (a schema dataclass, nested ones included) breaks, with full keys."""
+    if hasattr(obj, "check"):
+        for name, value, rule in obj.check():
+            yield f"{prefix}{name}", value, rule
+    for f in dataclasses.fields(obj):
+        child = getattr(obj, f.name)
+        if dataclasses.is_dataclass(child):
+            yield from violations(child, f"{prefix}{f.name}.")
+
+
+def validate(obj: Any, prefix: str = "") -> None:
+    """Raise :class:`ConfigError` for the first rule ``obj`` breaks."""
+    for key, value, rule in violations(obj, prefix):
+        raise ConfigError(key, value, rule)
+
+
+def register_configs() -> None:
+    """Put the schemas in Hydra's ConfigStore under ``schema/``, where no group lists them as options."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(group="schema", name="simulate", node=SimulateConfig)
+    cs.store(group="schema/vehicle", name="vehicle", node=VehicleConfig)
+    cs.store(group="schema/trajectory", name="helix", node=HelixConfig)
+    cs.store(group="schema/disturbance", name="disturbance", node=DisturbanceConfig)
+    cs.store(group="schema/noise", name="noise", node=NoiseConfig)
+    cs.store(group="schema/sim", name="sim", node=SimConfig)
+    for name, schema in CONTROLLER_SCHEMAS.items():
+        cs.store(group="schema/controller", name=name, node=schema)

@@ -1,0 +1,227 @@
+"""The compiled closed-loop step (spec 7), shared by the batched sliding-mode kernel and the
+generic loop that drives a Python controller.
+
+At each sample k (t_k = k Ts, never accumulated): check the state, evaluate the reference,
+record the true errors, measure (true state plus sensor noise); then the controller
+computes its command once; then allocate to the thrusters, record, and advance the plant
+one RK4 step with the thrust held and tau_d evaluated at the stage times. An episode that
+leaves its limits stops with an outcome code; nothing non-finite is ever recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from auvctl.control.sliding_mode import new_control_scratch, sliding_mode_control_into
+from auvctl.control.tracking_error import tracking_errors_into
+from auvctl.metrics import CHATTERING, EFFORT, EFFORT_NET, N_CONTROL_STATS, N_ERROR_STATS, accumulate_error_into
+from auvctl.scenario.disturbance import DisturbanceParams
+from auvctl.scenario.trajectory import HelixParams, helix_reference_into
+from auvctl.sim.integrator import rk4_step_into
+from auvctl.sim.plant import PlantScratch, new_plant_scratch
+from auvctl.vehicle.kinetics import VehicleModel, restoring_into
+from auvctl.vehicle.thrusters import allocate_into
+
+# Outcome codes of a member.
+RUNNING, COMPLETED, NONFINITE_STATE, PITCH_LIMIT, POSITION_LIMIT, NONFINITE_COMMAND = range(6)
+
+
+class SimParams(NamedTuple):
+    dt: float  # Ts [s]
+    n_steps: int  # N; samples k = 0 ... N
+    pitch_limit: float  # [rad]
+    position_limit: float  # [m]
+
+
+class ThrusterModel(NamedTuple):
+    matrix: np.ndarray  # T_p (6, 6)
+    matrix_inv: np.ndarray
+    limit: np.ndarray  # (6,) per-thruster |u| limit [N], inf when off
+
+
+class BatchState(NamedTuple):
+    """Everything that persists between calls for B members (lockstep chunks keep going)."""
+
+    x: np.ndarray  # (B, 12) true state [eta, nu]
+    z: np.ndarray  # (B, 6) integral of G(e) of the sliding-mode law
+    u_prev: np.ndarray  # (B, 6) last applied thruster command
+    outcome: np.ndarray  # (B,) int64 outcome code
+    n_samples: np.ndarray  # (B,) int64 samples recorded
+    fail_value: np.ndarray  # (B,) the value that broke a limit
+    error_stats: np.ndarray  # (B, 12, N_ERROR_STATS)
+    control_stats: np.ndarray  # (B, N_CONTROL_STATS)
+
+
+class Traces(NamedTuple):
+    """Recorded time series (B, N + 1, .); zero-length second axis when not recording."""
+
+    eta: np.ndarray
+    nu: np.ndarray
+    eta_d: np.ndarray
+    tau: np.ndarray
+    u_p: np.ndarray
+    errors: np.ndarray  # (B, N + 1, 12)
+
+
+class SampleScratch(NamedTuple):
+    eta_d: np.ndarray
+    eta_d_dot: np.ndarray
+    eta_d_ddot: np.ndarray
+    e: np.ndarray
+    e_dot: np.ndarray
+    e_nu: np.ndarray
+    meas: np.ndarray  # (12,) measured state
+    tau_cmd: np.ndarray
+    u_p: np.ndarray
+    tau_p: np.ndarray
+    tau_ext: np.ndarray
+    g_of_e: np.ndarray
+    restoring: np.ndarray
+    jac: np.ndarray  # (6, 6)
+
+
+@njit(cache=True)
+def new_sample_scratch() -> SampleScratch:
+    return SampleScratch(np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
+                         np.empty(12), np.zeros(6), np.empty(6), np.empty(6), np.empty(6), np.zeros(6),
+                         np.empty(6), np.empty((6, 6)))
+
+
+def new_batch_state(x0: np.ndarray) -> BatchState:
+    """Fresh state for B members starting at ``x0`` (B, 12); ``x0`` is copied, never mutated."""
+    b = x0.shape[0]
+    return BatchState(
+        x=np.array(x0, dtype=np.float64, order="C"),
+        z=np.zeros((b, 6)),
+        u_prev=np.zeros((b, 6)),
+        outcome=np.zeros(b, dtype=np.int64),
+        n_samples=np.zeros(b, dtype=np.int64),
+        fail_value=np.full(b, np.nan),
+        error_stats=np.zeros((b, 12, N_ERROR_STATS)),
+        control_stats=np.zeros((b, N_CONTROL_STATS)),
+    )
+
+
+def new_traces(n_members: int, n_steps: int, record: bool) -> Traces:
+    length = n_steps + 1 if record else 0
+    six = [np.zeros((n_members, length, 6)) for _ in range(5)]
+    return Traces(*six, np.zeros((n_members, length, 12)))
+
+
+@njit(cache=True)
+def begin_sample(
+    k: int, b: int, state: BatchState, sim: SimParams, helix: HelixParams,
+    sensor: np.ndarray, traces: Traces, ss: SampleScratch,
+) -> bool:
+    """Checks, reference, true errors, records, measurement of sample k; False when member b stops."""
+    x = state.x[b]
+    for i in range(12):
+        if not math.isfinite(x[i]):
+            state.outcome[b] = NONFINITE_STATE
+            return False
+    if abs(x[4]) >= sim.pitch_limit:
+        state.outcome[b] = PITCH_LIMIT
+        state.fail_value[b] = x[4]
+        return False
+    t = k * sim.dt
+    helix_reference_into(t, helix, ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot)
+    tracking_errors_into(x[0:6], x[6:12], ss.eta_d, ss.eta_d_dot, ss.jac, ss.e, ss.e_dot, ss.e_nu)
+    position_error = math.sqrt(ss.e[0] ** 2 + ss.e[1] ** 2 + ss.e[2] ** 2)
+    if position_error > sim.position_limit:
+        state.outcome[b] = POSITION_LIMIT
+        state.fail_value[b] = position_error
+        return False
+    n = state.n_samples[b]
+    stats = state.error_stats[b]
+    for i in range(6):
+        accumulate_error_into(stats, n, i, ss.e[i])
+        accumulate_error_into(stats, n, 6 + i, ss.e_nu[i])
+    state.n_samples[b] = n + 1
+    if traces.eta.shape[1] > 0:
+        for i in range(6):
+            traces.eta[b, k, i] = x[i]
+            traces.nu[b, k, i] = x[6 + i]
+            traces.eta_d[b, k, i] = ss.eta_d[i]
+            traces.errors[b, k, i] = ss.e[i]
+            traces.errors[b, k, 6 + i] = ss.e_nu[i]
+    if sensor.shape[1] > 0:
+        for i in range(12):
+            ss.meas[i] = x[i] + sensor[b, k, i]
+    else:
+        for i in range(12):
+            ss.meas[i] = x[i]
+    return True
+
+
+@njit(cache=True)
+def finish_sample(
+    k: int, b: int, state: BatchState, sim: SimParams, plant: VehicleModel, thrusters: ThrusterModel,
+    disturbance: DisturbanceParams, process: np.ndarray, traces: Traces, ss: SampleScratch, ps: PlantScratch,
+) -> bool:
+    """Allocate ``ss.tau_cmd``, record, and integrate to sample k + 1; False when member b stops."""
+    for i in range(6):
+        if not math.isfinite(ss.tau_cmd[i]):
+            state.outcome[b] = NONFINITE_COMMAND
+            return False
+    allocate_into(thrusters.matrix, thrusters.matrix_inv, thrusters.limit, ss.tau_cmd, ss.u_p, ss.tau_p)
+    if traces.eta.shape[1] > 0:
+        for i in range(6):
+            traces.tau[b, k, i] = ss.tau_p[i]
+            traces.u_p[b, k, i] = ss.u_p[i]
+    if k >= sim.n_steps:
+        state.outcome[b] = COMPLETED
+        return False
+    x = state.x[b]
+    dt = sim.dt
+    restoring_into(plant.weight, plant.buoyancy, plant.r_g, plant.r_b, x[0:6], ss.restoring)
+    cs = state.control_stats[b]
+    u_prev = state.u_prev[b]
+    for i in range(6):
+        cs[EFFORT] += ss.tau_p[i] ** 2 * dt
+        cs[EFFORT_NET] += (ss.tau_p[i] - ss.restoring[i]) ** 2 * dt
+        if k > 0:
+            cs[CHATTERING] += abs(ss.u_p[i] - u_prev[i])
+        u_prev[i] = ss.u_p[i]
+    if process.shape[1] > 0:
+        for i in range(6):
+            ss.tau_ext[i] = ss.tau_p[i] + process[b, k, i]
+    else:
+        for i in range(6):
+            ss.tau_ext[i] = ss.tau_p[i]
+    rk4_step_into(k * dt, x, dt, ss.tau_ext, plant, disturbance, ps, x)
+    return True
+
+
+@njit(parallel=True, cache=True)
+def advance_sliding_mode(
+    k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
+    plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
+    disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray, sim: SimParams, traces: Traces,
+) -> None:
+    """Advance every running member through samples k0 ... k1 - 1 under its own gains (B, 9, 6).
+
+    Members are independent, so they run in parallel; each keeps its scratch in cache for
+    the whole chunk. Gains may change between calls (DIISMC); z persists in ``state``.
+    """
+    for b in prange(state.x.shape[0]):
+        if state.outcome[b] != RUNNING:
+            continue
+        ss = new_sample_scratch()
+        cs = new_control_scratch()
+        ps = new_plant_scratch()
+        z = state.z[b]
+        for k in range(k0, k1):
+            if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
+                break
+            sliding_mode_control_into(
+                k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains[b],
+                switching, compensation, ctrl_model, disturbance, cs, ss.tau_cmd, ss.g_of_e,
+            )
+            for i in range(6):
+                z[i] += sim.dt * ss.g_of_e[i]
+            if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
+                break

@@ -1,0 +1,188 @@
+"""Run episodes: a scenario (plant, reference, disturbance, noise, timing) plus a controller."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from auvctl.control.base import Controller
+from auvctl.control.sliding_mode import N_GAIN_ROWS, SlidingModeController
+from auvctl.errors import ConfigError
+from auvctl.scenario.disturbance import SinusoidalDisturbance
+from auvctl.scenario.noise import NoiseModel
+from auvctl.scenario.trajectory import Helix, Reference
+from auvctl.schema import SimConfig, SimulateConfig
+from auvctl.sim.episode import BatchResult, Episode, outcome_text
+from auvctl.sim.kernel import (
+    SimParams,
+    ThrusterModel,
+    advance_sliding_mode,
+    begin_sample,
+    finish_sample,
+    new_batch_state,
+    new_sample_scratch,
+    new_traces,
+)
+from auvctl.sim.plant import new_plant_scratch
+from auvctl.vehicle import AUV
+
+DEFAULT_CHUNK = 256  # members per kernel call: bounds the memory of pre-drawn noise
+
+
+@dataclass
+class Scenario:
+    """Everything of an episode but the controller."""
+
+    plant: AUV
+    trajectory: Helix
+    disturbance: SinusoidalDisturbance
+    noise: NoiseModel
+    sim: SimConfig
+
+    @classmethod
+    def from_config(cls, cfg: SimulateConfig) -> Scenario:
+        plant = AUV.from_config(cfg.vehicle)
+        trajectory = Helix(cfg.trajectory.radius, cfg.trajectory.period, cfg.trajectory.sink_rate)
+        if abs(trajectory.pitch) >= math.radians(cfg.sim.pitch_limit_deg):
+            raise ConfigError("trajectory.sink_rate", cfg.trajectory.sink_rate,
+                              f"the reference pitch {math.degrees(trajectory.pitch):.1f} deg must stay below "
+                              f"sim.pitch_limit_deg={cfg.sim.pitch_limit_deg}")
+        d = cfg.disturbance
+        disturbance = SinusoidalDisturbance(d.bias, d.sin_amplitude, d.sin_frequency, d.cos_amplitude, d.cos_frequency)
+        noise = NoiseModel(cfg.noise.std, cfg.noise.process_std)
+        return cls(plant, trajectory, disturbance, noise, cfg.sim)
+
+    @property
+    def dt(self) -> float:
+        return float(self.sim.dt)
+
+    @property
+    def n_steps(self) -> int:
+        return self.sim.n_steps
+
+    @property
+    def params(self) -> SimParams:
+        return SimParams(self.dt, self.n_steps, math.radians(self.sim.pitch_limit_deg), float(self.sim.position_limit))
+
+    @property
+    def thrusters(self) -> ThrusterModel:
+        p = self.plant
+        return ThrusterModel(p.thrust_matrix, p.thrust_matrix_inv, p.thrust_limit)
+
+    @property
+    def x0(self) -> np.ndarray:
+        return np.concatenate([np.asarray(self.sim.eta0, dtype=np.float64), np.asarray(self.sim.nu0, dtype=np.float64)])
+
+    def _limits(self) -> tuple[float, float]:
+        p = self.params
+        return p.pitch_limit, p.position_limit
+
+
+def run_episode(scenario: Scenario, controller: Controller, seed: int = 0) -> Episode:
+    """One recorded closed-loop episode; compiled for sliding-mode controllers, a Python loop otherwise."""
+    if isinstance(controller, SlidingModeController):
+        return run_batch(scenario, controller, seeds=[seed], record=True).episodes[0]
+    return _run_python_controller(scenario, controller, seed)
+
+
+def run_batch(
+    scenario: Scenario,
+    controller: SlidingModeController,
+    seeds: list[int] | np.ndarray | None = None,
+    gains: np.ndarray | None = None,
+    x0: np.ndarray | None = None,
+    record: bool = False,
+    chunk: int = DEFAULT_CHUNK,
+) -> BatchResult:
+    """B members of one scenario and law that differ in noise seed, gains (B, 9, 6) or initial state (B, 12).
+
+    B is the largest of the given batch sizes; a single seed, gain set or state is shared.
+    Member b with seed s equals ``run_episode`` with that seed, gains and state.
+    """
+    sizes = [len(a) for a in (seeds, gains, x0) if a is not None]
+    n = max(sizes) if sizes else 1
+    seeds_arr = _broadcast_members("seeds", np.asarray([0] if seeds is None else seeds, dtype=np.int64), n)
+    gains_arr = _broadcast_members("gains", (controller.gains[None] if gains is None else
+                                             np.asarray(gains, dtype=np.float64)).reshape(-1, N_GAIN_ROWS, 6), n)
+    x0_arr = _broadcast_members("x0", (scenario.x0[None] if x0 is None else np.asarray(x0, dtype=np.float64)), n)
+    results = [_run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record)
+               for i in range(0, n, chunk)]
+    return BatchResult(
+        status=[s for r in results for s in r.status],
+        reason=[s for r in results for s in r.reason],
+        n_samples=np.concatenate([r.n_samples for r in results]),
+        dt=scenario.dt,
+        error_stats=np.concatenate([r.error_stats for r in results]),
+        control_stats=np.concatenate([r.control_stats for r in results]),
+        episodes=[e for r in results for e in r.episodes] if record else None,
+    )
+
+
+def _broadcast_members(name: str, arr: np.ndarray, n: int) -> np.ndarray:
+    if arr.shape[0] not in (1, n):
+        raise ValueError(f"{name} has {arr.shape[0]} members, expected 1 or {n}")
+    return np.ascontiguousarray(np.broadcast_to(arr, (n, *arr.shape[1:])))
+
+
+def _draw_noise(scenario: Scenario, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    draws = [scenario.noise.draw(int(s), scenario.n_steps) for s in seeds]
+    sensor = np.stack([d.sensor for d in draws]) if draws[0].sensor.size else np.zeros((len(seeds), 0, 12))
+    process = np.stack([d.process for d in draws]) if draws[0].process.size else np.zeros((len(seeds), 0, 6))
+    return sensor, process
+
+
+def _run_chunk(
+    scenario: Scenario, controller: SlidingModeController, seeds: np.ndarray, gains: np.ndarray,
+    x0: np.ndarray, record: bool,
+) -> BatchResult:
+    state = new_batch_state(x0)
+    traces = new_traces(len(seeds), scenario.n_steps, record)
+    sensor, process = _draw_noise(scenario, seeds)
+    advance_sliding_mode(
+        0, scenario.n_steps + 1, state, gains, int(controller.switching), int(controller.compensation),
+        scenario.plant.model, controller.model, scenario.thrusters, scenario.trajectory.params,
+        scenario.disturbance.params, sensor, process, scenario.params, traces,
+    )
+    return _collect(scenario, state, traces, record)
+
+
+def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
+    texts = [outcome_text(int(o), int(n), scenario.dt, float(f), scenario._limits())
+             for o, n, f in zip(state.outcome, state.n_samples, state.fail_value)]
+    episodes = None
+    if record:
+        episodes = []
+        for b, (status, reason) in enumerate(texts):
+            n = int(state.n_samples[b])
+            episodes.append(Episode(
+                status=status, reason=reason, t=np.arange(n) * scenario.dt,
+                eta=traces.eta[b, :n].copy(), nu=traces.nu[b, :n].copy(), eta_d=traces.eta_d[b, :n].copy(),
+                tau=traces.tau[b, :n].copy(), u_p=traces.u_p[b, :n].copy(), errors=traces.errors[b, :n].copy(),
+                dt=scenario.dt, error_stats=state.error_stats[b].copy(), control_stats=state.control_stats[b].copy(),
+            ))
+    return BatchResult(
+        status=[t[0] for t in texts], reason=[t[1] for t in texts], n_samples=state.n_samples.copy(),
+        dt=scenario.dt, error_stats=state.error_stats.copy(), control_stats=state.control_stats.copy(),
+        episodes=episodes,
+    )
+
+
+def _run_python_controller(scenario: Scenario, controller: Controller, seed: int) -> Episode:
+    """The same closed loop as the compiled kernel, with the command from ``controller.command``."""
+    state = new_batch_state(scenario.x0[None])
+    traces = new_traces(1, scenario.n_steps, True)
+    sensor, process = _draw_noise(scenario, np.array([seed]))
+    ss, ps = new_sample_scratch(), new_plant_scratch()
+    params, thrusters = scenario.params, scenario.thrusters
+    helix, dist, plant = scenario.trajectory.params, scenario.disturbance.params, scenario.plant.model
+    controller.reset()
+    for k in range(scenario.n_steps + 1):
+        if not begin_sample(k, 0, state, params, helix, sensor, traces, ss):
+            break
+        ref = Reference(ss.eta_d.copy(), ss.eta_d_dot.copy(), ss.eta_d_ddot.copy())
+        ss.tau_cmd[:] = controller.command(k * scenario.dt, ss.meas[:6].copy(), ss.meas[6:].copy(), ref)
+        if not finish_sample(k, 0, state, params, plant, thrusters, dist, process, traces, ss, ps):
+            break
+    return _collect(scenario, state, traces, True).episodes[0]

@@ -1,0 +1,13 @@
+# Sliding mode control, constant-rate reaching law (Table 3). Gains: a number or 6 (per DOF).
+defaults:
+  - /schema/controller@_here_: smc
+  - _self_
+
+name: smc
+lam1: 5.0
+xi: 0.03
+lam: 10.0
+switching: sign       # sign | sat | tanh
+width: 0.1            # w of sat(s/w), tanh(s/w)
+compensation: feedforward   # feedforward (the paper: tau_d known) | none
+model: null           # the controller's own vehicle model; null = the plant's

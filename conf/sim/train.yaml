@@ -1,0 +1,6 @@
+# Training episode (Sec. 4): 10 s.
+defaults:
+  - eval
+  - _self_
+
+duration: 10.0
