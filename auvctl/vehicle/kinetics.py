@@ -126,7 +126,7 @@ def restoring_into(
     out[5] = -xm * cth * sph - ym * sth
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def generalized_bias_into(model: VehicleModel, eta: np.ndarray, nu: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
     """C(nu) nu + D(nu) nu + g(eta): every term of Eq. 2 but the inertia (``work``: (6,) scratch)."""
     coriolis_force_into(model.mass_matrix, nu, out)
