@@ -1,0 +1,112 @@
+"""Config tree: every option composes; each invalid value names key, value and rule."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import pytest
+
+from auvctl import simulate
+from auvctl.compose import compose_config
+from auvctl.errors import ConfigError
+from auvctl.schema import IISMCConfig, SMCConfig
+from auvctl.sim import Scenario
+
+
+def group_options() -> list[tuple[str, str]]:
+    root = resources.files("auvctl.conf")
+    found = []
+    for group in sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("_")):
+        for option in sorted(p.name for p in root.joinpath(group).iterdir() if p.name.endswith(".yaml")):
+            found.append((group, option.removesuffix(".yaml")))
+    return found
+
+
+def test_the_tree_has_the_groups_of_the_engine():
+    groups = {g for g, _ in group_options()}
+    assert {"vehicle", "trajectory", "disturbance", "noise", "controller", "sim"} <= groups
+
+
+@pytest.mark.parametrize(("group", "option"), group_options())
+def test_every_option_composes_and_builds(group, option):
+    cfg = compose_config("simulate", [f"{group}={option}"])
+    Scenario.from_config(cfg)
+
+
+def test_controller_configs_are_typed():
+    assert isinstance(compose_config("simulate", ["controller=smc"]).controller, SMCConfig)
+    assert isinstance(compose_config("simulate", ["controller=iismc"]).controller, IISMCConfig)
+
+
+def test_per_dof_gains_and_controller_model():
+    ep = simulate("controller=iismc", "controller.lam=[10,10,10,8,8,8]", "sim.duration=1")
+    assert ep.status == "completed"
+    # The controller's own model: any vehicle option placed at controller.model, then edited.
+    mismatch = simulate("controller=iismc", "+vehicle@controller.model=paper", "controller.model.mass=11.0",
+                        "sim.duration=1", "noise=none")
+    exact = simulate("controller=iismc", "sim.duration=1", "noise=none")
+    assert mismatch.status == "completed"
+    assert abs(mismatch.metrics().loc["x", "rmse"] - exact.metrics().loc["x", "rmse"]) > 1e-6
+
+
+INVALID = [
+    ("vehicle.mass=-1", "vehicle.mass", "must be > 0"),
+    ("vehicle.volume=0", "vehicle.volume", "must be > 0"),
+    ("vehicle.inertia.ixy=1.0", "vehicle.inertia.ixy", "positive definite"),
+    ("vehicle.inertia.izz=0", "vehicle.inertia.izz", "must be > 0"),
+    ("vehicle.added_mass=[1,2,3]", "vehicle.added_mass", "list of 6 numbers"),
+    ("vehicle.linear_damping=[1,1,1,1,1,-1]", "vehicle.linear_damping", ">= 0"),
+    ("vehicle.thrusters.max_thrust=10", "vehicle.thrusters.max_thrust", "what a thruster needs to hover"),
+    ("vehicle.thrusters.alpha_deg=90", "vehicle.thrusters.alpha_deg", "(0, 90)"),
+    ("controller.lam1=-1", "controller.lam1", "must be > 0"),
+    ("controller.xi=0", "controller.xi", "must be > 0"),
+    ("controller.a=1.5", "controller.a", "must be in (0, 1)"),
+    ("controller.a=0", "controller.a", "must be in (0, 1)"),
+    ("controller.beta=0", "controller.beta", "must be > 0"),
+    ("controller.mu=-2", "controller.mu", "must be >= 0"),
+    ("controller.lam=[1,2]", "controller.lam", "a number or a list of 6 numbers"),
+    ("controller.lam=abc", "controller.lam", "a number or a list of 6 numbers"),
+    ("sim.dt=0.2", "sim.dt", "(0, 0.1]"),
+    ("sim.dt=0", "sim.dt", "(0, 0.1]"),
+    ("sim.duration=20.005", "sim.duration", "whole number of steps"),
+    ("sim.pitch_limit_deg=95", "sim.pitch_limit_deg", "(0, 90)"),
+    ("noise.std=-0.1", "noise.std", ">= 0"),
+    ("trajectory.radius=0", "trajectory.radius", "must be > 0"),
+    ("trajectory.period=-20", "trajectory.period", "must be > 0"),
+]
+
+
+@pytest.mark.parametrize(("override", "key", "rule"), INVALID)
+def test_invalid_values_name_key_value_and_rule(override, key, rule):
+    with pytest.raises(ConfigError) as info:
+        simulate(override)
+    err = info.value
+    assert err.key == key
+    assert rule in err.rule
+    value = override.split("=", 1)[1]
+    assert str(err).startswith(f"{key}=")
+    assert value.strip("[]").split(",")[0] in str(err)
+
+
+def test_smc_rejects_a_bad_gain_too():
+    with pytest.raises(ConfigError, match=r"controller\.lam=0: must be > 0"):
+        simulate("controller=smc", "controller.lam=0")
+
+
+def test_reference_pitch_must_stay_below_the_limit():
+    with pytest.raises(ConfigError) as info:
+        simulate("trajectory.sink_rate=100")
+    assert info.value.key == "trajectory.sink_rate"
+    assert "pitch" in info.value.rule
+
+
+def test_unknown_key_and_option_are_refused():
+    from hydra.errors import ConfigCompositionException, HydraException
+    from omegaconf.errors import ConfigKeyError
+
+    with pytest.raises((HydraException, ConfigKeyError)):
+        simulate("vehicle.masss=3")
+    with pytest.raises((HydraException, ConfigCompositionException)):
+        simulate("controller=pid")
+    with pytest.raises(HydraException):
+        simulate("vehicle.mass=heavy")
