@@ -7,6 +7,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from auvctl import cache as _cache
+
+_cache.configure()  # before any kernel module is imported
+
 __version__ = "0.1.0"
 __all__ = ["simulate", "__version__"]
 

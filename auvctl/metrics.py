@@ -12,9 +12,9 @@ from importlib import resources
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
 from auvctl.control.tracking_error import CHANNELS
+from auvctl.jit import inline_njit
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -30,7 +30,7 @@ POSE_CHANNELS = CHANNELS[:6]
 METRIC_COLUMNS = ("std", "min", "max", "rmse", "iae", "max_abs")
 
 
-@njit(cache=True)
+@inline_njit
 def accumulate_error_into(stats: np.ndarray, n_before: int, channel: int, value: float) -> None:
     """Add one sample to a channel's accumulator: Welford mean/M2, bounds, sums (spec 8)."""
     a = abs(value)

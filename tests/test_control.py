@@ -9,9 +9,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auvctl import simulate
-from auvctl.control import Controller, IISMC
+from auvctl.control import IISMC, Controller
 from auvctl.control.sliding_mode import (
-    BETA, LAM, LAM1, MU, integral_error_function, reaching_magnitude,
+    BETA,
+    LAM,
+    LAM1,
+    MU,
+    integral_error_function,
+    reaching_magnitude,
 )
 from auvctl.sim import build, run_batch, run_episode
 from auvctl.vehicle.kinematics import J

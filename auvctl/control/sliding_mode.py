@@ -23,14 +23,23 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from auvctl.control.base import Controller
 from auvctl.control.options import Compensation, Switching
 from auvctl.control.tracking_error import tracking_errors_into
-from auvctl.scenario.disturbance import DisturbanceParams, SinusoidalDisturbance, disturbance_into
+from auvctl.jit import inline_njit
+from auvctl.scenario.disturbance import (
+    DisturbanceParams,
+    SinusoidalDisturbance,
+    disturbance_into,
+)
 from auvctl.scenario.trajectory import Reference
-from auvctl.vehicle.kinematics import j_dot_into, j_inverse_apply_into
+from auvctl.vehicle.kinematics import (
+    N_TRIG,
+    euler_trig_into,
+    j_dot_into,
+    j_inverse_apply_into,
+)
 from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into
 
 # Rows of the gain array.
@@ -41,6 +50,7 @@ N_GAIN_ROWS = 9
 class ControlScratch(NamedTuple):
     """Work arrays of one controller evaluation, allocated once per episode."""
 
+    trig: np.ndarray  # (7,) Euler-angle trig of the measured attitude
     jac: np.ndarray  # (6, 6)
     e: np.ndarray  # (6,) each below
     e_dot: np.ndarray
@@ -53,13 +63,13 @@ class ControlScratch(NamedTuple):
     tau_d_hat: np.ndarray
 
 
-@njit(cache=True)
+@inline_njit
 def new_control_scratch() -> ControlScratch:
-    return ControlScratch(np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
+    return ControlScratch(np.empty(N_TRIG), np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
                           np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6))
 
 
-@njit(cache=True)
+@inline_njit
 def switching_function(s: float, width: float, kind: int) -> float:
     """sw(s): sign(s) with sign(0) = 0, sat(s / width) or tanh(s / width) (spec 6)."""
     if kind == 0:
@@ -73,7 +83,7 @@ def switching_function(s: float, width: float, kind: int) -> float:
     return math.tanh(s / width)
 
 
-@njit(cache=True)
+@inline_njit
 def integral_error_function(e: float, beta: float) -> float:
     """G(e) = beta sin(pi e / (2 beta)) for |e| < beta, beta sgn(e) otherwise (paper Eq. 9)."""
     if abs(e) < beta:
@@ -81,7 +91,7 @@ def integral_error_function(e: float, beta: float) -> float:
     return beta if e > 0.0 else -beta
 
 
-@njit(cache=True)
+@inline_njit
 def reaching_magnitude(abs_s: float, power: float, layer: float) -> float:
     """m(|s|) = |s|^a outside the boundary layer, Phi^(a-1) |s| inside (paper Eq. 13, spec 6).
 
@@ -95,7 +105,7 @@ def reaching_magnitude(abs_s: float, power: float, layer: float) -> float:
     return 0.0
 
 
-@njit(cache=True)
+@inline_njit
 def reaching_law(s: float, e: float, gains: np.ndarray, i: int, switching: int) -> float:
     """s_dot = -xi m(|s|) sw(s) - c lam e for DOF i (paper Eqs. 6 and 12)."""
     sw = switching_function(s, gains[WIDTH, i], switching)
@@ -103,13 +113,13 @@ def reaching_law(s: float, e: float, gains: np.ndarray, i: int, switching: int) 
     return -gains[XI, i] * m * sw - gains[ERROR_FEEDBACK, i] * gains[LAM, i] * e
 
 
-@njit(cache=True)
+@inline_njit
 def sliding_surface(e: float, e_dot: float, z: float, gains: np.ndarray, i: int) -> float:
     """s = lam e + lam1 e_dot + mu z (paper Eq. 8; Eq. 4 with mu = 0)."""
     return gains[LAM, i] * e + gains[LAM1, i] * e_dot + gains[MU, i] * z
 
 
-@njit(cache=True)
+@inline_njit
 def error_acceleration_into(
     e: np.ndarray, e_dot: np.ndarray, z: np.ndarray, gains: np.ndarray, switching: int,
     e_ddot: np.ndarray, g_of_e: np.ndarray,
@@ -123,21 +133,24 @@ def error_acceleration_into(
         g_of_e[i] = g
 
 
-@njit(cache=True)
+@inline_njit
 def computed_torque_into(
     eta: np.ndarray, nu: np.ndarray, eta_d_ddot: np.ndarray, e_ddot: np.ndarray,
     tau_d_hat: np.ndarray, model: VehicleModel, scratch: ControlScratch, out: np.ndarray,
 ) -> None:
-    """tau = M J^-1 (eta_d_ddot + e_ddot_cmd - J_dot nu) + C nu + D nu + g - tau_d_hat (paper Eq. 15)."""
+    """tau = M J^-1 (eta_d_ddot + e_ddot_cmd - J_dot nu) + C nu + D nu + g - tau_d_hat (paper Eq. 15).
+
+    Reads the attitude through ``scratch.trig``, which the caller has computed for ``eta``.
+    """
     jac, vec, nu_dot = scratch.jac, scratch.vec, scratch.nu_dot
-    j_dot_into(eta, nu, jac)
+    j_dot_into(scratch.trig, nu, jac)
     for i in range(6):
         acc = eta_d_ddot[i] + e_ddot[i]
         for j in range(6):
             acc -= jac[i, j] * nu[j]
         vec[i] = acc
-    j_inverse_apply_into(eta, vec, nu_dot)
-    generalized_bias_into(model, eta, nu, scratch.work, scratch.bias)
+    j_inverse_apply_into(scratch.trig, vec, nu_dot)
+    generalized_bias_into(model, scratch.trig, nu, scratch.work, scratch.bias)
     m = model.mass_matrix
     for i in range(6):
         acc = scratch.bias[i] - tau_d_hat[i]
@@ -146,7 +159,7 @@ def computed_torque_into(
         out[i] = acc
 
 
-@njit(cache=True)
+@inline_njit
 def disturbance_estimate_into(
     t: float, compensation: int, disturbance: DisturbanceParams, out: np.ndarray
 ) -> None:
@@ -160,7 +173,7 @@ def disturbance_estimate_into(
         out[:] = 0.0
 
 
-@njit(cache=True)
+@inline_njit
 def sliding_mode_control_into(
     t: float, eta: np.ndarray, nu: np.ndarray,
     eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray,
@@ -169,7 +182,8 @@ def sliding_mode_control_into(
     tau_out: np.ndarray, g_of_e: np.ndarray,
 ) -> None:
     """One control step from the measured state: tau_cmd and G(e) (the caller does z += Ts G(e))."""
-    tracking_errors_into(eta, nu, eta_d, eta_d_dot, scratch.jac, scratch.e, scratch.e_dot, scratch.e_nu)
+    euler_trig_into(eta, scratch.trig)
+    tracking_errors_into(eta, nu, eta_d, eta_d_dot, scratch.trig, scratch.e, scratch.e_dot, scratch.e_nu)
     error_acceleration_into(scratch.e, scratch.e_dot, z, gains, switching, scratch.e_ddot, g_of_e)
     disturbance_estimate_into(t, compensation, disturbance, scratch.tau_d_hat)
     computed_torque_into(eta, nu, eta_d_ddot, scratch.e_ddot, scratch.tau_d_hat, model, scratch, tau_out)

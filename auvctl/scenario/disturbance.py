@@ -6,7 +6,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from auvctl.jit import inline_njit
 
 
 class DisturbanceParams(NamedTuple):
@@ -19,7 +20,7 @@ class DisturbanceParams(NamedTuple):
     cos_frequency: np.ndarray  # v [rad/s]
 
 
-@njit(cache=True)
+@inline_njit
 def disturbance_into(t: float, params: DisturbanceParams, out: np.ndarray) -> None:
     """tau_d(t) of Eq. 28, added to the thrust: M nu_dot + ... = tau_p + tau_d (spec 4)."""
     for i in range(6):

@@ -8,6 +8,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from auvctl.jit import inline_njit
+
 
 class HelixParams(NamedTuple):
     """x_d = R sin(w t), y_d = R cos(w t) - R, z_d = v_z t (NED, z down)."""
@@ -25,13 +27,13 @@ class Reference(NamedTuple):
     eta_d_ddot: np.ndarray
 
 
-@njit(cache=True)
+@inline_njit
 def helix_pitch(params: HelixParams) -> float:
     """theta_d = atan2(z_d', sqrt(x_d'^2 + y_d'^2)), constant on a helix (spec 3, sign as printed)."""
     return math.atan2(params.sink_rate, params.radius * abs(params.omega))
 
 
-@njit(cache=True)
+@inline_njit
 def helix_reference_into(
     t: float, params: HelixParams, eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray
 ) -> None:

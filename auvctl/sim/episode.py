@@ -9,7 +9,14 @@ import numpy as np
 
 from auvctl.control.tracking_error import CHANNELS
 from auvctl.metrics import control_metrics, error_metrics
-from auvctl.sim.kernel import COMPLETED, NONFINITE_COMMAND, NONFINITE_STATE, PITCH_LIMIT, POSITION_LIMIT, RUNNING
+from auvctl.sim.kernel import (
+    COMPLETED,
+    NONFINITE_COMMAND,
+    NONFINITE_STATE,
+    PITCH_LIMIT,
+    POSITION_LIMIT,
+    RUNNING,
+)
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -18,11 +18,20 @@ from numba import njit, prange
 
 from auvctl.control.sliding_mode import new_control_scratch, sliding_mode_control_into
 from auvctl.control.tracking_error import tracking_errors_into
-from auvctl.metrics import CHATTERING, EFFORT, EFFORT_NET, N_CONTROL_STATS, N_ERROR_STATS, accumulate_error_into
+from auvctl.jit import inline_njit
+from auvctl.metrics import (
+    CHATTERING,
+    EFFORT,
+    EFFORT_NET,
+    N_CONTROL_STATS,
+    N_ERROR_STATS,
+    accumulate_error_into,
+)
 from auvctl.scenario.disturbance import DisturbanceParams
 from auvctl.scenario.trajectory import HelixParams, helix_reference_into
 from auvctl.sim.integrator import rk4_step_into
 from auvctl.sim.plant import PlantScratch, new_plant_scratch
+from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
 from auvctl.vehicle.kinetics import VehicleModel, restoring_into
 from auvctl.vehicle.thrusters import allocate_into
 
@@ -81,14 +90,14 @@ class SampleScratch(NamedTuple):
     tau_ext: np.ndarray
     g_of_e: np.ndarray
     restoring: np.ndarray
-    jac: np.ndarray  # (6, 6)
+    trig: np.ndarray  # (7,) Euler-angle trig of the true attitude at the sample
 
 
-@njit(cache=True)
+@inline_njit
 def new_sample_scratch() -> SampleScratch:
     return SampleScratch(np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
                          np.empty(12), np.zeros(6), np.empty(6), np.empty(6), np.empty(6), np.zeros(6),
-                         np.empty(6), np.empty((6, 6)))
+                         np.empty(6), np.empty(N_TRIG))
 
 
 def new_batch_state(x0: np.ndarray) -> BatchState:
@@ -112,7 +121,7 @@ def new_traces(n_members: int, n_steps: int, record: bool) -> Traces:
     return Traces(*six, np.zeros((n_members, length, 12)))
 
 
-@njit(cache=True)
+@inline_njit
 def begin_sample(
     k: int, b: int, state: BatchState, sim: SimParams, helix: HelixParams,
     sensor: np.ndarray, traces: Traces, ss: SampleScratch,
@@ -129,7 +138,8 @@ def begin_sample(
         return False
     t = k * sim.dt
     helix_reference_into(t, helix, ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot)
-    tracking_errors_into(x[0:6], x[6:12], ss.eta_d, ss.eta_d_dot, ss.jac, ss.e, ss.e_dot, ss.e_nu)
+    euler_trig_into(x[0:6], ss.trig)
+    tracking_errors_into(x[0:6], x[6:12], ss.eta_d, ss.eta_d_dot, ss.trig, ss.e, ss.e_dot, ss.e_nu)
     position_error = math.sqrt(ss.e[0] ** 2 + ss.e[1] ** 2 + ss.e[2] ** 2)
     if position_error > sim.position_limit:
         state.outcome[b] = POSITION_LIMIT
@@ -157,7 +167,7 @@ def begin_sample(
     return True
 
 
-@njit(cache=True)
+@inline_njit
 def finish_sample(
     k: int, b: int, state: BatchState, sim: SimParams, plant: VehicleModel, thrusters: ThrusterModel,
     disturbance: DisturbanceParams, process: np.ndarray, traces: Traces, ss: SampleScratch, ps: PlantScratch,
@@ -177,7 +187,7 @@ def finish_sample(
         return False
     x = state.x[b]
     dt = sim.dt
-    restoring_into(plant.weight, plant.buoyancy, plant.r_g, plant.r_b, x[0:6], ss.restoring)
+    restoring_into(plant.weight, plant.buoyancy, plant.r_g, plant.r_b, ss.trig, ss.restoring)
     cs = state.control_stats[b]
     u_prev = state.u_prev[b]
     for i in range(6):
@@ -196,6 +206,35 @@ def finish_sample(
     return True
 
 
+@njit(cache=True)
+def advance_member(
+    b: int, k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
+    plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
+    disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray, sim: SimParams, traces: Traces,
+) -> None:
+    """Member b through samples k0 ... k1 - 1 under the sliding-mode law with its gains (9, 6).
+
+    Everything below is inlined into this one function; its scratch stays in cache.
+    """
+    if state.outcome[b] != RUNNING:
+        return
+    ss = new_sample_scratch()
+    cs = new_control_scratch()
+    ps = new_plant_scratch()
+    z = state.z[b]
+    for k in range(k0, k1):
+        if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
+            return
+        sliding_mode_control_into(
+            k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
+            switching, compensation, ctrl_model, disturbance, cs, ss.tau_cmd, ss.g_of_e,
+        )
+        for i in range(6):
+            z[i] += sim.dt * ss.g_of_e[i]
+        if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
+            return
+
+
 @njit(parallel=True, cache=True)
 def advance_sliding_mode(
     k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
@@ -204,24 +243,9 @@ def advance_sliding_mode(
 ) -> None:
     """Advance every running member through samples k0 ... k1 - 1 under its own gains (B, 9, 6).
 
-    Members are independent, so they run in parallel; each keeps its scratch in cache for
-    the whole chunk. Gains may change between calls (DIISMC); z persists in ``state``.
+    Members are independent and run in parallel, one real call each (the step itself is
+    inlined into ``advance_member``). Gains may change between calls (DIISMC); z persists.
     """
     for b in prange(state.x.shape[0]):
-        if state.outcome[b] != RUNNING:
-            continue
-        ss = new_sample_scratch()
-        cs = new_control_scratch()
-        ps = new_plant_scratch()
-        z = state.z[b]
-        for k in range(k0, k1):
-            if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
-                break
-            sliding_mode_control_into(
-                k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains[b],
-                switching, compensation, ctrl_model, disturbance, cs, ss.tau_cmd, ss.g_of_e,
-            )
-            for i in range(6):
-                z[i] += sim.dt * ss.g_of_e[i]
-            if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
-                break
+        advance_member(b, k0, k1, state, gains[b], switching, compensation, plant, ctrl_model, thrusters, helix,
+                       disturbance, sensor, process, sim, traces)

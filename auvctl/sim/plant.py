@@ -10,33 +10,41 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from auvctl.jit import inline_njit
 from auvctl.scenario.disturbance import DisturbanceParams, disturbance_into
-from auvctl.vehicle.kinematics import eta_dot_into
+from auvctl.vehicle.kinematics import N_TRIG, eta_dot_into, euler_trig_into
 from auvctl.vehicle.kinetics import VehicleModel, accel_into
 
 
 class PlantScratch(NamedTuple):
     """Work arrays for one vehicle, allocated once per episode, never inside a step."""
 
-    jac: np.ndarray  # (6, 6)
+    trig: np.ndarray  # (7,) Euler-angle trig of the current state
     accel: np.ndarray  # (2, 6)
-    force: np.ndarray  # (6,)
-    k1: np.ndarray  # (12,)
-    k2: np.ndarray
-    k3: np.ndarray
-    k4: np.ndarray
-    stage: np.ndarray  # (12,)
+    force: np.ndarray  # (6,) total external force of the current RK4 stage
+    k: np.ndarray  # (12,) derivative of the current RK4 stage
+    stage: np.ndarray  # (12,) state of the current stage
+    acc: np.ndarray  # (12,) weighted sum of the stage derivatives
 
 
-@njit(cache=True)
+@inline_njit
 def new_plant_scratch() -> PlantScratch:
-    return PlantScratch(np.empty((6, 6)), np.empty((2, 6)), np.empty(6), np.empty(12),
-                        np.empty(12), np.empty(12), np.empty(12), np.empty(12))
+    return PlantScratch(np.empty(N_TRIG), np.empty((2, 6)), np.empty(6), np.empty(12), np.empty(12), np.empty(12))
 
 
-@njit(cache=True)
+@inline_njit
+def vehicle_derivative_into(
+    x: np.ndarray, force: np.ndarray, model: VehicleModel, scratch: PlantScratch, out: np.ndarray
+) -> None:
+    """x_dot = [J(eta) nu; M^-1 (force - C(nu) nu - D(nu) nu - g(eta))] (paper Eqs. 1-2)."""
+    nu = x[6:12]
+    euler_trig_into(x[0:6], scratch.trig)
+    eta_dot_into(scratch.trig, nu, out[0:6])
+    accel_into(model, scratch.trig, nu, force, scratch.accel, out[6:12])
+
+
+@inline_njit
 def state_derivative_into(
     t: float,
     x: np.ndarray,
@@ -46,12 +54,9 @@ def state_derivative_into(
     scratch: PlantScratch,
     out: np.ndarray,
 ) -> None:
-    """x_dot = [J(eta) nu; M^-1 (tau_ext + tau_d(t) - C nu - D nu - g)] (paper Eqs. 1-2)."""
-    eta = x[0:6]
-    nu = x[6:12]
-    eta_dot_into(eta, nu, scratch.jac, out[0:6])
+    """x_dot = f(t, x, tau_ext): the vehicle under tau_ext + tau_d(t) (paper Eqs. 1-2, 28)."""
     force = scratch.force
     disturbance_into(t, disturbance, force)
     for i in range(6):
         force[i] += tau_ext[i]
-    accel_into(model, eta, nu, force, scratch.accel, out[6:12])
+    vehicle_derivative_into(x, force, model, scratch, out)

@@ -123,7 +123,8 @@ def run_batch(
 def _broadcast_members(name: str, arr: np.ndarray, n: int) -> np.ndarray:
     if arr.shape[0] not in (1, n):
         raise ValueError(f"{name} has {arr.shape[0]} members, expected 1 or {n}")
-    return np.ascontiguousarray(np.broadcast_to(arr, (n, *arr.shape[1:])))
+    # A copy, never a read-only broadcast view: numba compiles read-only arrays as another type.
+    return np.broadcast_to(arr, (n, *arr.shape[1:])).copy()
 
 
 def _draw_noise(scenario: Scenario, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

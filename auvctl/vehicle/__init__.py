@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from auvctl.arrays import as_batch, unbatch
+from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
 from auvctl.vehicle.kinetics import (
     VehicleModel,
     accel_into,
@@ -33,15 +34,19 @@ def _coriolis_batch(mass_matrix: np.ndarray, nus: np.ndarray, out: np.ndarray) -
 
 @njit(cache=True)
 def _restoring_batch(model: VehicleModel, etas: np.ndarray, out: np.ndarray) -> None:
+    trig = np.empty(N_TRIG)
     for b in range(etas.shape[0]):
-        restoring_into(model.weight, model.buoyancy, model.r_g, model.r_b, etas[b], out[b])
+        euler_trig_into(etas[b], trig)
+        restoring_into(model.weight, model.buoyancy, model.r_g, model.r_b, trig, out[b])
 
 
 @njit(cache=True)
 def _accel_batch(model: VehicleModel, etas: np.ndarray, nus: np.ndarray, taus: np.ndarray, out: np.ndarray) -> None:
     work = np.empty((2, 6))
+    trig = np.empty(N_TRIG)
     for b in range(etas.shape[0]):
-        accel_into(model, etas[b], nus[b], taus[b], work, out[b])
+        euler_trig_into(etas[b], trig)
+        accel_into(model, trig, nus[b], taus[b], work, out[b])
 
 
 class AUV:

@@ -4,7 +4,9 @@
 ``nu = [u, v, w, p, q, r]`` (body-fixed velocities).
 
 The ``*_into`` functions are compiled (numba) single-vehicle kernels that write into a
-caller-supplied output and allocate nothing: the simulation loop calls them. ``J`` and
+caller-supplied output and allocate nothing: the simulation loop calls them. They read the
+Euler angles through a trig vector (``euler_trig_into``) computed once per state, since
+sines and cosines are most of the cost of a step. ``J`` and
 ``J_dot`` are the public, batched wrappers: (6,) or (B, 6) in, (6, 6) or (B, 6, 6) out.
 """
 
@@ -16,14 +18,26 @@ import numpy as np
 from numba import njit
 
 from auvctl.arrays import as_batch, unbatch
+from auvctl.jit import inline_njit
+
+# Layout of the Euler-angle trig vector every kernel below reads (computed once per state).
+CPH, SPH, CTH, STH, CPS, SPS, TTH = range(7)
+N_TRIG = 7
 
 
-@njit(cache=True)
-def rotation_into(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
+@inline_njit
+def euler_trig_into(eta: np.ndarray, out: np.ndarray) -> None:
+    """[cos phi, sin phi, cos theta, sin theta, cos psi, sin psi, tan theta] of eta."""
+    out[CPH], out[SPH] = math.cos(eta[3]), math.sin(eta[3])
+    out[CTH], out[STH] = math.cos(eta[4]), math.sin(eta[4])
+    out[CPS], out[SPS] = math.cos(eta[5]), math.sin(eta[5])
+    out[TTH] = out[STH] / out[CTH]
+
+
+@inline_njit
+def rotation_into(trig: np.ndarray, out: np.ndarray) -> None:
     """R_zyx(phi, theta, psi), body to NED (spec 1, Fossen Eq. 2.18)."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
+    cph, sph, cth, sth, cps, sps = trig[CPH], trig[SPH], trig[CTH], trig[STH], trig[CPS], trig[SPS]
     out[0, 0] = cps * cth
     out[0, 1] = -sps * cph + cps * sth * sph
     out[0, 2] = sps * sph + cps * cph * sth
@@ -35,11 +49,10 @@ def rotation_into(phi: float, theta: float, psi: float, out: np.ndarray) -> None
     out[2, 2] = cth * cph
 
 
-@njit(cache=True)
-def euler_rate_into(phi: float, theta: float, out: np.ndarray) -> None:
+@inline_njit
+def euler_rate_into(trig: np.ndarray, out: np.ndarray) -> None:
     """T_zyx(phi, theta): body rates to Euler-angle rates (spec 1). Singular at theta = +-pi/2."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, tth = math.cos(theta), math.tan(theta)
+    cph, sph, cth, tth = trig[CPH], trig[SPH], trig[CTH], trig[TTH]
     out[0, 0] = 1.0
     out[0, 1] = sph * tth
     out[0, 2] = cph * tth
@@ -51,32 +64,32 @@ def euler_rate_into(phi: float, theta: float, out: np.ndarray) -> None:
     out[2, 2] = cph / cth
 
 
-@njit(cache=True)
-def j_into(eta: np.ndarray, out: np.ndarray) -> None:
+@inline_njit
+def j_into(trig: np.ndarray, out: np.ndarray) -> None:
     """J(eta) = blockdiag(R_zyx, T_zyx) (spec 1, paper Eq. 1)."""
     out[:, :] = 0.0
-    rotation_into(eta[3], eta[4], eta[5], out[0:3, 0:3])
-    euler_rate_into(eta[3], eta[4], out[3:6, 3:6])
+    rotation_into(trig, out[0:3, 0:3])
+    euler_rate_into(trig, out[3:6, 3:6])
 
 
-@njit(cache=True)
-def eta_dot_into(eta: np.ndarray, nu: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
-    """eta_dot = J(eta) nu (paper Eq. 1); ``work`` is a (6, 6) scratch array."""
-    j_into(eta, work)
-    for i in range(6):
-        acc = 0.0
-        for j in range(6):
-            acc += work[i, j] * nu[j]
-        out[i] = acc
+@inline_njit
+def eta_dot_into(trig: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
+    """eta_dot = J(eta) nu = [R v; T w] (paper Eq. 1), written out: no matrix is built."""
+    cph, sph, cth, sth, cps, sps, tth = (trig[CPH], trig[SPH], trig[CTH], trig[STH], trig[CPS], trig[SPS],
+                                         trig[TTH])
+    u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    out[0] = cps * cth * u + (-sps * cph + cps * sth * sph) * v + (sps * sph + cps * cph * sth) * w
+    out[1] = sps * cth * u + (cps * cph + sph * sth * sps) * v + (-cps * sph + sth * sps * cph) * w
+    out[2] = -sth * u + cth * sph * v + cth * cph * w
+    out[3] = p + sph * tth * q + cph * tth * r
+    out[4] = cph * q - sph * r
+    out[5] = (sph * q + cph * r) / cth
 
 
-@njit(cache=True)
-def j_inverse_apply_into(eta: np.ndarray, vec: np.ndarray, out: np.ndarray) -> None:
+@inline_njit
+def j_inverse_apply_into(trig: np.ndarray, vec: np.ndarray, out: np.ndarray) -> None:
     """out = J(eta)^-1 vec, using R^-1 = R^T and the closed-form T_zyx^-1 (spec 1)."""
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
+    cph, sph, cth, sth, cps, sps = trig[CPH], trig[SPH], trig[CTH], trig[STH], trig[CPS], trig[SPS]
     # R^T vec[0:3]: rows of R^T are the columns of R.
     v0, v1, v2 = vec[0], vec[1], vec[2]
     out[0] = cps * cth * v0 + sps * cth * v1 - sth * v2
@@ -89,19 +102,17 @@ def j_inverse_apply_into(eta: np.ndarray, vec: np.ndarray, out: np.ndarray) -> N
     out[5] = -sph * a1 + cth * cph * a2
 
 
-@njit(cache=True)
-def j_dot_into(eta: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
+@inline_njit
+def j_dot_into(trig: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
     """J_dot(eta, nu) = blockdiag(R S(nu2), dT/dphi phi_dot + dT/dtheta theta_dot) (spec 1).
 
     phi_dot and theta_dot come from T_zyx nu2, not from p and q.
     """
-    phi, theta, psi = eta[3], eta[4], eta[5]
+    cph, sph, cth, sth, tth = trig[CPH], trig[SPH], trig[CTH], trig[STH], trig[TTH]
     p, q, r = nu[3], nu[4], nu[5]
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth, tth = math.cos(theta), math.sin(theta), math.tan(theta)
     out[:, :] = 0.0
     # Upper block R S(w), (R S)_ij = sum_k R_ik S_kj with S(w) = [[0, -r, q], [r, 0, -p], [-q, p, 0]].
-    rotation_into(phi, theta, psi, out[0:3, 0:3])
+    rotation_into(trig, out[0:3, 0:3])
     r00, r01, r02 = out[0, 0], out[0, 1], out[0, 2]
     r10, r11, r12 = out[1, 0], out[1, 1], out[1, 2]
     r20, r21, r22 = out[2, 0], out[2, 1], out[2, 2]
@@ -128,14 +139,18 @@ def j_dot_into(eta: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
 
 @njit(cache=True)
 def _j_batch(etas: np.ndarray, out: np.ndarray) -> None:
+    trig = np.empty(N_TRIG)
     for b in range(etas.shape[0]):
-        j_into(etas[b], out[b])
+        euler_trig_into(etas[b], trig)
+        j_into(trig, out[b])
 
 
 @njit(cache=True)
 def _j_dot_batch(etas: np.ndarray, nus: np.ndarray, out: np.ndarray) -> None:
+    trig = np.empty(N_TRIG)
     for b in range(etas.shape[0]):
-        j_dot_into(etas[b], nus[b], out[b])
+        euler_trig_into(etas[b], trig)
+        j_dot_into(trig, nus[b], out[b])
 
 
 def J(eta: np.ndarray) -> np.ndarray:

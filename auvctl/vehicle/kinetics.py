@@ -7,12 +7,12 @@ write into their last argument and allocate nothing.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from auvctl.jit import inline_njit
+from auvctl.vehicle.kinematics import CPH, CTH, SPH, STH
 
 
 class VehicleModel(NamedTuple):
@@ -49,7 +49,7 @@ def added_mass_matrix(added_mass: np.ndarray) -> np.ndarray:
     return np.diag(np.asarray(added_mass, dtype=np.float64))
 
 
-@njit(cache=True)
+@inline_njit
 def coriolis_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
     """C(nu) in Kirchhoff form from the total M (spec 1, Fossen Eq. 3.46).
 
@@ -66,7 +66,7 @@ def coriolis_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> N
     _neg_skew_into(p[3], p[4], p[5], out[3:6, 3:6])
 
 
-@njit(cache=True)
+@inline_njit
 def _neg_skew_into(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
     out[0, 0] = 0.0
     out[0, 1] = a2
@@ -79,7 +79,7 @@ def _neg_skew_into(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
     out[2, 2] = 0.0
 
 
-@njit(cache=True)
+@inline_njit
 def coriolis_force_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
     """C(nu) nu = [w x p1; v x p1 + w x p2] with p = M nu, v = nu[0:3], w = nu[3:6] (spec 1)."""
     p0 = p1 = p2 = p3 = p4 = p5 = 0.0
@@ -100,20 +100,22 @@ def coriolis_force_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray
     out[5] = v0 * p1 - v1 * p0 + w0 * p4 - w1 * p3
 
 
-@njit(cache=True)
+@inline_njit
 def damping_force_into(linear: np.ndarray, quadratic: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
     """D(nu) nu with D = diag(linear) + diag(quadratic |nu|) (spec 1, Remark 1)."""
     for i in range(6):
         out[i] = (linear[i] + quadratic[i] * abs(nu[i])) * nu[i]
 
 
-@njit(cache=True)
+@inline_njit
 def restoring_into(
-    weight: float, buoyancy: float, r_g: np.ndarray, r_b: np.ndarray, eta: np.ndarray, out: np.ndarray
+    weight: float, buoyancy: float, r_g: np.ndarray, r_b: np.ndarray, trig: np.ndarray, out: np.ndarray
 ) -> None:
-    """g(eta), Fossen's restoring vector for W = m g and B = rho g Delta (spec 1, Fossen Eq. 4.6)."""
-    cph, sph = math.cos(eta[3]), math.sin(eta[3])
-    cth, sth = math.cos(eta[4]), math.sin(eta[4])
+    """g(eta), Fossen's restoring vector for W = m g and B = rho g Delta (spec 1, Fossen Eq. 4.6).
+
+    ``trig`` is the Euler-angle trig vector of eta (``kinematics.euler_trig_into``).
+    """
+    cph, sph, cth, sth = trig[CPH], trig[SPH], trig[CTH], trig[STH]
     wb = weight - buoyancy
     xm = r_g[0] * weight - r_b[0] * buoyancy
     ym = r_g[1] * weight - r_b[1] * buoyancy
@@ -126,25 +128,25 @@ def restoring_into(
     out[5] = -xm * cth * sph - ym * sth
 
 
-@njit(cache=True, inline='always')
-def generalized_bias_into(model: VehicleModel, eta: np.ndarray, nu: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
+@inline_njit
+def generalized_bias_into(model: VehicleModel, trig: np.ndarray, nu: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
     """C(nu) nu + D(nu) nu + g(eta): every term of Eq. 2 but the inertia (``work``: (6,) scratch)."""
     coriolis_force_into(model.mass_matrix, nu, out)
     damping_force_into(model.linear_damping, model.quadratic_damping, nu, work)
     for i in range(6):
         out[i] += work[i]
-    restoring_into(model.weight, model.buoyancy, model.r_g, model.r_b, eta, work)
+    restoring_into(model.weight, model.buoyancy, model.r_g, model.r_b, trig, work)
     for i in range(6):
         out[i] += work[i]
 
 
-@njit(cache=True)
+@inline_njit
 def accel_into(
-    model: VehicleModel, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, work: np.ndarray, out: np.ndarray
+    model: VehicleModel, trig: np.ndarray, nu: np.ndarray, tau: np.ndarray, work: np.ndarray, out: np.ndarray
 ) -> None:
     """nu_dot = M^-1 (tau - C(nu) nu - D(nu) nu - g(eta)) (paper Eq. 2). ``work``: (2, 6) scratch."""
     bias = work[0]
-    generalized_bias_into(model, eta, nu, work[1], bias)
+    generalized_bias_into(model, trig, nu, work[1], bias)
     for i in range(6):
         bias[i] = tau[i] - bias[i]
     minv = model.mass_matrix_inv

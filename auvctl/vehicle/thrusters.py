@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from auvctl.jit import inline_njit
 
 TILTED = (0, 1, 4, 5)  # T1, T2, T5, T6
 
@@ -34,7 +34,7 @@ def thruster_matrix(alpha: float, l1: float, l2: float, l4: float, full_geometry
     return np.vstack([directions.T, moments.T])
 
 
-@njit(cache=True)
+@inline_njit
 def allocate_into(
     thrust_matrix: np.ndarray,
     thrust_matrix_inv: np.ndarray,
