@@ -3,7 +3,7 @@
 numba checks only the timestamp of the file that holds a cached function, not of the
 functions inlined into it from other files: edit ``kinetics.py`` and ``kernel.py``'s cache
 would go on serving the old model. So auvctl keys the cache directory by a hash of its own
-sources: any change to the package compiles afresh, an unchanged package (a second process,
+sources (the files that use numba): any change to them compiles afresh, an unchanged package (a second process,
 a later session) starts in well under a second. ``NUMBA_CACHE_DIR`` set by the user wins.
 """
 
@@ -18,11 +18,13 @@ PACKAGE_ROOT = Path(__file__).resolve().parent
 
 
 def source_digest(root: Path = PACKAGE_ROOT) -> str:
-    """A short hash of every ``.py`` file of the package (paths and contents)."""
+    """A short hash of the package's compiled code: every ``.py`` file that uses numba."""
     digest = hashlib.sha1()
     for path in sorted(root.rglob("*.py")):
-        digest.update(path.relative_to(root).as_posix().encode())
-        digest.update(path.read_bytes())
+        content = path.read_bytes()
+        if b"njit" in content:
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(content)
     return digest.hexdigest()[:16]
 
 

@@ -53,9 +53,12 @@ def numpy_baseline_steps_per_s(n_steps: int = 400) -> float:
         j[:3, :3], j[3:, 3:] = r, t
         return j
 
+    def cross(a, b):  # np.cross costs ~37 us on 3-vectors (field notes)
+        return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
     def bias(eta, nu):
         p = m @ nu
-        cn = np.concatenate([np.cross(nu[3:], p[:3]), np.cross(nu[:3], p[:3]) + np.cross(nu[3:], p[3:])])
+        cn = np.concatenate([cross(nu[3:], p[:3]), cross(nu[:3], p[:3]) + cross(nu[3:], p[3:])])
         ph, th = eta[3], eta[4]
         g = np.array([wb * np.sin(th), -wb * np.cos(th) * np.sin(ph), -wb * np.cos(th) * np.cos(ph), 0, 0, 0])
         return cn + (dl + dq * np.abs(nu)) * nu + g

@@ -214,3 +214,29 @@ def test_episode_layout():
     # Table 4's initial velocity errors: surge -R w = -0.628, yaw rate +w = 0.314.
     assert metrics.loc["u", "min"] == pytest.approx(-0.6283, abs=1e-4)
     assert metrics.loc["r", "max"] == pytest.approx(0.3142, abs=1e-4)
+
+
+def test_thruster_saturation_clips_every_command():
+    free = simulate("controller=iismc", "noise=none", "sim.duration=3")
+    limit = 18.0  # above the 17.6 N hover needs, below the peak of the unsaturated run
+    assert np.max(np.abs(free.u_p)) > limit
+    ep = simulate("controller=iismc", "noise=none", "sim.duration=3", f"vehicle.thrusters.max_thrust={limit}")
+    assert ep.status == "completed"
+    assert np.max(np.abs(ep.u_p)) <= limit + 1e-12
+    _, scenario, _ = build("controller=iismc")
+    np.testing.assert_allclose(ep.tau, ep.u_p @ scenario.plant.thrust_matrix.T, atol=1e-12)  # tau_p = T_p u_p
+
+
+def test_unsaturated_thrust_reproduces_the_command(auv):
+    ep = simulate("controller=iismc", "noise=none", "sim.duration=1")
+    np.testing.assert_allclose(ep.u_p, ep.tau @ auv.thrust_matrix_inv.T, atol=1e-12)
+
+
+def test_process_noise_is_seeded_and_never_fed_forward():
+    quiet = simulate("controller=iismc", "noise=none", "sim.duration=2")
+    noisy = simulate("controller=iismc", "noise=none", "noise.process_std=0.5", "sim.duration=2", "seed=1")
+    again = simulate("controller=iismc", "noise=none", "noise.process_std=0.5", "sim.duration=2", "seed=1")
+    np.testing.assert_array_equal(noisy.eta, again.eta)
+    assert not np.allclose(noisy.eta, quiet.eta)
+    # The command at t = 0 sees the same state and the same (noise-free) feedforward.
+    np.testing.assert_array_equal(noisy.tau[0], quiet.tau[0])

@@ -151,3 +151,15 @@ def test_hover_needs_17_6_newton_on_the_tilted_thrusters(auv):
     hover = auv.hover_thrust()
     np.testing.assert_allclose(np.abs(hover[[0, 1, 4, 5]]), 17.62, atol=0.01)
     np.testing.assert_allclose(hover[[2, 3]], 0.0, atol=1e-12)
+
+
+def test_from_config_accepts_dictconfig_and_validates():
+    from omegaconf import OmegaConf
+
+    from auvctl.errors import ConfigError
+
+    auv = AUV.from_config(OmegaConf.create({"mass": 12.0}))
+    assert auv.mass_matrix()[0, 0] == pytest.approx(12.0 + 11.68)
+    assert AUV.from_config({"name": "x"}).weight == pytest.approx(98.1)
+    with pytest.raises(ConfigError, match=r"vehicle\.mass=-1\.0: must be > 0"):
+        AUV.from_config({"mass": -1.0})

@@ -29,14 +29,28 @@ class NoiseModel:
     def has_process_noise(self) -> bool:
         return bool(np.any(self.process_std > 0))
 
-    def draw(self, seed: int, n_steps: int) -> NoiseDraw:
-        """The noise of one episode of ``n_steps`` steps; the same seed gives the same draw.
+    def fill(self, seed: int, sensor: np.ndarray, process: np.ndarray) -> None:
+        """Write one episode's noise into ``sensor`` (N + 1, 12) and ``process`` (N, 6), in place.
 
-        Sensor noise is drawn first, then process noise, from one ``numpy`` PCG64 stream.
+        Sensor noise is drawn first, then process noise, from one numpy PCG64 stream seeded by
+        ``seed``; a zero-size output means that noise is off and draws nothing.
         """
         rng = np.random.default_rng(seed)
-        sensor = (rng.standard_normal((n_steps + 1, 12)) * self.sensor_std
-                  if self.has_sensor_noise else np.zeros((0, 12)))
-        process = (rng.standard_normal((n_steps, 6)) * self.process_std
-                   if self.has_process_noise else np.zeros((0, 6)))
+        if sensor.size:
+            rng.standard_normal(out=sensor)
+            sensor *= self.sensor_std
+        if process.size:
+            rng.standard_normal(out=process)
+            process *= self.process_std
+
+    def allocate(self, n_members: int, n_steps: int) -> NoiseDraw:
+        """Uninitialised (B, N + 1, 12) and (B, N, 6) arrays, zero-length where that noise is off."""
+        sensor = np.empty((n_members, n_steps + 1 if self.has_sensor_noise else 0, 12))
+        process = np.empty((n_members, n_steps if self.has_process_noise else 0, 6))
         return NoiseDraw(sensor, process)
+
+    def draw(self, seed: int, n_steps: int) -> NoiseDraw:
+        """The noise of one episode of ``n_steps`` steps; the same seed gives the same draw."""
+        out = self.allocate(1, n_steps)
+        self.fill(seed, out.sensor[0], out.process[0])
+        return NoiseDraw(out.sensor[0], out.process[0])

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,10 +130,19 @@ def _broadcast_members(name: str, arr: np.ndarray, n: int) -> np.ndarray:
 
 
 def _draw_noise(scenario: Scenario, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    draws = [scenario.noise.draw(int(s), scenario.n_steps) for s in seeds]
-    sensor = np.stack([d.sensor for d in draws]) if draws[0].sensor.size else np.zeros((len(seeds), 0, 12))
-    process = np.stack([d.process for d in draws]) if draws[0].process.size else np.zeros((len(seeds), 0, 6))
-    return sensor, process
+    """Each member's noise from its own seed; drawn on all cores (numpy's generators release the GIL)."""
+    noise = scenario.noise
+    out = noise.allocate(len(seeds), scenario.n_steps)
+
+    def fill(b: int) -> None:
+        noise.fill(int(seeds[b]), out.sensor[b], out.process[b])
+
+    if (out.sensor.size or out.process.size) and len(seeds) > 1:
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            list(pool.map(fill, range(len(seeds))))
+    elif out.sensor.size or out.process.size:
+        fill(0)
+    return out.sensor, out.process
 
 
 def _run_chunk(
