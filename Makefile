@@ -7,16 +7,22 @@ PIP_FLAGS ?= --disable-pip-version-check
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test bench clean
+.PHONY: install demo test bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q --upgrade pip setuptools wheel
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q "$(TORCH_SPEC)"
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q -e ".[dev]"
+	@echo "Compiling the simulation kernels (numba, once; later runs load them from cache)..."
+	$(BIN)/python -c "import auvctl; auvctl.simulate('sim.duration=0.1')"
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# The main job: SMC and IISMC on the paper's evaluation scenario, beside the paper's Table 4.
+demo: install
+	$(BIN)/python -m auvctl.comparison
 
 test: install
 	$(BIN)/python -m pytest -q
