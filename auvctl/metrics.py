@@ -55,24 +55,31 @@ def accumulate_error_into(stats: np.ndarray, n_before: int, channel: int, value:
     stats[channel, LASTABS] = a
 
 
+def error_metric_arrays(stats: np.ndarray, n_samples: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+    """The table's columns from accumulators (..., 12, N_ERROR_STATS) and sample counts (...):
+    std (population), min, max, rmse, iae (trapezoid), max |e|; NaN where nothing was sampled."""
+    n = np.asarray(n_samples, dtype=np.float64)[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        columns = {
+            "std": np.sqrt(np.maximum(stats[..., M2], 0.0) / n),
+            "min": stats[..., MIN].copy(),
+            "max": stats[..., MAX].copy(),
+            "rmse": np.sqrt(stats[..., SUMSQ] / n),
+            "iae": np.where(n > 1, dt * (stats[..., SUMABS] - 0.5 * (stats[..., FIRSTABS] + stats[..., LASTABS])), 0.0),
+            "max_abs": np.maximum(np.abs(stats[..., MIN]), np.abs(stats[..., MAX])),
+        }
+    empty = np.broadcast_to(n == 0, columns["std"].shape)
+    for values in columns.values():
+        values[empty] = np.nan
+    return columns
+
+
 def error_metrics(stats: np.ndarray, n_samples: int, dt: float) -> pd.DataFrame:
-    """The per-channel table: std (population), min, max, rmse, iae (trapezoid), max |e|."""
+    """The per-channel table of one episode, indexed by channel (columns: METRIC_COLUMNS)."""
     import pandas as pd
 
-    n = max(int(n_samples), 1)
-    iae = dt * (stats[:, SUMABS] - 0.5 * (stats[:, FIRSTABS] + stats[:, LASTABS])) if n_samples > 1 else np.zeros(12)
-    table = {
-        "std": np.sqrt(np.maximum(stats[:, M2], 0.0) / n),
-        "min": stats[:, MIN],
-        "max": stats[:, MAX],
-        "rmse": np.sqrt(stats[:, SUMSQ] / n),
-        "iae": iae,
-        "max_abs": np.maximum(np.abs(stats[:, MIN]), np.abs(stats[:, MAX])),
-    }
-    frame = pd.DataFrame(table, index=pd.Index(CHANNELS, name="channel"))
-    if n_samples == 0:
-        frame[:] = np.nan
-    return frame
+    columns = error_metric_arrays(stats, np.asarray(n_samples), dt)
+    return pd.DataFrame(columns, index=pd.Index(CHANNELS, name="channel"))
 
 
 def control_metrics(stats: np.ndarray) -> dict[str, float]:

@@ -240,3 +240,12 @@ def test_process_noise_is_seeded_and_never_fed_forward():
     assert not np.allclose(noisy.eta, quiet.eta)
     # The command at t = 0 sees the same state and the same (noise-free) feedforward.
     np.testing.assert_array_equal(noisy.tau[0], quiet.tau[0])
+
+
+def test_batch_metrics_table():
+    _, scenario, ctrl = build("controller=smc", "sim.duration=1")
+    batch = run_batch(scenario, ctrl, seeds=[4, 5, 6])
+    table = batch.metrics()
+    assert table.shape == (36, 6)
+    for b in range(3):
+        np.testing.assert_array_equal(table.loc[b].to_numpy(), batch.member_metrics(b).to_numpy())

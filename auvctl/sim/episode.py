@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from auvctl.control.tracking_error import CHANNELS
-from auvctl.metrics import control_metrics, error_metrics
+from auvctl.metrics import control_metrics, error_metric_arrays, error_metrics
 from auvctl.sim.kernel import (
     COMPLETED,
     NONFINITE_COMMAND,
@@ -96,8 +96,9 @@ class BatchResult:
         """Long table indexed by (member, channel), columns as :meth:`Episode.metrics`."""
         import pandas as pd
 
-        frames = [error_metrics(self.error_stats[b], int(self.n_samples[b]), self.dt) for b in range(len(self))]
-        return pd.concat(frames, keys=range(len(self)), names=["member"])
+        columns = error_metric_arrays(self.error_stats, self.n_samples, self.dt)
+        index = pd.MultiIndex.from_product([range(len(self)), CHANNELS], names=["member", "channel"])
+        return pd.DataFrame({k: v.reshape(-1) for k, v in columns.items()}, index=index)
 
     def member_metrics(self, b: int) -> pd.DataFrame:
         return error_metrics(self.error_stats[b], int(self.n_samples[b]), self.dt)

@@ -77,8 +77,9 @@ class AUV:
         self.thrust_limit = np.full(6, limit)
 
     @classmethod
-    def from_config(cls, config: Any, validate: bool = True) -> AUV:
-        """Build from a VehicleConfig or a DictConfig/dict of one; invalid values raise ConfigError."""
+    def from_config(cls, config: Any, validate: bool = True, key: str = "vehicle") -> AUV:
+        """Build from a VehicleConfig or a DictConfig/dict of one; invalid values raise ConfigError
+        naming ``key.<field>``."""
         from omegaconf import OmegaConf
 
         from auvctl.schema import VehicleConfig
@@ -87,7 +88,7 @@ class AUV:
         if not isinstance(config, VehicleConfig):
             config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(VehicleConfig), config))
         if validate:
-            check(config, "vehicle.")
+            check(config, f"{key}.")
         return cls(config)
 
     @classmethod
