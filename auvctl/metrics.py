@@ -83,13 +83,15 @@ def error_metrics(stats: np.ndarray, n_samples: int, dt: float) -> pd.DataFrame:
 
 
 def control_metrics(stats: np.ndarray) -> dict[str, float]:
-    """Effort sum ||tau||^2 Ts, the same net of the hover wrench g(eta), and chattering sum |du_p|."""
+    """Effort sum ||tau_k||^2 Ts, the same net of the hover wrench g(eta_k), and chattering
+    sum |u_p[k+1] - u_p[k]|, over the applied commands k = 0 ... N - 1 (the command computed at
+    the last sample is never applied)."""
     return {"effort": float(stats[EFFORT]), "effort_net": float(stats[EFFORT_NET]),
             "chattering": float(stats[CHATTERING])}
 
 
 def pose_rms(metrics: pd.DataFrame) -> float:
-    """RMS of the six pose-error RMSEs: one absolute tracking figure (spec 8)."""
+    """RMS of the six pose-error RMSEs, metres and radians mixed as in spec 8: one absolute figure."""
     return float(np.sqrt(np.mean(metrics.loc[list(POSE_CHANNELS), "rmse"].to_numpy() ** 2)))
 
 
@@ -98,7 +100,9 @@ def mean_std(metrics: pd.DataFrame) -> float:
     return float(metrics["std"].mean())
 
 
-def improvement(baseline: pd.DataFrame, candidate: pd.DataFrame, stat: str = "std", floor: float = 1e-3) -> pd.DataFrame:
+def improvement(
+    baseline: pd.DataFrame, candidate: pd.DataFrame, stat: str = "std", floor: float = 1e-3
+) -> pd.DataFrame:
     """Per channel: baseline, candidate, % improvement (baseline - candidate) / baseline.
 
     ``below_floor`` flags channels whose baseline is under ``floor``: there the relative
@@ -110,11 +114,15 @@ def improvement(baseline: pd.DataFrame, candidate: pd.DataFrame, stat: str = "st
     cand = candidate[stat].astype(float).reindex(base.index)
     with np.errstate(divide="ignore", invalid="ignore"):
         pct = 100.0 * (base - cand) / base
-    return pd.DataFrame({"baseline": base, "candidate": cand, "improvement_pct": pct, "below_floor": base.abs() < floor})
+    pct = pct.where(np.isfinite(pct))  # a zero baseline has no relative figure: NaN, not inf
+    return pd.DataFrame(
+        {"baseline": base, "candidate": cand, "improvement_pct": pct, "below_floor": base.abs() < floor}
+    )
 
 
 def headline(baseline: pd.DataFrame, candidate: pd.DataFrame, stat: str = "std") -> float:
-    """The paper's headline: the mean over the 12 channels of the % improvement in ``stat``."""
+    """The paper's headline: the mean over the 12 channels of the % improvement in ``stat``
+    (channels with a zero baseline, which have no relative figure, are left out)."""
     return float(improvement(baseline, candidate, stat)["improvement_pct"].mean())
 
 

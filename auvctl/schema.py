@@ -12,7 +12,7 @@ import dataclasses
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 from omegaconf import MISSING
@@ -45,6 +45,14 @@ def _check_vector(name: str, value: Any, width: int, rule: str, ok) -> Iterator[
         yield name, value, rule
 
 
+def _check_positive(obj: Any, *names: str) -> Iterator[Violation]:
+    """Yield a violation for each named scalar field that is not a finite number > 0."""
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            yield name, value, "must be > 0"
+
+
 def _check_list(name: str, value: Any, width: int, rule: str, ok) -> Iterator[Violation]:
     """Like :func:`_check_vector` but a list of exactly ``width`` is required."""
     if np.isscalar(value):
@@ -71,11 +79,12 @@ class InertiaConfig:
                          [-self.ixz, -self.iyz, self.izz]], dtype=np.float64)
 
     def check(self) -> Iterator[Violation]:
-        for name in ("ixx", "iyy", "izz"):
-            value = getattr(self, name)
-            if not value > 0:
-                yield name, value, "must be > 0"
-        if not np.all(np.linalg.eigvalsh(self.matrix()) > 0):
+        found = list(_check_positive(self, "ixx", "iyy", "izz"))
+        for name in ("ixy", "iyz", "ixz"):
+            if not math.isfinite(getattr(self, name)):
+                found.append((name, getattr(self, name), "must be finite"))
+        yield from found
+        if not found and not np.all(np.linalg.eigvalsh(self.matrix()) > 0):
             products = {k: getattr(self, k) for k in ("ixy", "iyz", "ixz")}
             yield "ixy", products, "the inertia matrix I_g must be positive definite"
 
@@ -89,16 +98,13 @@ class ThrusterConfig:
     l2: float = 0.15  # longitudinal arm of the tilted thrusters [m]
     l4: float = 0.10  # lateral arm of T3, T4 [m]
     full_geometry: bool = False  # keep the tilted thrusters' yaw moment the paper's matrix drops
-    max_thrust: Optional[float] = None  # per-thruster saturation [N]; null = off (the paper)
+    max_thrust: float | None = None  # per-thruster saturation [N]; null = off (the paper)
 
     def check(self) -> Iterator[Violation]:
         if not 0.0 < self.alpha_deg < 90.0:
             yield "alpha_deg", self.alpha_deg, "must be in (0, 90) degrees (T_p is singular otherwise)"
-        for name in ("l1", "l2", "l4"):
-            value = getattr(self, name)
-            if not value > 0:
-                yield name, value, "must be > 0"
-        if self.max_thrust is not None and not self.max_thrust > 0:
+        yield from _check_positive(self, "l1", "l2", "l4")
+        if self.max_thrust is not None and not (math.isfinite(self.max_thrust) and self.max_thrust > 0):
             yield "max_thrust", self.max_thrust, "must be > 0 or null (no saturation)"
 
 
@@ -121,17 +127,15 @@ class VehicleConfig:
     thrusters: ThrusterConfig = field(default_factory=ThrusterConfig)
 
     def check(self) -> Iterator[Violation]:
-        for name in ("mass", "gravity", "rho", "volume"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                yield name, value, "must be > 0"
+        found = list(_check_positive(self, "mass", "gravity", "rho", "volume"))
         for name in ("r_g", "r_b"):
-            yield from _check_list(name, getattr(self, name), 3, "must be finite", lambda a: True)
+            found += _check_list(name, getattr(self, name), 3, "must be finite", lambda a: True)
         for name in ("added_mass", "linear_damping", "quadratic_damping"):
-            yield from _check_list(name, getattr(self, name), 6, "entries must be >= 0 (magnitudes)",
-                                   lambda a: a >= 0)
-        yield from _check_list("size", self.size, 3, "entries must be > 0", lambda a: a > 0)
-        if not any(True for _ in self.inertia.check()) and not any(True for _ in self.thrusters.check()):
+            found += _check_list(name, getattr(self, name), 6, "entries must be >= 0 (magnitudes)", lambda a: a >= 0)
+        found += _check_list("size", self.size, 3, "entries must be > 0", lambda a: a > 0)
+        yield from found
+        # The assembled model is only meaningful once every part of it is valid.
+        if not found and not any(True for _ in self.inertia.check()) and not any(True for _ in self.thrusters.check()):
             yield from self._check_assembled()
 
     def _check_assembled(self) -> Iterator[Violation]:
@@ -157,10 +161,7 @@ class HelixConfig:
     sink_rate: float = 0.1  # v_z [m/s], positive = descending (NED)
 
     def check(self) -> Iterator[Violation]:
-        if not self.radius > 0:
-            yield "radius", self.radius, "must be > 0"
-        if not self.period > 0:
-            yield "period", self.period, "must be > 0"
+        yield from _check_positive(self, "radius", "period")
         if not math.isfinite(self.sink_rate):
             yield "sink_rate", self.sink_rate, "must be finite"
 
@@ -211,12 +212,11 @@ class SMCConfig:
     switching: Switching = Switching.sign
     width: float = 0.1  # boundary width w of sat(s / w) and tanh(s / w)
     compensation: Compensation = Compensation.feedforward
-    model: Optional[VehicleConfig] = None  # the controller's own vehicle model; null = the plant's
+    model: VehicleConfig | None = None  # the controller's own vehicle model; null = the plant's
 
     def check(self) -> Iterator[Violation]:
         yield from _check_gains(self, ("lam1", "xi", "lam"))
-        if not self.width > 0:
-            yield "width", self.width, "must be > 0"
+        yield from _check_positive(self, "width")
 
 
 @dataclass
@@ -234,13 +234,12 @@ class IISMCConfig:
     switching: Switching = Switching.sign
     width: float = 0.1
     compensation: Compensation = Compensation.feedforward
-    model: Optional[VehicleConfig] = None
+    model: VehicleConfig | None = None
 
     def check(self) -> Iterator[Violation]:
         yield from _check_gains(self, ("lam1", "xi", "lam", "beta", "boundary_layer"), ("mu",))
         yield from _check_vector("a", self.a, 6, "must be in (0, 1)", lambda v: (v > 0) & (v < 1))
-        if not self.width > 0:
-            yield "width", self.width, "must be > 0"
+        yield from _check_positive(self, "width")
 
 
 @dataclass
@@ -261,14 +260,13 @@ class SimConfig:
     def check(self) -> Iterator[Violation]:
         if not 0.0 < self.dt <= 0.1:
             yield "dt", self.dt, "must be in (0, 0.1] s"
-        elif not self.duration > 0:
+        elif not (math.isfinite(self.duration) and self.duration > 0):
             yield "duration", self.duration, "must be > 0"
         elif abs(self.duration / self.dt - self.n_steps) > 1e-6 * max(1, self.n_steps):
             yield "duration", self.duration, f"must be a whole number of steps dt={self.dt}"
         if not 0.0 < self.pitch_limit_deg < 90.0:
             yield "pitch_limit_deg", self.pitch_limit_deg, "must be in (0, 90) degrees"
-        if not self.position_limit > 0:
-            yield "position_limit", self.position_limit, "must be > 0"
+        yield from _check_positive(self, "position_limit")
         yield from _check_list("eta0", self.eta0, 6, "must be finite", lambda a: True)
         yield from _check_list("nu0", self.nu0, 6, "must be finite", lambda a: True)
 
@@ -284,6 +282,10 @@ class SimulateConfig:
     controller: Any = MISSING  # one of CONTROLLER_SCHEMAS, chosen by the controller group
     sim: SimConfig = field(default_factory=SimConfig)
     seed: int = 0
+
+    def check(self) -> Iterator[Violation]:
+        if self.seed < 0:
+            yield "seed", self.seed, "must be >= 0"
 
 
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig}

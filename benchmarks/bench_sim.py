@@ -48,7 +48,8 @@ def numpy_baseline_steps_per_s(n_steps: int = 400) -> float:
         r = np.array([[c(ps) * c(th), -s(ps) * c(ph) + c(ps) * s(th) * s(ph), s(ps) * s(ph) + c(ps) * c(ph) * s(th)],
                       [s(ps) * c(th), c(ps) * c(ph) + s(ph) * s(th) * s(ps), -c(ps) * s(ph) + s(th) * s(ps) * c(ph)],
                       [-s(th), c(th) * s(ph), c(th) * c(ph)]])
-        t = np.array([[1, s(ph) * np.tan(th), c(ph) * np.tan(th)], [0, c(ph), -s(ph)], [0, s(ph) / c(th), c(ph) / c(th)]])
+        t = np.array([[1, s(ph) * np.tan(th), c(ph) * np.tan(th)], [0, c(ph), -s(ph)],
+                      [0, s(ph) / c(th), c(ph) / c(th)]])
         j = np.zeros((6, 6))
         j[:3, :3], j[3:, 3:] = r, t
         return j

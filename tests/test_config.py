@@ -73,6 +73,7 @@ INVALID = [
     ("noise.std=-0.1", "noise.std", ">= 0"),
     ("trajectory.radius=0", "trajectory.radius", "must be > 0"),
     ("trajectory.period=-20", "trajectory.period", "must be > 0"),
+    ("seed=-1", "seed", "must be >= 0"),
 ]
 
 
@@ -110,3 +111,14 @@ def test_unknown_key_and_option_are_refused():
         simulate("controller=pid")
     with pytest.raises(HydraException):
         simulate("vehicle.mass=heavy")
+
+
+def test_several_bad_fields_are_all_reported_without_crashing():
+    from auvctl.schema import VehicleConfig, violations
+
+    found = {key for key, _, _ in violations(VehicleConfig(added_mass=[1.0, 2.0], mass=float("inf")), "vehicle.")}
+    assert {"vehicle.mass", "vehicle.added_mass"} <= found
+    from auvctl.schema import InertiaConfig
+
+    keys = [key for key, _, _ in violations(InertiaConfig(ixx=float("inf")))]
+    assert keys == ["ixx"]

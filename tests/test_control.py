@@ -249,3 +249,37 @@ def test_batch_metrics_table():
     assert table.shape == (36, 6)
     for b in range(3):
         np.testing.assert_array_equal(table.loc[b].to_numpy(), batch.member_metrics(b).to_numpy())
+
+
+def test_wrapped_errors_and_body_velocity_error():
+    from auvctl.control.tracking_error import tracking_errors_into, wrap_into_pi
+    from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
+
+    assert wrap_into_pi(math.pi) == pytest.approx(-math.pi)
+    assert wrap_into_pi(-math.pi) == pytest.approx(-math.pi)
+    assert wrap_into_pi(3 * math.pi + 0.1) == pytest.approx(-math.pi + 0.1)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        eta = rng.uniform(-1, 1, 6) * [3, 3, 3, 1, 1, 3.1]
+        eta[5] = 3.1  # psi near +pi, reference near -pi: the error is small, not ~2 pi
+        nu, eta_d_dot = rng.normal(size=6), rng.normal(size=6)
+        eta_d = eta - rng.uniform(-0.1, 0.1, 6)
+        eta_d[5] = -3.1
+        trig, e, e_dot, e_nu = np.empty(N_TRIG), np.empty(6), np.empty(6), np.empty(6)
+        euler_trig_into(eta, trig)
+        tracking_errors_into(eta, nu, eta_d, eta_d_dot, trig, e, e_dot, e_nu)
+        assert e[5] == pytest.approx(6.2 - 2 * math.pi)
+        np.testing.assert_allclose(e_dot, J(eta) @ nu - eta_d_dot, atol=1e-12)
+        np.testing.assert_allclose(e_nu, nu - np.linalg.solve(J(eta), eta_d_dot), atol=1e-12)  # J(eta), not J(eta_d)
+
+
+def test_feedforward_uses_the_disturbance_the_controller_was_given():
+    from auvctl.scenario.disturbance import SinusoidalDisturbance
+
+    _, scenario, _ = build("controller=iismc", "sim.duration=2", "noise=none")
+    told_nothing = IISMC(scenario.plant.model, scenario.dt, disturbance=SinusoidalDisturbance.none())
+    unaware = simulate("controller=iismc", "sim.duration=2", "noise=none", "controller.compensation=none")
+    ep = run_episode(scenario, told_nothing)
+    np.testing.assert_array_equal(ep.tau, unaware.tau)
+    with pytest.raises(ValueError, match="feedforward needs the disturbance"):
+        IISMC(scenario.plant.model, scenario.dt)

@@ -16,7 +16,7 @@ class Controller(ABC):
     control step with the *measured* (noisy) state; the command is held over the step.
     """
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027  (optional hook: a stateless controller needs none)
         """Clear internal state (integrators, filters) before an episode."""
 
     @abstractmethod

@@ -211,6 +211,8 @@ class SlidingModeController(Controller):
         self.dt = float(dt)
         self.switching = Switching(switching)
         self.compensation = Compensation(compensation)
+        if self.compensation == Compensation.feedforward and disturbance is None:
+            raise ValueError("compensation=feedforward needs the disturbance to feed forward (disturbance=...)")
         self.disturbance = disturbance or SinusoidalDisturbance.none()
         self.z = np.zeros(6)
         self._scratch = new_control_scratch()

@@ -67,7 +67,9 @@ def helix_reference_into(
 
 
 @njit(cache=True)
-def _helix_batch(times: np.ndarray, params: HelixParams, eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray) -> None:
+def _helix_batch(
+    times: np.ndarray, params: HelixParams, eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray
+) -> None:
     for i in range(times.shape[0]):
         helix_reference_into(times[i], params, eta_d[i], eta_d_dot[i], eta_d_ddot[i])
 

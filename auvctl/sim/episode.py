@@ -22,7 +22,9 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
-def outcome_text(outcome: int, n_samples: int, dt: float, fail_value: float, sim_limits: tuple[float, float]) -> tuple[str, str]:
+def outcome_text(
+    outcome: int, n_samples: int, dt: float, fail_value: float, sim_limits: tuple[float, float]
+) -> tuple[str, str]:
     """(status, reason) of a member: status 'completed' or 'diverged'; the reason names the limit."""
     t = n_samples * dt
     pitch_limit, position_limit = sim_limits

@@ -210,9 +210,13 @@ def finish_sample(
 def advance_member(
     b: int, k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
     plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
-    disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray, sim: SimParams, traces: Traces,
+    disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
+    sim: SimParams, traces: Traces,
 ) -> None:
     """Member b through samples k0 ... k1 - 1 under the sliding-mode law with its gains (9, 6).
+
+    ``disturbance`` acts on the plant; ``known_disturbance`` is what the law feeds forward
+    under ``compensation=feedforward`` (the same, unless a controller was told otherwise).
 
     Everything below is inlined into this one function; its scratch stays in cache.
     """
@@ -227,7 +231,7 @@ def advance_member(
             return
         sliding_mode_control_into(
             k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
-            switching, compensation, ctrl_model, disturbance, cs, ss.tau_cmd, ss.g_of_e,
+            switching, compensation, ctrl_model, known_disturbance, cs, ss.tau_cmd, ss.g_of_e,
         )
         for i in range(6):
             z[i] += sim.dt * ss.g_of_e[i]
@@ -239,7 +243,8 @@ def advance_member(
 def advance_sliding_mode(
     k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
     plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
-    disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray, sim: SimParams, traces: Traces,
+    disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
+    sim: SimParams, traces: Traces,
 ) -> None:
     """Advance every running member through samples k0 ... k1 - 1 under its own gains (B, 9, 6).
 
@@ -248,4 +253,4 @@ def advance_sliding_mode(
     """
     for b in prange(state.x.shape[0]):
         advance_member(b, k0, k1, state, gains[b], switching, compensation, plant, ctrl_model, thrusters, helix,
-                       disturbance, sensor, process, sim, traces)
+                       disturbance, known_disturbance, sensor, process, sim, traces)

@@ -77,7 +77,9 @@ class Scenario:
     def x0(self) -> np.ndarray:
         return np.concatenate([np.asarray(self.sim.eta0, dtype=np.float64), np.asarray(self.sim.nu0, dtype=np.float64)])
 
-    def _limits(self) -> tuple[float, float]:
+    @property
+    def limits(self) -> tuple[float, float]:
+        """(pitch limit [rad], position-error limit [m]) at which an episode stops as diverged."""
         p = self.params
         return p.pitch_limit, p.position_limit
 
@@ -101,7 +103,8 @@ def run_batch(
     """B members of one scenario and law that differ in noise seed, gains (B, 9, 6) or initial state (B, 12).
 
     B is the largest of the given batch sizes; a single seed, gain set or state is shared.
-    Member b with seed s equals ``run_episode`` with that seed, gains and state.
+    Member b with seed s equals ``run_episode`` with that seed, gains and state. Each member
+    starts from a reset law (z = 0); ``controller`` itself is not changed.
     """
     sizes = [len(a) for a in (seeds, gains, x0) if a is not None]
     n = max(sizes) if sizes else 1
@@ -109,8 +112,10 @@ def run_batch(
     gains_arr = _broadcast_members("gains", (controller.gains[None] if gains is None else
                                              np.asarray(gains, dtype=np.float64)).reshape(-1, N_GAIN_ROWS, 6), n)
     x0_arr = _broadcast_members("x0", (scenario.x0[None] if x0 is None else np.asarray(x0, dtype=np.float64)), n)
-    results = [_run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record)
-               for i in range(0, n, chunk)]
+    results = [
+        _run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record)
+        for i in range(0, n, chunk)
+    ]
     return BatchResult(
         status=[s for r in results for s in r.status],
         reason=[s for r in results for s in r.reason],
@@ -155,14 +160,14 @@ def _run_chunk(
     advance_sliding_mode(
         0, scenario.n_steps + 1, state, gains, int(controller.switching), int(controller.compensation),
         scenario.plant.model, controller.model, scenario.thrusters, scenario.trajectory.params,
-        scenario.disturbance.params, sensor, process, scenario.params, traces,
+        scenario.disturbance.params, controller.disturbance.params, sensor, process, scenario.params, traces,
     )
     return _collect(scenario, state, traces, record)
 
 
 def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
-    texts = [outcome_text(int(o), int(n), scenario.dt, float(f), scenario._limits())
-             for o, n, f in zip(state.outcome, state.n_samples, state.fail_value)]
+    texts = [outcome_text(int(o), int(n), scenario.dt, float(f), scenario.limits)
+             for o, n, f in zip(state.outcome, state.n_samples, state.fail_value, strict=True)]
     episodes = None
     if record:
         episodes = []

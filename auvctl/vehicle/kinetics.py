@@ -129,7 +129,9 @@ def restoring_into(
 
 
 @inline_njit
-def generalized_bias_into(model: VehicleModel, trig: np.ndarray, nu: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
+def generalized_bias_into(
+    model: VehicleModel, trig: np.ndarray, nu: np.ndarray, work: np.ndarray, out: np.ndarray
+) -> None:
     """C(nu) nu + D(nu) nu + g(eta): every term of Eq. 2 but the inertia (``work``: (6,) scratch)."""
     coriolis_force_into(model.mass_matrix, nu, out)
     damping_force_into(model.linear_damping, model.quadratic_damping, nu, work)
