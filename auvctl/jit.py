@@ -11,5 +11,10 @@ from __future__ import annotations
 
 from numba import njit
 
-inline_njit = njit(cache=True, inline="always")
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""LLVM fast-math flags of the step: fused multiply-adds, reassociation, reciprocals (~8 % faster,
+measured). Deliberately without ``nnan`` and ``ninf``: the divergence checks rely on
+``math.isfinite`` seeing NaN and inf. Results change in the last bits only."""
+
+inline_njit = njit(cache=True, inline="always", fastmath=FASTMATH)
 """Decorator for small kernels of the step: compiled, cached, inlined into their callers."""

@@ -22,7 +22,7 @@ def integrate_rk4(auv, disturbance, x0, tau, t_end, h):
     x = x0.copy()
     scratch = new_plant_scratch()
     for k in range(int(round(t_end / h))):
-        rk4_step_into(k * h, x, h, tau, auv.model, disturbance.params, scratch, x)
+        rk4_step_into(k * h, (k + 1) * h, x, tau, auv.model, disturbance.params, scratch, x)
     return x
 
 
@@ -69,7 +69,7 @@ def test_integrator_does_not_touch_its_inputs(auv, paper_disturbance):
     tau = np.ones(6)
     out = np.empty(12)
     before = x0.copy(), tau.copy()
-    rk4_step_into(0.0, x0, 0.01, tau, auv.model, paper_disturbance.params, new_plant_scratch(), out)
+    rk4_step_into(0.0, 0.01, x0, tau, auv.model, paper_disturbance.params, new_plant_scratch(), out)
     np.testing.assert_array_equal(x0, before[0])
     np.testing.assert_array_equal(tau, before[1])
     assert not np.allclose(out, x0)

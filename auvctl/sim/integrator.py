@@ -16,23 +16,26 @@ RK4_B = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
 
 @inline_njit
 def rk4_step_into(
-    t: float,
+    t0: float,
+    t1: float,
     x: np.ndarray,
-    h: float,
     tau_ext: np.ndarray,
     model: VehicleModel,
     disturbance: DisturbanceParams,
     scratch: PlantScratch,
     out: np.ndarray,
 ) -> None:
-    """One classic RK4 step from (t, x) to t + h into ``out`` (may alias ``x``); ``tau_ext`` is zero-order held.
+    """One classic RK4 step from (t0, x) to t1 into ``out`` (may alias ``x``); ``tau_ext`` is zero-order held.
 
-    Stage s evaluates f at t + c_s h and x + c_s h k_{s-1}; tau_d is evaluated at each
-    distinct stage time (the two midpoint stages share one evaluation). The four stages
-    share one call site, so the derivative is compiled (inlined) once.
+    Stage s evaluates f at t0 + c_s h and x + c_s h k_{s-1}, h = t1 - t0, with tau_d at the
+    stage time. Distinct stage times are evaluated once: the two midpoint stages share one
+    evaluation, and the end of a step is the start of the next (``scratch.memo``; the caller
+    passes sample times t_k = k Ts, so they match exactly). The four stages share one call
+    site, so the derivative is compiled (inlined) once.
     """
     n = x.shape[0]
-    k, stage, acc, force = scratch.k, scratch.stage, scratch.acc, scratch.force
+    h = t1 - t0
+    k, stage, acc, force, memo = scratch.k, scratch.stage, scratch.acc, scratch.force, scratch.memo
     for i in range(n):
         stage[i] = x[i]
         acc[i] = 0.0
@@ -40,10 +43,12 @@ def rk4_step_into(
         if s > 0:
             for i in range(n):
                 stage[i] = x[i] + RK4_C[s] * h * k[i]
-        if s == 0 or RK4_C[s] != RK4_C[s - 1]:
-            disturbance_into(t + RK4_C[s] * h, disturbance, force)
-            for i in range(6):
-                force[i] += tau_ext[i]
+        t = t1 if s == 3 else t0 + RK4_C[s] * h
+        if t != memo[0]:
+            disturbance_into(t, disturbance, memo[1:7])
+            memo[0] = t
+        for i in range(6):
+            force[i] = memo[1 + i] + tau_ext[i]
         vehicle_derivative_into(stage, force, model, scratch, k)
         for i in range(n):
             acc[i] += RK4_B[s] * k[i]

@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from auvctl.control.sliding_mode import new_control_scratch, sliding_mode_control_into
 from auvctl.control.tracking_error import tracking_errors_into
-from auvctl.jit import inline_njit
+from auvctl.jit import FASTMATH, inline_njit
 from auvctl.metrics import (
     CHATTERING,
     EFFORT,
@@ -202,11 +202,11 @@ def finish_sample(
     else:
         for i in range(6):
             ss.tau_ext[i] = ss.tau_p[i]
-    rk4_step_into(k * dt, x, dt, ss.tau_ext, plant, disturbance, ps, x)
+    rk4_step_into(k * dt, (k + 1) * dt, x, ss.tau_ext, plant, disturbance, ps, x)
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def advance_member(
     b: int, k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
     plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,

@@ -26,11 +26,15 @@ class PlantScratch(NamedTuple):
     k: np.ndarray  # (12,) derivative of the current RK4 stage
     stage: np.ndarray  # (12,) state of the current stage
     acc: np.ndarray  # (12,) weighted sum of the stage derivatives
+    memo: np.ndarray  # (7,) [t, tau_d(t)]: the last disturbance evaluated, reused at the same time
 
 
 @inline_njit
 def new_plant_scratch() -> PlantScratch:
-    return PlantScratch(np.empty(N_TRIG), np.empty((2, 6)), np.empty(6), np.empty(12), np.empty(12), np.empty(12))
+    memo = np.empty(7)
+    memo[0] = np.nan  # equal to no time
+    return PlantScratch(np.empty(N_TRIG), np.empty((2, 6)), np.empty(6), np.empty(12), np.empty(12), np.empty(12),
+                        memo)
 
 
 @inline_njit

@@ -13,7 +13,7 @@ from auvctl.control.base import Controller
 from auvctl.control.sliding_mode import N_GAIN_ROWS, SlidingModeController
 from auvctl.errors import ConfigError
 from auvctl.scenario.disturbance import SinusoidalDisturbance
-from auvctl.scenario.noise import NoiseModel
+from auvctl.scenario.noise import NoiseDraw, NoiseModel
 from auvctl.scenario.trajectory import Helix, Reference
 from auvctl.schema import SimConfig, SimulateConfig
 from auvctl.sim.episode import BatchResult, Episode, outcome_text
@@ -112,8 +112,10 @@ def run_batch(
     gains_arr = _broadcast_members("gains", (controller.gains[None] if gains is None else
                                              np.asarray(gains, dtype=np.float64)).reshape(-1, N_GAIN_ROWS, 6), n)
     x0_arr = _broadcast_members("x0", (scenario.x0[None] if x0 is None else np.asarray(x0, dtype=np.float64)), n)
+    buffers = scenario.noise.allocate(min(n, chunk), scenario.n_steps)
     results = [
-        _run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record)
+        _run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record,
+                   buffers)
         for i in range(0, n, chunk)
     ]
     return BatchResult(
@@ -134,10 +136,15 @@ def _broadcast_members(name: str, arr: np.ndarray, n: int) -> np.ndarray:
     return np.broadcast_to(arr, (n, *arr.shape[1:])).copy()
 
 
-def _draw_noise(scenario: Scenario, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each member's noise from its own seed; drawn on all cores (numpy's generators release the GIL)."""
+def _draw_noise(scenario: Scenario, seeds: np.ndarray, out: NoiseDraw | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each member's noise from its own seed; drawn on all cores (numpy's generators release the GIL).
+
+    ``out`` (from an earlier chunk) is refilled rather than allocated: touching fresh pages
+    costs as much as drawing the numbers.
+    """
     noise = scenario.noise
-    out = noise.allocate(len(seeds), scenario.n_steps)
+    if out is None or out.sensor.shape[0] != len(seeds):
+        out = noise.allocate(len(seeds), scenario.n_steps)
 
     def fill(b: int) -> None:
         noise.fill(int(seeds[b]), out.sensor[b], out.process[b])
@@ -152,11 +159,11 @@ def _draw_noise(scenario: Scenario, seeds: np.ndarray) -> tuple[np.ndarray, np.n
 
 def _run_chunk(
     scenario: Scenario, controller: SlidingModeController, seeds: np.ndarray, gains: np.ndarray,
-    x0: np.ndarray, record: bool,
+    x0: np.ndarray, record: bool, noise_buffers: NoiseDraw | None = None,
 ) -> BatchResult:
     state = new_batch_state(x0)
     traces = new_traces(len(seeds), scenario.n_steps, record)
-    sensor, process = _draw_noise(scenario, seeds)
+    sensor, process = _draw_noise(scenario, seeds, noise_buffers)
     advance_sliding_mode(
         0, scenario.n_steps + 1, state, gains, int(controller.switching), int(controller.compensation),
         scenario.plant.model, controller.model, scenario.thrusters, scenario.trajectory.params,
