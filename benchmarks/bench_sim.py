@@ -113,9 +113,9 @@ def main() -> None:
     single_stats_s = _best(lambda: run_batch(scenario, controller, seeds=[0]), args.repeats)
     seeds = np.arange(args.batch)
     run_batch(scenario, controller, seeds=seeds[:4])
-    batch_s = _best(lambda: run_batch(scenario, controller, seeds=seeds), max(1, args.repeats // 2))
+    batch_s = _best(lambda: run_batch(scenario, controller, seeds=seeds), args.repeats)
     _, scenario_q, controller_q = build("controller=iismc", "disturbance=paper", "noise=none")
-    batch_quiet_s = _best(lambda: run_batch(scenario_q, controller_q, seeds=seeds), max(1, args.repeats // 2))
+    batch_quiet_s = _best(lambda: run_batch(scenario_q, controller_q, seeds=seeds), args.repeats)
     baseline = numpy_baseline_steps_per_s()
 
     result = {
