@@ -272,20 +272,83 @@ class SimConfig:
 
 
 @dataclass
-class SimulateConfig:
-    """Root config of one closed-loop episode."""
+class MLflowConfig:
+    """Where runs are tracked. Relative paths are relative to the working directory."""
+
+    tracking_uri: str | None = None  # null: $MLFLOW_TRACKING_URI, else sqlite:///runs/mlflow.db
+    artifact_root: str = "runs/artifacts"  # artifact location of experiments this store creates
+    experiment: str = "auvctl"
+    log_figures: bool = True
+    log_timeseries: bool = True
+
+    def check(self) -> Iterator[Violation]:
+        if not self.experiment.strip():
+            yield "experiment", self.experiment, "must be a non-empty name"
+
+
+@dataclass
+class EvalSettings:
+    """The evaluation over noise seeds (Eq. 28 disturbance plus noise, 20 s by default)."""
+
+    seeds: Any = 10  # a count n (seeds 0 ... n-1) or an explicit list of seeds
+
+    def seed_list(self) -> list[int]:
+        return list(range(int(self.seeds))) if np.isscalar(self.seeds) else [int(x) for x in self.seeds]
+
+    def check(self) -> Iterator[Violation]:
+        if np.isscalar(self.seeds):
+            if not (isinstance(self.seeds, int) and self.seeds >= 1):
+                yield "seeds", self.seeds, "must be a count >= 1 or a list of seeds >= 0"
+        elif not self.seeds or not all(isinstance(x, int) and x >= 0 for x in self.seeds):
+            yield "seeds", self.seeds, "must be a count >= 1 or a non-empty list of seeds >= 0"
+
+
+@dataclass
+class ScenarioConfig:
+    """What every run command shares: the plant, the task, the noise, timing and tracking."""
 
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     trajectory: HelixConfig = field(default_factory=HelixConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
-    controller: Any = MISSING  # one of CONTROLLER_SCHEMAS, chosen by the controller group
     sim: SimConfig = field(default_factory=SimConfig)
+    compensation: Compensation = Compensation.feedforward  # what controllers are told of tau_d (their default)
     seed: int = 0
+    mlflow: MLflowConfig = field(default_factory=MLflowConfig)
 
     def check(self) -> Iterator[Violation]:
         if self.seed < 0:
             yield "seed", self.seed, "must be >= 0"
+
+
+@dataclass
+class SimulateConfig(ScenarioConfig):
+    """Root config of one closed-loop episode (`auvctl simulate`, `auvctl.simulate()`)."""
+
+    controller: Any = MISSING  # one of CONTROLLER_SCHEMAS, chosen by the controller group
+
+
+@dataclass
+class EvalConfig(SimulateConfig):
+    """Root config of `auvctl eval`: one controller over ``eval.seeds`` noise seeds."""
+
+    eval: EvalSettings = field(default_factory=EvalSettings)
+
+
+@dataclass
+class CompareConfig(ScenarioConfig):
+    """Root config of `auvctl compare`: several controllers under identical conditions."""
+
+    controllers: dict[str, Any] = field(default_factory=dict)  # name -> controller config
+    baseline: str = "smc"  # the controller improvements are measured against
+    eval: EvalSettings = field(default_factory=EvalSettings)
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        if not self.controllers:
+            yield "controllers", self.controllers, "must name at least one controller"
+        elif self.baseline not in self.controllers:
+            yield "baseline", self.baseline, f"must be one of the compared controllers {sorted(self.controllers)}"
 
 
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig}
@@ -300,6 +363,10 @@ def violations(obj: Any, prefix: str = "") -> Iterator[Violation]:
         child = getattr(obj, f.name)
         if dataclasses.is_dataclass(child):
             yield from violations(child, f"{prefix}{f.name}.")
+        elif isinstance(child, dict):
+            for key, value in child.items():
+                if dataclasses.is_dataclass(value):
+                    yield from violations(value, f"{prefix}{f.name}.{key}.")
 
 
 def validate(obj: Any, prefix: str = "") -> None:
@@ -314,6 +381,10 @@ def register_configs() -> None:
 
     cs = ConfigStore.instance()
     cs.store(group="schema", name="simulate", node=SimulateConfig)
+    cs.store(group="schema", name="eval", node=EvalConfig)
+    cs.store(group="schema", name="compare", node=CompareConfig)
+    cs.store(group="schema/mlflow", name="mlflow", node=MLflowConfig)
+    cs.store(group="schema/eval", name="eval", node=EvalSettings)
     cs.store(group="schema/vehicle", name="vehicle", node=VehicleConfig)
     cs.store(group="schema/trajectory", name="helix", node=HelixConfig)
     cs.store(group="schema/disturbance", name="disturbance", node=DisturbanceConfig)

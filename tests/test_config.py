@@ -22,14 +22,29 @@ def group_options() -> list[tuple[str, str]]:
     return found
 
 
+PRIMARY = ("simulate", "eval", "compare")
+
+
 def test_the_tree_has_the_groups_of_the_engine():
     groups = {g for g, _ in group_options()}
-    assert {"vehicle", "trajectory", "disturbance", "noise", "controller", "sim"} <= groups
+    assert {"vehicle", "trajectory", "disturbance", "noise", "controller", "sim", "eval", "mlflow",
+            "experiment"} <= groups
 
 
 @pytest.mark.parametrize(("group", "option"), group_options())
 def test_every_option_composes_and_builds(group, option):
-    cfg = compose_config("simulate", [f"{group}={option}"])
+    # `eval` has every group; compare places controller options under controllers.<name>.
+    cfg = compose_config("eval", [f"{group}={option}"])
+    Scenario.from_config(cfg)
+    if group == "controller":
+        compose_config("compare", [f"+controller@controllers.extra={option}"])
+    else:
+        compose_config("compare", [f"{group}={option}"])
+
+
+@pytest.mark.parametrize("primary", PRIMARY)
+def test_every_primary_config_composes(primary):
+    cfg = compose_config(primary)
     Scenario.from_config(cfg)
 
 

@@ -13,5 +13,5 @@ a: 0.2
 boundary_layer: 1.0   # Phi of Eq. 13
 switching: sign       # sign | sat | tanh
 width: 0.1
-compensation: feedforward   # feedforward (the paper: tau_d known) | none
+compensation: ${compensation}   # the root key by default: feedforward (the paper) | none
 model: null           # the controller's own vehicle model; null = the plant's

@@ -9,5 +9,5 @@ xi: 0.03
 lam: 10.0
 switching: sign       # sign | sat | tanh
 width: 0.1            # w of sat(s/w), tanh(s/w)
-compensation: feedforward   # feedforward (the paper: tau_d known) | none
+compensation: ${compensation}   # the root key by default: feedforward (the paper) | none
 model: null           # the controller's own vehicle model; null = the plant's
