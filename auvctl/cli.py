@@ -1,0 +1,398 @@
+"""The `auvctl` command line: Typer verbs over per-command Hydra apps, every run in MLflow.
+
+A run verb (simulate, eval, compare) turns its options into overrides, checks every job of
+the (multi)run before anything starts (bad input: exit 2, one message, no run created),
+prepares the tracking store once, then hands the overrides to a per-command ``hydra.main``,
+so multirun, sweeps, launchers and output folders (under ``runs/``) all work. Only typer is
+imported up front: ``auvctl --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import typer
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+RUN_SETTINGS = {"allow_extra_args": True, "ignore_unknown_options": True}
+RUNS_DIR = Path("runs")
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    help="Experiment runner for AUV trajectory-tracking control (Zhang et al. 2026): "
+    "SMC, IISMC and DIISMC on a 6-DOF vehicle, every run tracked in MLflow. "
+    "Run commands take Hydra overrides (controller.lam=8 vehicle.mass=12), -m/--multirun "
+    "with sweeps (controller.lam=1,5,10) and --json.",
+)
+config_app = typer.Typer(no_args_is_help=True, help="Inspect the composed configuration.")
+app.add_typer(config_app, name="config")
+
+
+class BadInput(Exception):
+    """Invalid command-line input: reported in one line with exit status 2."""
+
+
+# --- overrides -------------------------------------------------------------------------
+
+
+def _split(args: list[str]) -> tuple[list[str], list[str]]:
+    """Hydra overrides and pass-through flags (e.g. --cfg job), flags last: Hydra refuses overrides after a flag."""
+    overrides, flags = [], []
+    expect_value = False
+    for token in args:
+        if expect_value:
+            flags.append(token)
+            expect_value = False
+        elif token.startswith("-"):
+            flags.append(token)
+            expect_value = token in ("--cfg", "-c", "--package", "-p", "--info", "-i")
+        else:
+            overrides.append(token)
+    return overrides, flags
+
+
+def merge_options(args: list[str], options: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """Overrides from the extra arguments plus those the options stand for (``--controller smc`` is
+    ``controller=smc``). The same key given both ways with different values is an error."""
+    overrides, flags = _split(args)
+    given = {}
+    for token in overrides:
+        key, _, value = token.partition("=")
+        given[key.lstrip("+~")] = value
+    for key, value in options.items():
+        if value is None:
+            continue
+        value = str(value)
+        if key in given and given[key] != value:
+            raise BadInput(f"{key} is given twice with different values: as an option ({value!r}) and as an "
+                           f"override ({given[key]!r})")
+        if key not in given:
+            overrides.append(f"{key}={value}")
+    return overrides, flags
+
+
+def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
+    """Every job's overrides: the cartesian product of the sweep values (Hydra's basic sweeper order)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except HydraException as exc:
+        raise BadInput(str(exc).splitlines()[0]) from None
+    choices: list[list[str]] = []
+    for override in parsed:
+        key = override.get_key_element()
+        if override.is_sweep_override():
+            if not multirun:
+                raise BadInput(f"{override.input_line}: sweep syntax needs --multirun (-m)")
+            choices.append([f"{key}={value}" for value in override.sweep_string_iterator()])
+        else:
+            choices.append([override.input_line])
+    return [list(combo) for combo in itertools.product(*choices)] if choices else [[]]
+
+
+def config_error_message(exc: BaseException) -> str | None:
+    """One line for a configuration error (key, value, rule); None if ``exc`` is not one."""
+    from hydra.errors import HydraException, MissingConfigException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from auvctl.errors import ConfigError
+
+    chain, cur = [], exc
+    while cur is not None and cur not in chain:
+        chain.append(cur)
+        cur = cur.__cause__ or cur.__context__
+    for err in chain:
+        if isinstance(err, ConfigError):
+            return str(err)
+    for err in chain:
+        if isinstance(err, MissingConfigException) and err.missing_cfg_file:
+            group, _, option = err.missing_cfg_file.rpartition("/")
+            options = ", ".join(sorted(err.options or [])) or "none"
+            return f"{group}={option}: no such option in group '{group}' (available: {options})"
+    for err in chain:
+        if isinstance(err, OmegaConfBaseException):
+            key = getattr(err, "full_key", None)
+            text = str(getattr(err, "msg", err)).splitlines()[0]
+            if "not in struct" in text:
+                return f"{key}: unknown key (`auvctl config show` lists the keys)"
+            return f"{key}: {text}" if key else text
+    for err in chain:
+        if isinstance(err, HydraException):
+            return str(err).splitlines()[0]
+    return None
+
+
+def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
+    """Compose and validate every job before any runs; the first bad one raises BadInput."""
+    from auvctl.compose import compose_config
+    from auvctl.sim import Scenario
+
+    configs = []
+    for job in jobs:
+        try:
+            cfg = compose_config(command, job)
+            Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
+        except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
+            message = config_error_message(exc)
+            if message is None:
+                raise
+            where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
+            raise BadInput(message + where) from None
+        configs.append(cfg)
+    return configs
+
+
+# --- running -------------------------------------------------------------------------------
+
+
+def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
+    """Hand ``argv`` to a per-command ``hydra.main``; each job writes result.json in its output folder."""
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    from auvctl.jobs import run_job
+    from auvctl.schema import register_configs
+
+    register_configs()
+
+    @hydra.main(version_base=None, config_path="pkg://auvctl.conf", config_name=command)
+    def task(cfg) -> None:
+        hc = HydraConfig.get()
+        overrides = list(hc.overrides.task)
+        out = Path(hc.runtime.output_dir)
+        try:
+            result = run_job(command, cfg, overrides)
+        except Exception as exc:  # noqa: BLE001 - a failing job is reported, the sweep goes on
+            if debug:
+                traceback.print_exc()
+            result = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}", "controllers": {}}
+        result["job"] = hc.job.num if hc.mode.name == "MULTIRUN" else 0
+        result["overrides"] = overrides
+        result["output_dir"] = str(out)
+        (out / "result.json").write_text(json.dumps(result, indent=1))
+        _progress(result)
+
+    saved = sys.argv
+    sys.argv = [f"auvctl {command}", *argv]
+    try:
+        task()
+    finally:
+        sys.argv = saved
+
+
+def _progress(result: dict[str, Any]) -> None:
+    line = f"[job {result['job']}] {' '.join(result['overrides']) or '(defaults)'}: {result['status']}"
+    if result.get("reason"):
+        line += f" ({result['reason']})"
+    if result.get("run_id"):
+        line += f" run {result['run_id']}"
+    typer.echo(line, err=True)
+
+
+def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
+            debug: bool) -> None:
+    """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130."""
+    try:
+        overrides, flags = merge_options(args, options)
+        if any(f in ("--cfg", "-c", "--info", "-i", "--help", "-h", "--hydra-help") for f in flags):
+            _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection flags: no run
+            return
+        jobs = expand_sweeps(overrides, multirun)
+        configs = check_jobs(command, jobs)
+        results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug)
+    except BadInput as exc:
+        _fail(str(exc), debug, exc)
+    except KeyboardInterrupt:
+        typer.echo("interrupted: runs ended as KILLED", err=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    except Exception as exc:  # noqa: BLE001 - reported in one line unless --debug
+        from auvctl.tracking import TrackingError
+
+        if isinstance(exc, TrackingError):
+            _fail(str(exc), debug, exc)
+        if debug:
+            raise
+        typer.echo(f"error: {type(exc).__name__}: {exc} (--debug shows the traceback)", err=True)
+        raise typer.Exit(1) from None
+    report = {
+        "command": command,
+        "status": _overall(results),
+        "reason": "; ".join(f"job {r['job']}: {r['reason']}" for r in results if r.get("reason")),
+        "parent_run_id": parent_id,
+        "run_ids": [r.get("run_id") for r in results],
+        "runs": results,
+    }
+    if as_json:
+        typer.echo(json.dumps(report, indent=1, allow_nan=False))
+    else:
+        from auvctl.report import print_report
+
+        print_report(report)
+    if any(r["status"] == "failed" for r in results):
+        raise typer.Exit(1)
+
+
+def _overall(results: list[dict[str, Any]]) -> str:
+    statuses = {r["status"] for r in results}
+    for status in ("failed", "diverged"):
+        if status in statuses:
+            return status
+    return "completed"
+
+
+def _fail(message: str, debug: bool, exc: BaseException) -> None:
+    if debug:
+        traceback.print_exception(exc)
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
+            debug: bool) -> tuple[list[dict[str, Any]], str | None]:
+    """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results."""
+    from auvctl.tracking import PARENT_ENV, Run, prepare_store, tracking_uri
+
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{os.getpid()}"
+    run_dir = RUNS_DIR / "outputs" / command / stamp
+    sweep_dir = RUNS_DIR / "multirun" / command / stamp
+    argv = [*overrides, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={sweep_dir}", "hydra.job.chdir=False",
+            "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
+    if not multirun:
+        _hydra_run(command, argv, debug)
+        return [json.loads((run_dir / "result.json").read_text())], None
+    previous = os.environ.get(PARENT_ENV)
+    with Run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+                                                     "multirun": "true"}) as parent:
+        os.environ[PARENT_ENV] = parent.run_id
+        try:
+            _hydra_run(command, [*argv, "--multirun"], debug)
+        finally:
+            if previous is None:
+                os.environ.pop(PARENT_ENV, None)
+            else:
+                os.environ[PARENT_ENV] = previous
+        results = [json.loads(p.read_text()) for p in sorted(sweep_dir.glob("*/result.json"),
+                                                               key=lambda p: int(p.parent.name))]
+        _log_sweep_summary(parent, results)
+    return results, parent.run_id
+
+
+def _log_sweep_summary(parent: Any, results: list[dict[str, Any]]) -> None:
+    import pandas as pd
+
+    rows = []
+    for r in results:
+        row = {"job": r["job"], "overrides": " ".join(r["overrides"]), "status": r["status"],
+               "run_id": r.get("run_id")}
+        for name, c in r.get("controllers", {}).items():
+            for key, value in c.get("summary", {}).items():
+                row[f"{name}.{key}"] = value
+        rows.append(row)
+    parent.log_table(pd.DataFrame(rows).set_index("job"), "tables/jobs")
+    failed = [r for r in results if r["status"] == "failed"]
+    parent.set_tags({"status": _overall(results), "jobs": str(len(results))})
+    if failed:
+        parent.fail("; ".join(f"job {r['job']}: {r['reason']}" for r in failed))
+
+
+# --- verbs -------------------------------------------------------------------------------
+
+MULTIRUN = typer.Option(False, "--multirun", "-m", help="Run every combination of the sweep overrides.")
+JSON = typer.Option(False, "--json", help="Print one JSON object (status, reason, run ids, statistics).")
+DEBUG = typer.Option(False, "--debug", help="Show full tracebacks.")
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def simulate(
+    ctx: typer.Context,
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
+    seed: int = typer.Option(None, "--seed", help="seed=<n>: the noise seed"),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """One closed-loop episode of the composed config (conf/simulate.yaml) [OVERRIDES]."""
+    execute("simulate", ctx.args, {"controller": controller, "seed": seed}, multirun, as_json, debug)
+
+
+@app.command("eval", context_settings=RUN_SETTINGS)
+def evaluate(
+    ctx: typer.Context,
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
+    seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>: evaluate over seeds 0 ... n-1"),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """The evaluation scenario (Eq. 28 disturbance + noise, 20 s) over eval.seeds seeds [OVERRIDES]."""
+    execute("eval", ctx.args, {"controller": controller, "eval.seeds": seeds}, multirun, as_json, debug)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def compare(
+    ctx: typer.Context,
+    seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>"),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """SMC and IISMC under identical conditions, in Table 4's layout beside the paper's [OVERRIDES]."""
+    execute("compare", ctx.args, {"eval.seeds": seeds}, multirun, as_json, debug)
+
+
+@config_app.command("show", context_settings=RUN_SETTINGS)
+def config_show(
+    ctx: typer.Context,
+    command: str = typer.Option("simulate", "--command", help="whose primary config: simulate | eval | compare"),
+    debug: bool = DEBUG,
+) -> None:
+    """Print the composed, resolved config [OVERRIDES]."""
+    try:
+        overrides, _ = merge_options(ctx.args, {})
+        if command not in ("simulate", "eval", "compare"):
+            raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare")
+        from omegaconf import OmegaConf
+
+        check_jobs(command, [overrides])
+        from auvctl.compose import compose_raw
+
+        typer.echo(OmegaConf.to_yaml(compose_raw(command, overrides), resolve=True), nl=False)
+    except BadInput as exc:
+        _fail(str(exc), debug, exc)
+
+
+@app.command()
+def ui(
+    port: int = typer.Option(5000, "--port", help="Port of the MLflow UI."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on (local only by default)."),
+    tracking_uri: str = typer.Option(None, "--tracking-uri", help="Store to show (default: the local store)."),
+) -> None:
+    """The MLflow UI on the local store (runs/mlflow.db) at http://HOST:PORT."""
+    from auvctl.tracking import tracking_uri as resolve
+
+    uri = resolve(tracking_uri)
+    typer.echo(f"MLflow UI for {uri} at http://{host}:{port} (Ctrl-C stops it)", err=True)
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port)]
+    os.execv(sys.executable, cmd)
+
+
+def main() -> None:
+    app(prog_name="auvctl")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,155 @@
+"""Evaluate controllers over noise seeds and compare them in the layout of the paper's Table 4."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from auvctl.control.tracking_error import CHANNELS
+from auvctl.metrics import METRIC_COLUMNS, headline, improvement, mean_std, paper_table4, pose_rms
+from auvctl.sim import BatchResult, Episode, Scenario, run_batch, run_episode
+
+if TYPE_CHECKING:
+    from auvctl.control import Controller
+
+PAPER_NAMES = {"smc": "SMC", "iismc": "IISMC", "diismc": "DIISMC"}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One controller over several noise seeds: per-seed statistics and the first seed's episode."""
+
+    name: str
+    seeds: list[int]
+    batch: BatchResult
+    episode: Episode
+    wall_s: float
+    vehicle_steps: int
+
+    @property
+    def status(self) -> str:
+        return "completed" if all(s == "completed" for s in self.batch.status) else "diverged"
+
+    @property
+    def reason(self) -> str:
+        bad = [(seed, r) for seed, s, r in zip(self.seeds, self.batch.status, self.batch.reason, strict=True)
+               if s != "completed"]
+        if not bad:
+            return ""
+        seed, reason = bad[0]
+        more = f" (and {len(bad) - 1} more of {len(self.seeds)} seeds)" if len(bad) > 1 else ""
+        return f"seed {seed}: {reason}{more}"
+
+    def per_seed(self) -> pd.DataFrame:
+        return self.batch.metrics()
+
+    def mean(self) -> pd.DataFrame:
+        """Each statistic averaged over the seeds: (channel x stat), Table 4's numbers."""
+        return self.per_seed().groupby(level="channel", sort=False).mean().reindex(list(CHANNELS))
+
+    def spread(self) -> pd.DataFrame:
+        """The standard deviation of each statistic over the seeds (0 for one seed)."""
+        table = self.per_seed().groupby(level="channel", sort=False).std(ddof=0)
+        return table.reindex(list(CHANNELS))
+
+    def control(self) -> dict[str, float]:
+        """Effort, net effort and chattering averaged over the seeds."""
+        stats = self.batch.control_stats.mean(axis=0)
+        return {"effort": float(stats[0]), "effort_net": float(stats[1]), "chattering": float(stats[2])}
+
+    def summary(self) -> dict[str, float]:
+        mean = self.mean()
+        return {
+            "pose_rms": pose_rms(mean),
+            "mean_std_12": mean_std(mean),
+            **self.control(),
+            "wall_time_s": self.wall_s,
+            "steps_per_s": self.vehicle_steps / self.wall_s if self.wall_s > 0 else float("nan"),
+        }
+
+
+def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name: str) -> Evaluation:
+    """All seeds on the batched path (statistics only), plus the first seed recorded for figures."""
+    from auvctl.control import SlidingModeController
+
+    t0 = time.perf_counter()
+    if isinstance(controller, SlidingModeController):
+        batch = run_batch(scenario, controller, seeds=seeds)
+        episode = run_episode(scenario, controller, seed=seeds[0])
+    else:  # a Python controller: one recorded episode per seed
+        episodes = [run_episode(scenario, controller, seed=s) for s in seeds]
+        episode = episodes[0]
+        batch = BatchResult(
+            status=[e.status for e in episodes], reason=[e.reason for e in episodes],
+            n_samples=np.array([len(e.t) for e in episodes]), dt=scenario.dt,
+            error_stats=np.stack([e.error_stats for e in episodes]),
+            control_stats=np.stack([e.control_stats for e in episodes]),
+        )
+    wall = time.perf_counter() - t0
+    steps = int(np.sum(np.maximum(batch.n_samples - 1, 0))) + max(len(episode.t) - 1, 0)
+    return Evaluation(name, list(seeds), batch, episode, wall, steps)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Several controllers evaluated on the same scenario and seeds."""
+
+    evaluations: dict[str, Evaluation]
+    baseline: str
+
+    def table(self) -> pd.DataFrame:
+        """Table 4 layout: per channel and controller, our std, min, max (mean over seeds) and the paper's std."""
+        paper = paper_table4()
+        blocks = {}
+        for name, ev in self.evaluations.items():
+            block = ev.mean()[["std", "min", "max"]].copy()
+            key = PAPER_NAMES.get(name)
+            block["paper_std"] = (paper.loc[key, "std"].reindex(block.index).to_numpy()
+                                  if key in paper.index.get_level_values(0) else np.nan)
+            blocks[name] = block
+        return pd.concat(blocks, axis=1)
+
+    def improvements(self) -> pd.DataFrame:
+        """% improvement of each controller's std over the baseline's, per channel, with the floor flag."""
+        base = self.evaluations[self.baseline].mean()
+        blocks = {name: improvement(base, ev.mean())[["improvement_pct", "below_floor"]]
+                  for name, ev in self.evaluations.items() if name != self.baseline}
+        return pd.concat(blocks, axis=1) if blocks else pd.DataFrame(index=base.index)
+
+    def summary(self) -> pd.DataFrame:
+        """Absolute figures and the paper's mean-of-12 headline, one row per controller."""
+        base = self.evaluations[self.baseline].mean()
+        rows = {}
+        for name, ev in self.evaluations.items():
+            mean = ev.mean()
+            rows[name] = {"status": ev.status, **ev.summary(),
+                          f"headline_vs_{self.baseline}_pct": headline(base, mean),
+                          "channels_below_floor": int(improvement(base, mean)["below_floor"].sum())}
+        return pd.DataFrame(rows).T
+
+    @staticmethod
+    def paper_headline() -> float:
+        paper = paper_table4()
+        return headline(paper.loc["SMC"], paper.loc["DIISMC"])
+
+
+def channel_stats(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
+    """Per channel, per statistic: a number, or {mean, spread} over seeds (JSON-ready)."""
+    mean, spread = ev.mean(), ev.spread()
+    out: dict[str, Any] = {}
+    for channel in CHANNELS:
+        out[channel] = {
+            stat: ({"mean": _num(mean.loc[channel, stat]), "spread": _num(spread.loc[channel, stat])}
+                   if with_spread else _num(mean.loc[channel, stat]))
+            for stat in METRIC_COLUMNS
+        }
+    return out
+
+
+def _num(value: Any) -> float | None:
+    value = float(value)
+    return value if np.isfinite(value) else None

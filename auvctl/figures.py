@@ -1,0 +1,132 @@
+"""Figures of episodes, one or several controllers on the same axes (the paper's Figs. 6-10)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from auvctl.control.tracking_error import CHANNELS
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from auvctl.sim.episode import Episode
+
+POSE_LABELS = ("x [m]", "y [m]", "z [m]", "phi [rad]", "theta [rad]", "psi [rad]")
+VELOCITY_LABELS = ("u [m/s]", "v [m/s]", "w [m/s]", "p [rad/s]", "q [rad/s]", "r [rad/s]")
+ERROR_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, never a window
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def trajectory_3d(episodes: dict[str, Episode]) -> Figure:
+    """3-D path of each controller against the reference (Fig. 6); NED, so z points down."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ref = next(iter(episodes.values())).eta_d
+    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.5, label="reference")
+    for name, ep in episodes.items():
+        ax.plot(ep.eta[:, 0], ep.eta[:, 1], ep.eta[:, 2], lw=1.2, label=name)
+    ax.set_xlabel("x (north) [m]")
+    ax.set_ylabel("y (east) [m]")
+    ax.set_zlabel("z (down) [m]")
+    ax.invert_zaxis()
+    ax.legend(loc="upper left")
+    ax.set_title("Trajectory tracking")
+    fig.tight_layout()
+    return fig
+
+
+def _grid(rows: int, cols: int, title: str, height: float = 2.0):
+    plt = _pyplot()
+    fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, height * rows), sharex=True, squeeze=False)
+    fig.suptitle(title)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    return fig, axes.ravel()
+
+
+def pose_tracking(episodes: dict[str, Episode]) -> Figure:
+    """eta against eta_d per DOF (Fig. 7)."""
+    fig, axes = _grid(3, 2, "Pose tracking")
+    first = next(iter(episodes.values()))
+    for i, ax in enumerate(axes):
+        ax.plot(first.t, first.eta_d[:, i], "k--", lw=1.2, label="reference")
+        for name, ep in episodes.items():
+            ax.plot(ep.t, ep.eta[:, i], lw=1.0, label=name)
+        ax.set_ylabel(POSE_LABELS[i])
+    axes[0].legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def velocity_tracking(episodes: dict[str, Episode]) -> Figure:
+    """nu against the desired body velocity J(eta)^-1 eta_d_dot = nu - e_nu (Fig. 8)."""
+    fig, axes = _grid(3, 2, "Velocity tracking (body frame)")
+    for name, ep in episodes.items():
+        desired = ep.nu - ep.errors[:, 6:]
+        for i, ax in enumerate(axes):
+            line = ax.plot(ep.t, ep.nu[:, i], lw=1.0, label=name)[0]
+            ax.plot(ep.t, desired[:, i], "--", lw=0.8, color=line.get_color(), alpha=0.7)
+            ax.set_ylabel(VELOCITY_LABELS[i])
+    axes[0].legend(fontsize="small", title="solid: nu, dashed: desired")
+    fig.tight_layout()
+    return fig
+
+
+def tracking_errors(episodes: dict[str, Episode]) -> Figure:
+    """The 12 error channels of Table 4 (Figs. 9-10)."""
+    fig, axes = _grid(6, 2, "Tracking errors", height=1.6)
+    order = [0, 6, 1, 7, 2, 8, 3, 9, 4, 10, 5, 11]  # pose error left, its velocity error right
+    for slot, channel in enumerate(order):
+        ax = axes[slot]
+        for name, ep in episodes.items():
+            ax.plot(ep.t, ep.errors[:, channel], lw=0.9, label=name)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel(f"e_{CHANNELS[channel]} [{ERROR_UNITS[channel]}]")
+    axes[0].legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def thruster_commands(episodes: dict[str, Episode]) -> Figure:
+    """Thruster commands u_p of each controller."""
+    fig, axes = _grid(3, 2, "Thruster commands u_p")
+    for name, ep in episodes.items():
+        for i, ax in enumerate(axes):
+            ax.plot(ep.t, ep.u_p[:, i], lw=0.8, label=name)
+            ax.set_ylabel(f"T{i + 1} [N]")
+    axes[0].legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+FIGURES = {
+    "trajectory_3d": trajectory_3d,
+    "pose_tracking": pose_tracking,
+    "velocity_tracking": velocity_tracking,
+    "tracking_errors": tracking_errors,
+    "thruster_commands": thruster_commands,
+}
+
+
+def render_all(episodes: dict[str, Episode]) -> dict[str, Figure]:
+    """Every figure for these episodes; empty episodes (diverged at t = 0) are left out."""
+    shown = {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
+    if not shown:
+        return {}
+    return {name: make(shown) for name, make in FIGURES.items()}
+
+
+def close(figures: dict[str, Figure]) -> None:
+    plt = _pyplot()
+    for fig in figures.values():
+        plt.close(fig)
+

@@ -1,0 +1,187 @@
+"""What one run command does once its config is composed: simulate, log to MLflow, report.
+
+A job returns a JSON-ready dict; the CLI prints it (as tables or JSON) and gathers the jobs
+of a multirun. Every MLflow run a job opens ends FINISHED, FAILED (diverged or an error,
+with the reason) or KILLED (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from auvctl.control import build_controller
+from auvctl.control.tracking_error import CHANNELS
+from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate
+from auvctl.schema import validate
+from auvctl.sim import Scenario
+from auvctl.tracking import PARENT_ENV, Run, flatten, prepare_store, tracking_uri
+
+
+def _config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
+    """(schema object, resolved plain dict) of a composed DictConfig, every value rule checked."""
+    from omegaconf import OmegaConf
+
+    container = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    container.pop("hydra", None)
+    obj = OmegaConf.to_object(cfg)
+    validate(obj)
+    return obj, container
+
+
+def _timeseries(ev: Evaluation) -> str:
+    ep = ev.episode
+    columns = {"t": ep.t}
+    for i, name in enumerate(("x", "y", "z", "phi", "theta", "psi")):
+        columns[name] = ep.eta[:, i]
+        columns[f"{name}_d"] = ep.eta_d[:, i]
+    for i, name in enumerate(("u", "v", "w", "p", "q", "r")):
+        columns[name] = ep.nu[:, i]
+    for i, name in enumerate(("X", "Y", "Z", "K", "M", "N")):
+        columns[f"tau_{name}"] = ep.tau[:, i]
+    for i in range(6):
+        columns[f"u_p{i + 1}"] = ep.u_p[:, i]
+    for i, name in enumerate(CHANNELS):
+        columns[f"e_{name}"] = ep.errors[:, i]
+    return pd.DataFrame(columns).to_csv(index=False, float_format="%.8g")
+
+
+def _metrics(ev: Evaluation, with_spread: bool) -> dict[str, float]:
+    mean, spread = ev.mean(), ev.spread()
+    out = {f"{ch}.{stat}": mean.loc[ch, stat] for ch in CHANNELS for stat in mean.columns}
+    if with_spread:
+        out.update({f"{ch}.{stat}.spread": spread.loc[ch, stat] for ch in CHANNELS for stat in spread.columns})
+    out.update(ev.summary())
+    return {k: float(v) for k, v in out.items()}
+
+
+def _log_evaluation(run: Run, ev: Evaluation, cfg: Any, with_spread: bool, figures: bool) -> None:
+    run.log_metrics(_metrics(ev, with_spread))
+    table = ev.mean()
+    if with_spread:
+        table = pd.concat({"mean": table, "spread": ev.spread()}, axis=1)
+    run.log_table(table, "tables/statistics")
+    if cfg.mlflow.log_timeseries and len(ev.episode.t):
+        run.log_text(_timeseries(ev), f"timeseries/seed{ev.seeds[0]}.csv")
+    if figures and cfg.mlflow.log_figures:
+        _log_figures(run, {ev.name: ev.episode})
+    run.set_tags({"status": ev.status, "reason": ev.reason, "seeds": str(ev.seeds)})
+    if ev.status != "completed":
+        run.fail(ev.reason)
+
+
+def _log_figures(run: Run, episodes: dict[str, Any]) -> None:
+    from auvctl import figures
+
+    rendered = figures.render_all(episodes)
+    try:
+        run.log_figures(rendered)
+    finally:
+        figures.close(rendered)
+
+
+def _controller_result(ev: Evaluation, run_id: str, with_spread: bool) -> dict[str, Any]:
+    return {"run_id": run_id, "status": ev.status, "reason": ev.reason, "seeds": ev.seeds,
+            "channels": channel_stats(ev, with_spread), "summary": {k: _num(v) for k, v in ev.summary().items()}}
+
+
+def _num(value: Any) -> float | None:
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
+def _open(command: str, cfg: Any, container: dict[str, Any], name: str, overrides: list[str],
+          tags: dict[str, str], parent: str | None) -> Run:
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    run = Run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent)
+    run.log_params(flatten(container))
+    from omegaconf import OmegaConf
+
+    run.log_text(OmegaConf.to_yaml(container), "config.yaml")
+    return run
+
+
+def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """`simulate` (one seed) or `eval` (eval.seeds): one controller, one MLflow run."""
+    cfg, container = _config_objects(cfg_node)
+    scenario = Scenario.from_config(cfg)
+    controller = build_controller(cfg.controller, scenario)
+    seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
+    name = cfg.controller.name
+    with _open(command, cfg, container, f"{command}-{name}", overrides, {"controller": name},
+               os.environ.get(PARENT_ENV)) as run:
+        ev = evaluate(scenario, controller, seeds, name)
+        _log_evaluation(run, ev, cfg, with_spread=command == "eval", figures=True)
+    return {"run_id": run.run_id, "status": ev.status, "reason": ev.reason,
+            "controllers": {name: _controller_result(ev, run.run_id, command == "eval")}}
+
+
+def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """`compare`: one run with a child per controller; the figures draw all on the same axes."""
+    cfg, container = _config_objects(cfg_node)
+    scenario = Scenario.from_config(cfg)
+    seeds = cfg.eval.seed_list()
+    results: dict[str, Any] = {}
+    with _open(command, cfg, container, "compare", overrides, {"controller": ",".join(cfg.controllers)},
+               os.environ.get(PARENT_ENV)) as parent:
+        evaluations = {}
+        for name, ctrl_cfg in cfg.controllers.items():
+            controller = build_controller(ctrl_cfg, scenario)
+            with Run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
+                     parent.run_id) as child:
+                child.log_params(flatten({"controller": container["controllers"][name]}))
+                ev = evaluate(scenario, controller, seeds, name)
+                _log_evaluation(child, ev, cfg, with_spread=True, figures=False)
+            evaluations[name] = ev
+            results[name] = _controller_result(ev, child.run_id, True)
+        comparison = Comparison(evaluations, cfg.baseline)
+        table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
+        parent.log_table(table, "tables/table4")
+        parent.log_table(improvements, "tables/improvement")
+        parent.log_table(summary, "tables/summary")
+        parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
+                            for key, value in row.items() if key != "status"})
+        parent.log_metrics({"paper_headline_pct": comparison.paper_headline()})
+        if cfg.mlflow.log_figures:
+            _log_figures(parent, {name: ev.episode for name, ev in evaluations.items()})
+        diverged = [name for name, ev in evaluations.items() if ev.status != "completed"]
+        status = "diverged" if diverged else "completed"
+        reason = "; ".join(f"{name}: {evaluations[name].reason}" for name in diverged)
+        parent.set_tags({"status": status, "reason": reason})
+    return {
+        "run_id": parent.run_id, "status": status, "reason": reason, "baseline": cfg.baseline,
+        "controllers": results,
+        "table4": _records(table), "improvement": _records(improvements),
+        "summary": {name: {k: (v if isinstance(v, str) else _num(v)) for k, v in row.items()}
+                    for name, row in summary.iterrows()},
+        "paper_headline_pct": comparison.paper_headline(),
+    }
+
+
+def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
+    flat = frame.copy()
+    if hasattr(flat.columns, "levels"):
+        flat.columns = [".".join(str(c) for c in col) for col in flat.columns]
+    return {str(idx): {k: (bool(v) if isinstance(v, (bool, np.bool_)) else _num(v)) for k, v in row.items()}
+            for idx, row in flat.iterrows()}
+
+
+JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
+    "simulate": single_controller_job,
+    "eval": single_controller_job,
+    "compare": compare_job,
+}
+
+
+def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """Run ``command`` on a composed config; exceptions propagate after the runs are ended."""
+    t0 = time.perf_counter()
+    result = JOBS[command](command, cfg_node, overrides)
+    result["wall_time_s"] = time.perf_counter() - t0
+    return result

@@ -1,0 +1,102 @@
+"""Readable terminal tables of a run command's report (the --json object, rendered with rich)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from auvctl.control.tracking_error import CHANNELS
+
+STATS = ("std", "min", "max", "rmse", "iae", "max_abs")
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, dict):
+        return f"{_fmt(value['mean'], digits)} ± {_fmt(value['spread'], digits)}"
+    if isinstance(value, bool):
+        return "yes" if value else ""
+    if isinstance(value, float):
+        return f"{value:.{digits}g}" if abs(value) >= 1e4 else f"{value:.{digits}f}"
+    return str(value)
+
+
+def _statistics_table(name: str, result: dict[str, Any]) -> Table:
+    seeds = result.get("seeds", [])
+    title = f"{name}: {result['status']}" + (f" over {len(seeds)} seeds (mean ± spread)" if len(seeds) > 1 else "")
+    table = Table(title=title, title_justify="left")
+    table.add_column("channel")
+    for stat in STATS:
+        table.add_column(stat, justify="right")
+    for channel in CHANNELS:
+        stats = result["channels"][channel]
+        table.add_row(channel, *(_fmt(stats[s]) for s in STATS))
+    return table
+
+
+def _table4(run: dict[str, Any]) -> Table:
+    names = list(run["controllers"])
+    table = Table(title="Tracking errors in the layout of Table 4 (std, bounds; mean over seeds) beside the paper",
+                  title_justify="left")
+    table.add_column("channel")
+    for name in names:
+        table.add_column(f"{name} std", justify="right")
+        table.add_column(f"{name} [min, max]", justify="right")
+    for name in names:
+        table.add_column(f"paper {name} std", justify="right")
+    others = [n for n in names if n != run["baseline"]]
+    for name in others:
+        table.add_column(f"{name} vs {run['baseline']} %", justify="right")
+    for channel in CHANNELS:
+        row = run["table4"][channel]
+        cells = [channel]
+        for name in names:
+            cells += [_fmt(row[f"{name}.std"]), f"[{_fmt(row[f'{name}.min'], 3)}, {_fmt(row[f'{name}.max'], 3)}]"]
+        cells += [_fmt(row[f"{name}.paper_std"], 3) for name in names]
+        for name in others:
+            imp = run["improvement"][channel]
+            flag = " *" if imp[f"{name}.below_floor"] else ""
+            cells.append(_fmt(imp[f"{name}.improvement_pct"], 1) + flag)
+        table.add_row(*cells)
+    return table
+
+
+def _summary(run: dict[str, Any]) -> Table:
+    table = Table(title="Summary (pose_rms mixes m and rad; * above: baseline std below the 1e-3 floor)",
+                  title_justify="left")
+    rows = run["summary"]
+    keys = [k for k in next(iter(rows.values())) if k != "status"]
+    table.add_column("controller")
+    table.add_column("status")
+    for key in keys:
+        table.add_column(key, justify="right")
+    for name, row in rows.items():
+        table.add_row(name, row["status"], *(_fmt(row[k]) for k in keys))
+    return table
+
+
+def print_report(report: dict[str, Any], console: Console | None = None) -> None:
+    console = console or Console()
+    for run in report["runs"]:
+        if len(report["runs"]) > 1:
+            console.rule(f"job {run['job']}: {' '.join(run['overrides']) or '(defaults)'}")
+        if run["status"] == "failed":
+            console.print(f"[red]failed[/red]: {run['reason']}")
+            continue
+        if report["command"] == "compare":
+            console.print(_table4(run))
+            console.print(_summary(run))
+            console.print(f"The paper's own headline (DIISMC vs SMC, mean of the 12 std improvements): "
+                          f"{run['paper_headline_pct']:.1f} %")
+        else:
+            for name, result in run["controllers"].items():
+                console.print(_statistics_table(name, result))
+        if run.get("reason"):
+            console.print(f"[yellow]{run['status']}[/yellow]: {run['reason']}")
+        console.print(f"MLflow run {run.get('run_id')}; outputs in {run.get('output_dir')}")
+    if report.get("parent_run_id"):
+        console.print(f"multirun parent run {report['parent_run_id']}")
+    console.print("See the runs, tables and figures with: auvctl ui  (http://127.0.0.1:5000)")

@@ -1,0 +1,176 @@
+"""MLflow tracking: the store, runs that always end, and what a run logs.
+
+``mlflow`` is imported only here and only when a run command runs (it costs ~2 s).
+The default store is embedded: ``sqlite:///runs/mlflow.db`` with artifacts under
+``runs/artifacts``. Two processes creating a fresh sqlite store at once corrupt it, so the
+store is created once, under a file lock, before any job starts.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import subprocess
+import urllib.error
+import urllib.request
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import auvctl
+
+DEFAULT_URI = "sqlite:///runs/mlflow.db"
+PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
+REACH_TIMEOUT_S = 5.0
+
+
+class TrackingError(RuntimeError):
+    """The tracking store cannot be used (unreachable server, unwritable path)."""
+
+
+def tracking_uri(configured: str | None) -> str:
+    """The URI runs go to: the config's, else $MLFLOW_TRACKING_URI, else the local sqlite store."""
+    return configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_URI
+
+
+def check_reachable(uri: str) -> None:
+    """Fail fast (within REACH_TIMEOUT_S) when a remote tracking server does not answer."""
+    if not uri.startswith(("http://", "https://")):
+        return
+    try:
+        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=REACH_TIMEOUT_S) as response:
+            response.read(64)
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", exc)
+        raise TrackingError(f"tracking server {uri} is unreachable ({reason}); "
+                            "start it (`mlflow server`) or set mlflow.tracking_uri / MLFLOW_TRACKING_URI") from None
+
+
+def _sqlite_path(uri: str) -> Path | None:
+    return Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
+
+
+@contextmanager
+def _store_lock(uri: str) -> Iterator[None]:
+    path = _sqlite_path(uri)
+    if path is None:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.parent / ".mlflow.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
+    """Create the store and the experiment once, safely; returns the experiment id."""
+    import mlflow
+
+    check_reachable(uri)
+    with _store_lock(uri):
+        mlflow.set_tracking_uri(uri)
+        client = mlflow.MlflowClient(uri)
+        found = client.get_experiment_by_name(experiment)
+        if found is not None:
+            return found.experiment_id
+        location = Path(artifact_root).resolve().as_uri() if _sqlite_path(uri) is not None else None
+        return client.create_experiment(experiment, artifact_location=location)
+
+
+def git_commit() -> str:
+    """The commit of the auvctl source tree, or 'unknown' outside a checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(auvctl.__file__).parent, capture_output=True,
+                             text=True, timeout=2, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{'a': {'b': 1}} -> {'a.b': 1}; lists become their string form (MLflow params are strings)."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = value if not isinstance(value, (list, tuple)) else str(list(value))
+    return flat
+
+
+class Run:
+    """An MLflow run that is never left RUNNING: ``with Run(...) as run:`` ends it as FINISHED,
+    FAILED (an exception or a diverged result) or KILLED (Ctrl-C)."""
+
+    def __init__(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None):
+        import mlflow
+
+        self._mlflow = mlflow
+        self._client = mlflow.MlflowClient()
+        all_tags = {"auvctl.version": auvctl.__version__, "git_commit": git_commit(), **tags}
+        if parent_run_id:
+            all_tags["mlflow.parentRunId"] = parent_run_id
+        self.info = self._client.create_run(experiment_id, run_name=name, tags=all_tags).info
+        self.run_id = self.info.run_id
+        self.status = "FINISHED"
+
+    def __enter__(self) -> Run:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is not None:
+            killed = issubclass(exc_type, KeyboardInterrupt)
+            self.status = "KILLED" if killed else "FAILED"
+            self.set_tags({"status": "killed" if killed else "failed",
+                           "reason": "interrupted" if killed else f"{exc_type.__name__}: {exc}"[:5000]})
+        self._client.set_terminated(self.run_id, status=self.status)
+        return False
+
+    def fail(self, reason: str) -> None:
+        """End as FAILED (a diverged episode), with the reason as a tag."""
+        self.status = "FAILED"
+        self.set_tags({"reason": reason[:5000]})
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        from mlflow.entities import RunTag
+
+        self._client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+
+    def log_params(self, params: Mapping[str, Any]) -> None:
+        from mlflow.entities import Param
+
+        items = [Param(k, str(v)[:6000]) for k, v in params.items()]
+        for i in range(0, len(items), 100):  # MLflow's batch limit for params
+            self._client.log_batch(self.run_id, params=items[i:i + 100])
+
+    def log_metrics(self, metrics: Mapping[str, float]) -> None:
+        import math
+        import time
+
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        items = [Metric(k, float(v), now, 0) for k, v in metrics.items() if v is not None and math.isfinite(v)]
+        for i in range(0, len(items), 1000):
+            self._client.log_batch(self.run_id, metrics=items[i:i + 1000])
+
+    def log_text(self, text: str, path: str) -> None:
+        self._client.log_text(self.run_id, text, path)
+
+    def log_table(self, frame, path: str) -> None:
+        """The table as an MLflow table (for the UI's comparison) and as CSV."""
+        flat = frame.copy()
+        if hasattr(flat.columns, "levels"):
+            flat.columns = [".".join(str(c) for c in col) for col in flat.columns]
+        flat = flat.reset_index()
+        self._client.log_table(self.run_id, data=flat, artifact_file=f"{path}.json")
+        self.log_text(flat.to_csv(index=False, float_format="%.6g"), f"{path}.csv")
+
+    def log_figures(self, figures: Mapping[str, Any], folder: str = "figures") -> None:
+        for name, fig in figures.items():
+            self._client.log_figure(self.run_id, fig, f"{folder}/{name}.png")
