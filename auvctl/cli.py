@@ -89,7 +89,7 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
     try:
         parsed = OverridesParser.create().parse_overrides(overrides)
     except HydraException as exc:
-        raise BadInput(str(exc).splitlines()[0]) from None
+        raise BadInput(f"invalid override syntax: {str(exc).splitlines()[0]}") from None
     choices: list[list[str]] = []
     for override in parsed:
         key = override.get_key_element()
@@ -184,12 +184,16 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         (out / "result.json").write_text(json.dumps(result, indent=1))
         _progress(result)
 
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()  # a Compose-API session (the checks above) may have left it set
     saved = sys.argv
     sys.argv = [f"auvctl {command}", *argv]
     try:
         task()
     finally:
         sys.argv = saved
+        GlobalHydra.instance().clear()
 
 
 def _progress(result: dict[str, Any]) -> None:
@@ -338,7 +342,7 @@ def evaluate(
     as_json: bool = JSON,
     debug: bool = DEBUG,
 ) -> None:
-    """The evaluation scenario (Eq. 28 disturbance + noise, 20 s) over eval.seeds seeds [OVERRIDES]."""
+    """The evaluation scenario over eval.seeds noise seeds: Eq. 28 disturbance, noise, 20 s [OVERRIDES]."""
     execute("eval", ctx.args, {"controller": controller, "eval.seeds": seeds}, multirun, as_json, debug)
 
 

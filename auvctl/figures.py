@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvctl.control.tracking_error import CHANNELS
@@ -129,4 +130,54 @@ def close(figures: dict[str, Figure]) -> None:
     plt = _pyplot()
     for fig in figures.values():
         plt.close(fig)
+
+
+def save_all(episodes: dict[str, Episode], folder: Path) -> list[Path]:
+    """Render every figure to ``folder/<name>.png``; returns the files written."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rendered = render_all(episodes)
+    paths = []
+    try:
+        for name, fig in rendered.items():
+            path = folder / f"{name}.png"
+            fig.savefig(path, dpi=100)
+            paths.append(path)
+    finally:
+        close(rendered)
+    return paths
+
+
+class BackgroundFigures:
+    """Render the figures in a forked process while the caller logs everything else.
+
+    Rendering five figures takes ~2 s here, half of a `compare`; on two cores it overlaps
+    with the MLflow logging. Without ``fork`` (or if the child fails) it renders in-process.
+    """
+
+    def __init__(self, episodes: dict[str, Episode]) -> None:
+        import multiprocessing
+        import tempfile
+
+        self.episodes = episodes
+        self.folder = Path(tempfile.mkdtemp(prefix="auvctl-figures-"))
+        self.process = None
+        if "fork" in multiprocessing.get_all_start_methods():
+            self.process = multiprocessing.get_context("fork").Process(
+                target=save_all, args=(episodes, self.folder), daemon=True)
+            self.process.start()
+
+    def files(self, timeout: float = 120.0) -> list[Path]:
+        """Wait for the figures; the PNG files, rendered here if the child did not deliver."""
+        if self.process is not None:
+            self.process.join(timeout)
+            if self.process.is_alive():
+                self.process.kill()
+            if self.process.exitcode == 0:
+                return sorted(self.folder.glob("*.png"))
+        return save_all(self.episodes, self.folder)
+
+    def cleanup(self) -> None:
+        import shutil
+
+        shutil.rmtree(self.folder, ignore_errors=True)
 

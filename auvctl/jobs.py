@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -60,7 +61,7 @@ def _metrics(ev: Evaluation, with_spread: bool) -> dict[str, float]:
     return {k: float(v) for k, v in out.items()}
 
 
-def _log_evaluation(run: Run, ev: Evaluation, cfg: Any, with_spread: bool, figures: bool) -> None:
+def _log_evaluation(run: Run, ev: Evaluation, cfg: Any, with_spread: bool) -> None:
     run.log_metrics(_metrics(ev, with_spread))
     table = ev.mean()
     if with_spread:
@@ -68,21 +69,25 @@ def _log_evaluation(run: Run, ev: Evaluation, cfg: Any, with_spread: bool, figur
     run.log_table(table, "tables/statistics")
     if cfg.mlflow.log_timeseries and len(ev.episode.t):
         run.log_text(_timeseries(ev), f"timeseries/seed{ev.seeds[0]}.csv")
-    if figures and cfg.mlflow.log_figures:
-        _log_figures(run, {ev.name: ev.episode})
     run.set_tags({"status": ev.status, "reason": ev.reason, "seeds": str(ev.seeds)})
     if ev.status != "completed":
         run.fail(ev.reason)
 
 
-def _log_figures(run: Run, episodes: dict[str, Any]) -> None:
-    from auvctl import figures
+@contextmanager
+def _figures(run: Run, cfg: Any, episodes: dict[str, Any]) -> Iterator[None]:
+    """Render the figures in the background during the block, then log them to ``run``."""
+    if not cfg.mlflow.log_figures:
+        yield
+        return
+    from auvctl.figures import BackgroundFigures
 
-    rendered = figures.render_all(episodes)
+    job = BackgroundFigures(episodes)
     try:
-        run.log_figures(rendered)
+        yield
+        run.log_files(job.files(), "figures")
     finally:
-        figures.close(rendered)
+        job.cleanup()
 
 
 def _controller_result(ev: Evaluation, run_id: str, with_spread: bool) -> dict[str, Any]:
@@ -95,16 +100,18 @@ def _num(value: Any) -> float | None:
     return value if np.isfinite(value) else None
 
 
-def _open(command: str, cfg: Any, container: dict[str, Any], name: str, overrides: list[str],
-          tags: dict[str, str], parent: str | None) -> Run:
+def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str], parent: str | None) -> Run:
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    run = Run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent)
-    run.log_params(flatten(container))
+    return Run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent)
+
+
+def _log_config(run: Run, container: dict[str, Any]) -> None:
+    """Every resolved config value as a param (flattened keys) and the config as YAML."""
     from omegaconf import OmegaConf
 
+    run.log_params(flatten(container))
     run.log_text(OmegaConf.to_yaml(container), "config.yaml")
-    return run
 
 
 def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
@@ -114,10 +121,12 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     controller = build_controller(cfg.controller, scenario)
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
     name = cfg.controller.name
-    with _open(command, cfg, container, f"{command}-{name}", overrides, {"controller": name},
+    with _open(command, cfg, f"{command}-{name}", overrides, {"controller": name},
                os.environ.get(PARENT_ENV)) as run:
         ev = evaluate(scenario, controller, seeds, name)
-        _log_evaluation(run, ev, cfg, with_spread=command == "eval", figures=True)
+        with _figures(run, cfg, {name: ev.episode}):  # rendered while the rest is logged
+            _log_config(run, container)
+            _log_evaluation(run, ev, cfg, with_spread=command == "eval")
     return {"run_id": run.run_id, "status": ev.status, "reason": ev.reason,
             "controllers": {name: _controller_result(ev, run.run_id, command == "eval")}}
 
@@ -128,28 +137,26 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     scenario = Scenario.from_config(cfg)
     seeds = cfg.eval.seed_list()
     results: dict[str, Any] = {}
-    with _open(command, cfg, container, "compare", overrides, {"controller": ",".join(cfg.controllers)},
+    with _open(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
                os.environ.get(PARENT_ENV)) as parent:
-        evaluations = {}
-        for name, ctrl_cfg in cfg.controllers.items():
-            controller = build_controller(ctrl_cfg, scenario)
-            with Run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
-                     parent.run_id) as child:
-                child.log_params(flatten({"controller": container["controllers"][name]}))
-                ev = evaluate(scenario, controller, seeds, name)
-                _log_evaluation(child, ev, cfg, with_spread=True, figures=False)
-            evaluations[name] = ev
-            results[name] = _controller_result(ev, child.run_id, True)
-        comparison = Comparison(evaluations, cfg.baseline)
-        table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
-        parent.log_table(table, "tables/table4")
-        parent.log_table(improvements, "tables/improvement")
-        parent.log_table(summary, "tables/summary")
-        parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
-                            for key, value in row.items() if key != "status"})
-        parent.log_metrics({"paper_headline_pct": comparison.paper_headline()})
-        if cfg.mlflow.log_figures:
-            _log_figures(parent, {name: ev.episode for name, ev in evaluations.items()})
+        evaluations = {name: evaluate(scenario, build_controller(ctrl_cfg, scenario), seeds, name)
+                       for name, ctrl_cfg in cfg.controllers.items()}
+        with _figures(parent, cfg, {name: ev.episode for name, ev in evaluations.items()}):
+            _log_config(parent, container)
+            for name, ev in evaluations.items():
+                with Run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
+                         parent.run_id) as child:
+                    child.log_params(flatten({"controller": container["controllers"][name]}))
+                    _log_evaluation(child, ev, cfg, with_spread=True)
+                results[name] = _controller_result(ev, child.run_id, True)
+            comparison = Comparison(evaluations, cfg.baseline)
+            table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
+            parent.log_table(table, "tables/table4")
+            parent.log_table(improvements, "tables/improvement")
+            parent.log_table(summary, "tables/summary")
+            parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
+                                for key, value in row.items() if key != "status"})
+            parent.log_metrics({"paper_headline_pct": comparison.paper_headline()})
         diverged = [name for name, ev in evaluations.items() if ev.status != "completed"]
         status = "diverged" if diverged else "completed"
         reason = "; ".join(f"{name}: {evaluations[name].reason}" for name in diverged)

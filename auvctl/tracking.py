@@ -171,6 +171,6 @@ class Run:
         self._client.log_table(self.run_id, data=flat, artifact_file=f"{path}.json")
         self.log_text(flat.to_csv(index=False, float_format="%.6g"), f"{path}.csv")
 
-    def log_figures(self, figures: Mapping[str, Any], folder: str = "figures") -> None:
-        for name, fig in figures.items():
-            self._client.log_figure(self.run_id, fig, f"{folder}/{name}.png")
+    def log_files(self, paths: list[Path], folder: str) -> None:
+        for path in paths:
+            self._client.log_artifact(self.run_id, str(path), folder)
