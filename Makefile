@@ -20,9 +20,12 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job: SMC and IISMC on the paper's evaluation scenario, beside the paper's Table 4.
+# The main job: SMC and IISMC on the paper's evaluation scenario, beside the paper's Table 4,
+# tracked in the local MLflow store.
 demo: install
-	$(BIN)/python -m auvctl.comparison
+	$(BIN)/auvctl compare experiment=paper_table4
+	@echo "Results: MLflow store runs/mlflow.db, artifacts in runs/artifacts, Hydra outputs in runs/outputs."
+	@echo "Open the UI with: $(BIN)/auvctl ui   (then http://127.0.0.1:5000)"
 
 test: install
 	$(BIN)/python -m pytest -q
@@ -32,6 +35,7 @@ lint: install
 
 bench: install
 	$(BIN)/python benchmarks/bench_sim.py
+	$(BIN)/python benchmarks/bench_cli.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

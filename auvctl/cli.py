@@ -266,10 +266,10 @@ def _fail(message: str, debug: bool, exc: BaseException) -> None:
 def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
             debug: bool) -> tuple[list[dict[str, Any]], str | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results."""
-    from auvctl.tracking import PARENT_ENV, Run, prepare_store, tracking_uri
+    from auvctl.tracking import PARENT_ENV, Run, check_reachable, prepare_store, tracking_uri
 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    check_reachable(uri)  # before any simulation; mlflow itself loads later, in the job
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{os.getpid()}"
     run_dir = RUNS_DIR / "outputs" / command / stamp
     sweep_dir = RUNS_DIR / "multirun" / command / stamp
@@ -278,6 +278,8 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
     if not multirun:
         _hydra_run(command, argv, debug)
         return [json.loads((run_dir / "result.json").read_text())], None
+    # A multirun creates the store and its parent run once, before any job can touch them.
+    experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     previous = os.environ.get(PARENT_ENV)
     with Run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
                                                      "multirun": "true"}) as parent:

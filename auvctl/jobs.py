@@ -75,19 +75,27 @@ def _log_evaluation(run: Run, ev: Evaluation, cfg: Any, with_spread: bool) -> No
 
 
 @contextmanager
-def _figures(run: Run, cfg: Any, episodes: dict[str, Any]) -> Iterator[None]:
-    """Render the figures in the background during the block, then log them to ``run``."""
+def _figures(cfg: Any, episodes: dict[str, Any]) -> Iterator[Any]:
+    """Start rendering the figures in a forked process (before mlflow is imported); the block
+    calls ``log(run)`` once the run exists, which waits for them and logs them."""
     if not cfg.mlflow.log_figures:
-        yield
+        yield lambda run: None
         return
     from auvctl.figures import BackgroundFigures
 
     job = BackgroundFigures(episodes)
     try:
-        yield
-        run.log_files(job.files(), "figures")
+        yield lambda run: run.log_files(job.files(), "figures")
     finally:
         job.cleanup()
+
+
+def _attempt(fn: Callable[[], Any]) -> tuple[Any, Exception | None]:
+    """Run ``fn``; an exception is kept, to be recorded on the run that reports it."""
+    try:
+        return fn(), None
+    except Exception as exc:  # noqa: BLE001 - re-raised inside the run, which ends FAILED
+        return None, exc
 
 
 def _controller_result(ev: Evaluation, run_id: str, with_spread: bool) -> dict[str, Any]:
@@ -121,12 +129,17 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     controller = build_controller(cfg.controller, scenario)
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
     name = cfg.controller.name
-    with _open(command, cfg, f"{command}-{name}", overrides, {"controller": name},
-               os.environ.get(PARENT_ENV)) as run:
-        ev = evaluate(scenario, controller, seeds, name)
-        with _figures(run, cfg, {name: ev.episode}):  # rendered while the rest is logged
-            _log_config(run, container)
-            _log_evaluation(run, ev, cfg, with_spread=command == "eval")
+    # Simulate first, then render the figures in the background while MLflow is loaded and
+    # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
+    ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
+    with _figures(cfg, {name: ev.episode} if ev else {}) as log_figures, \
+            _open(command, cfg, f"{command}-{name}", overrides, {"controller": name},
+                  os.environ.get(PARENT_ENV)) as run:
+        _log_config(run, container)
+        if error is not None:
+            raise error
+        _log_evaluation(run, ev, cfg, with_spread=command == "eval")
+        log_figures(run)
     return {"run_id": run.run_id, "status": ev.status, "reason": ev.reason,
             "controllers": {name: _controller_result(ev, run.run_id, command == "eval")}}
 
@@ -137,26 +150,31 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     scenario = Scenario.from_config(cfg)
     seeds = cfg.eval.seed_list()
     results: dict[str, Any] = {}
-    with _open(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
-               os.environ.get(PARENT_ENV)) as parent:
-        evaluations = {name: evaluate(scenario, build_controller(ctrl_cfg, scenario), seeds, name)
-                       for name, ctrl_cfg in cfg.controllers.items()}
-        with _figures(parent, cfg, {name: ev.episode for name, ev in evaluations.items()}):
-            _log_config(parent, container)
-            for name, ev in evaluations.items():
-                with Run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
-                         parent.run_id) as child:
-                    child.log_params(flatten({"controller": container["controllers"][name]}))
-                    _log_evaluation(child, ev, cfg, with_spread=True)
-                results[name] = _controller_result(ev, child.run_id, True)
-            comparison = Comparison(evaluations, cfg.baseline)
-            table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
-            parent.log_table(table, "tables/table4")
-            parent.log_table(improvements, "tables/improvement")
-            parent.log_table(summary, "tables/summary")
-            parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
-                                for key, value in row.items() if key != "status"})
-            parent.log_metrics({"paper_headline_pct": comparison.paper_headline()})
+    evaluations, error = _attempt(lambda: {
+        name: evaluate(scenario, build_controller(ctrl_cfg, scenario), seeds, name)
+        for name, ctrl_cfg in cfg.controllers.items()})
+    episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
+    with _figures(cfg, episodes) as log_figures, \
+            _open(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
+                  os.environ.get(PARENT_ENV)) as parent:
+        _log_config(parent, container)
+        if error is not None:
+            raise error
+        for name, ev in evaluations.items():
+            with Run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
+                     parent.run_id) as child:
+                child.log_params(flatten({"controller": container["controllers"][name]}))
+                _log_evaluation(child, ev, cfg, with_spread=True)
+            results[name] = _controller_result(ev, child.run_id, True)
+        comparison = Comparison(evaluations, cfg.baseline)
+        table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
+        parent.log_table(table, "tables/table4")
+        parent.log_table(improvements, "tables/improvement")
+        parent.log_table(summary, "tables/summary")
+        parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
+                            for key, value in row.items() if key != "status"})
+        parent.log_metrics({"paper_headline_pct": comparison.paper_headline()})
+        log_figures(parent)
         diverged = [name for name, ev in evaluations.items() if ev.status != "completed"]
         status = "diverged" if diverged else "completed"
         reason = "; ".join(f"{name}: {evaluations[name].reason}" for name in diverged)

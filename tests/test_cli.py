@@ -1,0 +1,220 @@
+"""The auvctl command line: options and overrides, JSON, MLflow runs, multirun, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from auvctl.cli import app
+
+SHORT = "sim.duration=1"
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    """One folder (and so one local store) for the module: creating a sqlite store costs seconds."""
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture()
+def cli(workdir, monkeypatch):
+    monkeypatch.chdir(workdir)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    runner = CliRunner()
+
+    def invoke(*args: str):
+        return runner.invoke(app, list(args), catch_exceptions=False)
+
+    return invoke
+
+
+def client(workdir: Path):
+    import mlflow
+
+    return mlflow.MlflowClient(f"sqlite:///{workdir}/runs/mlflow.db")
+
+
+def all_runs(workdir: Path):
+    c = client(workdir)
+    exp = c.get_experiment_by_name("auvctl")
+    return [] if exp is None else c.search_runs([exp.experiment_id], max_results=10_000)
+
+
+def parse(result) -> dict:
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+def test_simulate_json_and_what_the_run_logs(cli, workdir):
+    report = parse(cli("simulate", "--controller", "smc", SHORT, "--json"))
+    assert report["command"] == "simulate" and report["status"] == "completed" and report["reason"] == ""
+    (run,) = report["runs"]
+    stats = run["controllers"]["smc"]["channels"]
+    assert set(stats) == {"x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"}
+    assert set(stats["x"]) == {"std", "min", "max", "rmse", "iae", "max_abs"}
+    logged = client(workdir).get_run(run["run_id"])
+    assert logged.info.status == "FINISHED"
+    assert logged.data.params["vehicle.mass"] == "10.0"
+    assert logged.data.params["controller.name"] == "smc"
+    assert logged.data.tags["command"] == "simulate" and logged.data.tags["controller"] == "smc"
+    assert logged.data.tags["status"] == "completed" and "git_commit" in logged.data.tags
+    assert logged.data.metrics["x.std"] == pytest.approx(stats["x"]["std"])
+    for key in ("effort", "chattering", "wall_time_s", "steps_per_s", "pose_rms"):
+        assert key in logged.data.metrics
+    artifacts = {a.path for a in client(workdir).list_artifacts(run["run_id"])}
+    assert {"config.yaml", "tables", "figures", "timeseries"} <= artifacts
+    figures = {Path(a.path).name for a in client(workdir).list_artifacts(run["run_id"], "figures")}
+    assert figures == {"trajectory_3d.png", "pose_tracking.png", "velocity_tracking.png", "tracking_errors.png",
+                       "thruster_commands.png"}
+
+
+def test_eval_reports_mean_and_spread_over_seeds(cli):
+    report = parse(cli("eval", "--controller", "iismc", "--seeds", "3", SHORT, "--json"))
+    result = report["runs"][0]["controllers"]["iismc"]
+    assert result["seeds"] == [0, 1, 2]
+    x_std = result["channels"]["x"]["std"]
+    assert set(x_std) == {"mean", "spread"} and x_std["spread"] > 0  # the noise differs between seeds
+
+
+def test_compare_has_a_child_per_controller_and_table4(cli, workdir):
+    report = parse(cli("compare", "--seeds", "2", SHORT, "--json"))
+    run = report["runs"][0]
+    assert set(run["controllers"]) == {"smc", "iismc"}
+    assert run["table4"]["x"]["smc.paper_std"] == pytest.approx(0.043)
+    assert run["paper_headline_pct"] == pytest.approx(18.8, abs=0.05)
+    assert "iismc.improvement_pct" in run["improvement"]["x"]
+    children = [r for r in all_runs(workdir) if r.data.tags.get("mlflow.parentRunId") == run["run_id"]]
+    assert sorted(r.data.tags["controller"] for r in children) == ["iismc", "smc"]
+    artifacts = {a.path for a in client(workdir).list_artifacts(run["run_id"], "tables")}
+    assert "tables/table4.csv" in artifacts and "tables/table4.json" in artifacts
+
+
+def test_multirun_two_jobs_are_two_children_of_one_parent(cli, workdir):
+    report = parse(cli("simulate", "-m", "controller.lam=5,10", SHORT, "--json"))
+    assert len(report["runs"]) == 2 and report["parent_run_id"]
+    assert [r["overrides"][0] for r in report["runs"]] == ["controller.lam=5", "controller.lam=10"]
+    for r in report["runs"]:
+        logged = client(workdir).get_run(r["run_id"])
+        assert logged.data.tags["mlflow.parentRunId"] == report["parent_run_id"]
+        assert logged.info.status == "FINISHED"
+    assert client(workdir).get_run(report["parent_run_id"]).info.status == "FINISHED"
+
+
+def test_diverged_run_is_failed_with_its_reason(cli, workdir):
+    report = parse(cli("simulate", "experiment=unknown_disturbance", "--json"))
+    assert report["status"] == "diverged" and "pitch limit" in report["reason"]
+    logged = client(workdir).get_run(report["runs"][0]["run_id"])
+    assert logged.info.status == "FAILED"
+    assert "pitch limit" in logged.data.tags["reason"]
+
+
+BAD = [
+    (["simulate", "controller.lam=-1"], "controller.lam=-1: must be > 0"),
+    (["simulate", "controller=pid"], "available: iismc, smc"),
+    (["simulate", "vehicle.masss=3"], "vehicle.masss"),
+    (["simulate", "vehicle.mass=heavy"], "vehicle.mass"),
+    (["simulate", "controller.switching=foo"], "expected one of [sign, sat, tanh]"),
+    (["simulate", "controller.lam=1,2"], "needs --multirun"),
+    (["simulate", "-m", "controller.lam=1,-2"], "controller.lam=-2: must be > 0"),
+    (["eval", "--controller", "smc", "controller=iismc"], "given twice"),
+    (["eval", "eval.seeds=0"], "eval.seeds=0"),
+    (["compare", "baseline=pid"], "baseline"),
+    (["simulate", "sim.dt=0.5"], "sim.dt=0.5: must be in (0, 0.1]"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD)
+def test_bad_input_exits_2_with_one_message_and_no_run(cli, workdir, args, message):
+    before = len(all_runs(workdir))
+    result = cli(*args)
+    assert result.exit_code == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.output
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert len(all_runs(workdir)) == before
+
+
+def test_debug_shows_the_traceback(cli):
+    result = cli("simulate", "controller.lam=-1", "--debug")
+    assert result.exit_code == 2 and "Traceback" in result.stderr
+
+
+def test_unreachable_tracking_server_fails_fast(cli, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:9")
+    t0 = time.monotonic()
+    result = cli("simulate", SHORT)
+    assert result.exit_code == 2
+    assert "unreachable" in result.stderr
+    assert time.monotonic() - t0 < 10.0
+
+
+def test_config_show(cli):
+    result = cli("config", "show", "controller=smc", "controller.lam=7")
+    assert result.exit_code == 0
+    assert "lam: 7" in result.stdout and "name: smc" in result.stdout
+    assert "compensation: feedforward" in result.stdout
+    bad = cli("config", "show", "controller.nope=1")
+    assert bad.exit_code == 2 and "controller.nope" in bad.stderr
+    compare = cli("config", "show", "--command", "compare", "experiment=unknown_disturbance")
+    assert compare.exit_code == 0 and "compensation: none" in compare.stdout
+
+
+def test_readable_tables_without_json(cli):
+    result = cli("compare", "--seeds", "1", SHORT)
+    assert result.exit_code == 0
+    assert "Table 4" in result.stdout and "paper" in result.stdout and "auvctl ui" in result.stdout
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    return subprocess.run([sys.executable, "-m", "auvctl", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env, **kwargs)
+
+
+def test_help_imports_no_heavy_module(tmp_path):
+    code = ("import sys\nfrom auvctl.cli import app\ntry:\n    app(['--help'], prog_name='auvctl')\n"
+            "except SystemExit:\n    pass\n"
+            "print('HEAVY', [m for m in ('mlflow', 'torch', 'pandas', 'numba', 'hydra') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True)
+    assert "HEAVY []" in out.stdout
+    assert "simulate" in out.stdout and "compare" in out.stdout
+
+
+def test_entry_point_as_subprocess(workdir):
+    done = run_cli("simulate", "--controller", "iismc", "sim.duration=0.5", "--json", cwd=workdir)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["status"] == "completed"
+
+
+def test_ctrl_c_leaves_no_run_running(workdir):
+    """Ctrl-C in the middle of a multirun: the parent (created before the jobs) ends KILLED."""
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    before = {r.info.run_id for r in all_runs(workdir)}
+    proc = subprocess.Popen([sys.executable, "-m", "auvctl", "eval", "-m", "controller=smc,iismc",
+                             "eval.seeds=20000"], cwd=workdir, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        new = []
+        while time.monotonic() < deadline and not new:
+            time.sleep(0.5)
+            new = [r for r in all_runs(workdir) if r.info.run_id not in before]
+        assert new, "the parent run never started"
+        time.sleep(1.0)  # inside the first job's simulation
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, proc.stderr.read()
+    created = [r for r in all_runs(workdir) if r.info.run_id not in before]
+    assert {r.info.status for r in created} == {"KILLED"}
+    assert not [r for r in all_runs(workdir) if r.info.status == "RUNNING"]
