@@ -54,32 +54,39 @@ def _grid(rows: int, cols: int, title: str, height: float = 2.0):
     return fig, axes.ravel()
 
 
-def pose_tracking(episodes: dict[str, Episode]) -> Figure:
-    """eta against eta_d per DOF (Fig. 7)."""
-    fig, axes = _grid(3, 2, "Pose tracking")
-    first = next(iter(episodes.values()))
-    for i, ax in enumerate(axes):
-        ax.plot(first.t, first.eta_d[:, i], "k--", lw=1.2, label="reference")
-        for name, ep in episodes.items():
-            ax.plot(ep.t, ep.eta[:, i], lw=1.0, label=name)
-        ax.set_ylabel(POSE_LABELS[i])
-    axes[0].legend(fontsize="small")
+def _six_panels(episodes: dict[str, Episode], title: str, labels: tuple[str, ...], series: str,
+                desired: str | None = None, legend_title: str | None = None) -> Figure:
+    """One panel per DOF: each controller's ``series`` and, dashed, the matching ``desired`` one."""
+    fig, axes = _grid(3, 2, title)
+    for name, ep in episodes.items():
+        values = getattr(ep, series)
+        target = None if desired is None else _desired(ep, desired)
+        for i, ax in enumerate(axes):
+            line = ax.plot(ep.t, values[:, i], lw=1.0, label=name)[0]
+            if target is not None:
+                ax.plot(ep.t, target[:, i], "--", lw=0.8, color=line.get_color(), alpha=0.7)
+            ax.set_ylabel(labels[i])
+    axes[0].legend(fontsize="small", title=legend_title)
     fig.tight_layout()
     return fig
+
+
+def _desired(ep: Episode, kind: str):
+    # The reference drawn as eta - e: eta_d, with the angles unwrapped next to the vehicle's
+    # (psi_d jumps by 2 pi at t = 10 s, the tracking error does not). The desired body
+    # velocity is J(eta)^-1 eta_d_dot = nu - e_nu.
+    return ep.eta - ep.errors[:, :6] if kind == "pose" else ep.nu - ep.errors[:, 6:]
+
+
+def pose_tracking(episodes: dict[str, Episode]) -> Figure:
+    """eta against eta_d per DOF (Fig. 7)."""
+    return _six_panels(episodes, "Pose tracking", POSE_LABELS, "eta", "pose", "solid: eta, dashed: eta_d")
 
 
 def velocity_tracking(episodes: dict[str, Episode]) -> Figure:
-    """nu against the desired body velocity J(eta)^-1 eta_d_dot = nu - e_nu (Fig. 8)."""
-    fig, axes = _grid(3, 2, "Velocity tracking (body frame)")
-    for name, ep in episodes.items():
-        desired = ep.nu - ep.errors[:, 6:]
-        for i, ax in enumerate(axes):
-            line = ax.plot(ep.t, ep.nu[:, i], lw=1.0, label=name)[0]
-            ax.plot(ep.t, desired[:, i], "--", lw=0.8, color=line.get_color(), alpha=0.7)
-            ax.set_ylabel(VELOCITY_LABELS[i])
-    axes[0].legend(fontsize="small", title="solid: nu, dashed: desired")
-    fig.tight_layout()
-    return fig
+    """nu against the desired body velocity J(eta)^-1 eta_d_dot (Fig. 8)."""
+    return _six_panels(episodes, "Velocity tracking (body frame)", VELOCITY_LABELS, "nu", "velocity",
+                       "solid: nu, dashed: desired")
 
 
 def tracking_errors(episodes: dict[str, Episode]) -> Figure:
@@ -99,14 +106,7 @@ def tracking_errors(episodes: dict[str, Episode]) -> Figure:
 
 def thruster_commands(episodes: dict[str, Episode]) -> Figure:
     """Thruster commands u_p of each controller."""
-    fig, axes = _grid(3, 2, "Thruster commands u_p")
-    for name, ep in episodes.items():
-        for i, ax in enumerate(axes):
-            ax.plot(ep.t, ep.u_p[:, i], lw=0.8, label=name)
-            ax.set_ylabel(f"T{i + 1} [N]")
-    axes[0].legend(fontsize="small")
-    fig.tight_layout()
-    return fig
+    return _six_panels(episodes, "Thruster commands u_p", tuple(f"T{i + 1} [N]" for i in range(6)), "u_p")
 
 
 FIGURES = {

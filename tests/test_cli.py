@@ -218,3 +218,14 @@ def test_ctrl_c_leaves_no_run_running(workdir):
     created = [r for r in all_runs(workdir) if r.info.run_id not in before]
     assert {r.info.status for r in created} == {"KILLED"}
     assert not [r for r in all_runs(workdir) if r.info.status == "RUNNING"]
+
+
+def test_ui_serves_the_local_store_on_localhost(cli, monkeypatch):
+    calls = []
+    monkeypatch.setattr(os, "execv", lambda path, argv: calls.append(argv))
+    result = cli("ui", "--port", "5055")
+    assert result.exit_code == 0
+    (argv,) = calls
+    assert argv[1:4] == ["-m", "mlflow", "ui"]
+    assert argv[argv.index("--backend-store-uri") + 1] == "sqlite:///runs/mlflow.db"
+    assert argv[argv.index("--host") + 1] == "127.0.0.1" and argv[argv.index("--port") + 1] == "5055"
