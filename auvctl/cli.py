@@ -12,9 +12,11 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import signal
 import sys
 import time
 import traceback
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +47,14 @@ class BadInput(Exception):
 # --- overrides -------------------------------------------------------------------------
 
 
+# Hydra's own flags that auvctl passes through (inspection only: they start no run); with a value.
+HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--resolve": False, "--info": True,
+               "-i": True}
+INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
+# Set by auvctl, which reads the jobs' results from these folders.
+RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
+
+
 def _split(args: list[str]) -> tuple[list[str], list[str]]:
     """Hydra overrides and pass-through flags (e.g. --cfg job), flags last: Hydra refuses overrides after a flag."""
     overrides, flags = [], []
@@ -54,8 +64,10 @@ def _split(args: list[str]) -> tuple[list[str], list[str]]:
             flags.append(token)
             expect_value = False
         elif token.startswith("-"):
+            if token not in HYDRA_FLAGS:
+                raise BadInput(f"{token}: no such option (see --help); overrides look like key=value")
             flags.append(token)
-            expect_value = token in ("--cfg", "-c", "--package", "-p", "--info", "-i")
+            expect_value = HYDRA_FLAGS[token]
         else:
             overrides.append(token)
     return overrides, flags
@@ -89,17 +101,36 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
     try:
         parsed = OverridesParser.create().parse_overrides(overrides)
     except HydraException as exc:
-        raise BadInput(f"invalid override syntax: {str(exc).splitlines()[0]}") from None
+        raise BadInput(f"invalid override syntax: {str(exc).splitlines()[0]}") from exc
     choices: list[list[str]] = []
     for override in parsed:
         key = override.get_key_element()
+        if override.key_or_group in RESERVED_KEYS:
+            raise BadInput(f"{override.input_line}: {override.key_or_group} is set by auvctl "
+                           "(outputs go under runs/, results are read from there)")
+        if override.is_add() and override.key_or_group.split("/")[0] not in _config_groups():
+            raise BadInput(f"{override.input_line}: {override.key_or_group} is not a key of the config "
+                           "('+' may only add a config group option, e.g. +vehicle@controller.model=paper)")
         if override.is_sweep_override():
             if not multirun:
                 raise BadInput(f"{override.input_line}: sweep syntax needs --multirun (-m)")
-            choices.append([f"{key}={value}" for value in override.sweep_string_iterator()])
+            try:
+                values = list(override.sweep_string_iterator())
+            except (HydraException, ValueError) as exc:
+                raise BadInput(f"{override.input_line}: only choice (a,b,c) and range() sweeps can be listed "
+                               f"({str(exc).splitlines()[0]})") from exc
+            choices.append([f"{key}={value}" for value in values])
         else:
             choices.append([override.input_line])
     return [list(combo) for combo in itertools.product(*choices)] if choices else [[]]
+
+
+def _config_groups() -> set[str]:
+    """The config groups of the package's tree (and Hydra's own) that '+group=option' may add."""
+    from importlib import resources
+
+    root = resources.files("auvctl.conf")
+    return {p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("_")} | {"hydra"}
 
 
 def config_error_message(exc: BaseException) -> str | None:
@@ -149,7 +180,7 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
             if message is None:
                 raise
             where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
-            raise BadInput(message + where) from None
+            raise BadInput(message + where) from exc
         configs.append(cfg)
     return configs
 
@@ -208,14 +239,15 @@ def _progress(result: dict[str, Any]) -> None:
 def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
             debug: bool) -> None:
     """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130."""
+    previous_term = signal.signal(signal.SIGTERM, _terminate)  # kill: end the runs like Ctrl-C does
     try:
         overrides, flags = merge_options(args, options)
-        if any(f in ("--cfg", "-c", "--info", "-i", "--help", "-h", "--hydra-help") for f in flags):
-            _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection flags: no run
-            return
         jobs = expand_sweeps(overrides, multirun)
         configs = check_jobs(command, jobs)
-        results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug)
+        if any(f in INSPECTION_FLAGS for f in flags):
+            _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection: no run
+            return
+        results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug, len(jobs))
     except BadInput as exc:
         _fail(str(exc), debug, exc)
     except KeyboardInterrupt:
@@ -230,6 +262,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             raise
         typer.echo(f"error: {type(exc).__name__}: {exc} (--debug shows the traceback)", err=True)
         raise typer.Exit(1) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
     report = {
         "command": command,
         "status": _overall(results),
@@ -248,6 +282,10 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         raise typer.Exit(1)
 
 
+def _terminate(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _overall(results: list[dict[str, Any]]) -> str:
     statuses = {r["status"] for r in results}
     for status in ("failed", "diverged"):
@@ -264,20 +302,20 @@ def _fail(message: str, debug: bool, exc: BaseException) -> None:
 
 
 def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
-            debug: bool) -> tuple[list[dict[str, Any]], str | None]:
+            debug: bool, n_jobs: int = 1) -> tuple[list[dict[str, Any]], str | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results."""
     from auvctl.tracking import PARENT_ENV, Run, check_reachable, prepare_store, tracking_uri
 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     check_reachable(uri)  # before any simulation; mlflow itself loads later, in the job
-    stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{os.getpid()}"
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
     run_dir = RUNS_DIR / "outputs" / command / stamp
     sweep_dir = RUNS_DIR / "multirun" / command / stamp
     argv = [*overrides, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={sweep_dir}", "hydra.job.chdir=False",
             "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
         _hydra_run(command, argv, debug)
-        return [json.loads((run_dir / "result.json").read_text())], None
+        return _collect_results(run_dir, 1, single=True), None
     # A multirun creates the store and its parent run once, before any job can touch them.
     experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     previous = os.environ.get(PARENT_ENV)
@@ -291,10 +329,22 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
                 os.environ.pop(PARENT_ENV, None)
             else:
                 os.environ[PARENT_ENV] = previous
-        results = [json.loads(p.read_text()) for p in sorted(sweep_dir.glob("*/result.json"),
-                                                               key=lambda p: int(p.parent.name))]
+        results = _collect_results(sweep_dir, n_jobs)
         _log_sweep_summary(parent, results)
     return results, parent.run_id
+
+
+def _collect_results(folder: Path, n_jobs: int, single: bool = False) -> list[dict[str, Any]]:
+    """Each job's result.json, by job number; a job that wrote none is reported as failed."""
+    paths = [folder / "result.json"] if single else [folder / str(i) / "result.json" for i in range(n_jobs)]
+    results = []
+    for job, path in enumerate(paths):
+        if path.is_file():
+            results.append(json.loads(path.read_text()))
+        else:
+            results.append({"job": job, "overrides": [], "status": "failed", "controllers": {},
+                            "reason": f"the job wrote no result ({path})"})
+    return results
 
 
 def _log_sweep_summary(parent: Any, results: list[dict[str, Any]]) -> None:
@@ -308,7 +358,8 @@ def _log_sweep_summary(parent: Any, results: list[dict[str, Any]]) -> None:
             for key, value in c.get("summary", {}).items():
                 row[f"{name}.{key}"] = value
         rows.append(row)
-    parent.log_table(pd.DataFrame(rows).set_index("job"), "tables/jobs")
+    if rows:
+        parent.log_table(pd.DataFrame(rows).set_index("job"), "tables/jobs")
     failed = [r for r in results if r["status"] == "failed"]
     parent.set_tags({"status": _overall(results), "jobs": str(len(results))})
     if failed:

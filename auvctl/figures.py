@@ -147,6 +147,14 @@ def save_all(episodes: dict[str, Episode], folder: Path) -> list[Path]:
     return paths
 
 
+def _save_quietly(episodes: dict[str, Episode], folder: Path) -> None:
+    """The figure child: Ctrl-C is the parent's to handle (it ends the runs), not ours."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    save_all(episodes, folder)
+
+
 class BackgroundFigures:
     """Render the figures in a forked process while the caller logs everything else.
 
@@ -163,7 +171,7 @@ class BackgroundFigures:
         self.process = None
         if "fork" in multiprocessing.get_all_start_methods():
             self.process = multiprocessing.get_context("fork").Process(
-                target=save_all, args=(episodes, self.folder), daemon=True)
+                target=_save_quietly, args=(episodes, self.folder), daemon=True)
             self.process.start()
 
     def files(self, timeout: float = 120.0) -> list[Path]:

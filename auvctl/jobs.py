@@ -179,6 +179,8 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         status = "diverged" if diverged else "completed"
         reason = "; ".join(f"{name}: {evaluations[name].reason}" for name in diverged)
         parent.set_tags({"status": status, "reason": reason})
+        if diverged:
+            parent.fail(reason)
     return {
         "run_id": parent.run_id, "status": status, "reason": reason, "baseline": cfg.baseline,
         "controllers": results,

@@ -79,7 +79,10 @@ def _summary(run: dict[str, Any]) -> Table:
 
 
 def print_report(report: dict[str, Any], console: Console | None = None) -> None:
-    console = console or Console()
+    if console is None:
+        console = Console()
+        if not console.is_terminal:  # piped or logged: wide enough for the Table 4 layout
+            console = Console(width=max(console.width, 150))
     for run in report["runs"]:
         if len(report["runs"]) > 1:
             console.rule(f"job {run['job']}: {' '.join(run['overrides']) or '(defaults)'}")

@@ -297,9 +297,10 @@ class EvalSettings:
 
     def check(self) -> Iterator[Violation]:
         if np.isscalar(self.seeds):
-            if not (isinstance(self.seeds, int) and self.seeds >= 1):
+            if isinstance(self.seeds, bool) or not (isinstance(self.seeds, int) and self.seeds >= 1):
                 yield "seeds", self.seeds, "must be a count >= 1 or a list of seeds >= 0"
-        elif not self.seeds or not all(isinstance(x, int) and x >= 0 for x in self.seeds):
+        elif not self.seeds or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0
+                                       for x in self.seeds):
             yield "seeds", self.seeds, "must be a count >= 1 or a non-empty list of seeds >= 0"
 
 

@@ -123,12 +123,14 @@ class Run:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is not None:
-            killed = issubclass(exc_type, KeyboardInterrupt)
-            self.status = "KILLED" if killed else "FAILED"
-            self.set_tags({"status": "killed" if killed else "failed",
-                           "reason": "interrupted" if killed else f"{exc_type.__name__}: {exc}"[:5000]})
-        self._client.set_terminated(self.run_id, status=self.status)
+        try:
+            if exc_type is not None:
+                killed = issubclass(exc_type, KeyboardInterrupt)
+                self.status = "KILLED" if killed else "FAILED"
+                self.set_tags({"status": "killed" if killed else "failed",
+                               "reason": "interrupted" if killed else f"{exc_type.__name__}: {exc}"[:5000]})
+        finally:  # whatever happened above, the run ends
+            self._client.set_terminated(self.run_id, status=self.status)
         return False
 
     def fail(self, reason: str) -> None:

@@ -128,6 +128,15 @@ BAD = [
     (["eval", "eval.seeds=0"], "eval.seeds=0"),
     (["compare", "baseline=pid"], "baseline"),
     (["simulate", "sim.dt=0.5"], "sim.dt=0.5: must be in (0, 0.1]"),
+    (["simulate", "--bogus"], "--bogus: no such option"),
+    (["simulate", "-m", "--bogus"], "--bogus: no such option"),
+    (["simulate", "+newkey=1"], "newkey is not a key of the config"),
+    (["compare", "+controllers.foo.lam=1"], "controllers.foo.lam is not a key"),
+    (["simulate", "hydra.run.dir=/tmp/x"], "is set by auvctl"),
+    (["simulate", "-m", "controller=glob(*)"], "only choice"),
+    (["simulate", "controller=pid", "--cfg", "job"], "available: iismc, smc"),
+    (["eval", "eval.seeds=true"], "eval.seeds=True"),
+    (["config", "show", "--bogus"], "--bogus: no such option"),
 ]
 
 
@@ -194,8 +203,9 @@ def test_entry_point_as_subprocess(workdir):
     assert json.loads(done.stdout)["status"] == "completed"
 
 
-def test_ctrl_c_leaves_no_run_running(workdir):
-    """Ctrl-C in the middle of a multirun: the parent (created before the jobs) ends KILLED."""
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_leaves_no_run_running(workdir, sig):
+    """Ctrl-C or kill in the middle of a multirun: the parent (created before the jobs) ends KILLED."""
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     before = {r.info.run_id for r in all_runs(workdir)}
     proc = subprocess.Popen([sys.executable, "-m", "auvctl", "eval", "-m", "controller=smc,iismc",
@@ -209,12 +219,13 @@ def test_ctrl_c_leaves_no_run_running(workdir):
             new = [r for r in all_runs(workdir) if r.info.run_id not in before]
         assert new, "the parent run never started"
         time.sleep(1.0)  # inside the first job's simulation
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 130, proc.stderr.read()
+    assert "Traceback" not in proc.stderr.read()
     created = [r for r in all_runs(workdir) if r.info.run_id not in before]
     assert {r.info.status for r in created} == {"KILLED"}
     assert not [r for r in all_runs(workdir) if r.info.status == "RUNNING"]
@@ -229,3 +240,17 @@ def test_ui_serves_the_local_store_on_localhost(cli, monkeypatch):
     assert argv[1:4] == ["-m", "mlflow", "ui"]
     assert argv[argv.index("--backend-store-uri") + 1] == "sqlite:///runs/mlflow.db"
     assert argv[argv.index("--host") + 1] == "127.0.0.1" and argv[argv.index("--port") + 1] == "5055"
+
+
+def test_joblib_launcher_runs_jobs_in_parallel_processes(cli, workdir):
+    report = parse(cli("simulate", "-m", "controller=smc,iismc", SHORT, "hydra/launcher=joblib",
+                       "hydra.launcher.n_jobs=2", "--json"))
+    assert [r["status"] for r in report["runs"]] == ["completed", "completed"]
+    for r in report["runs"]:
+        assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == report["parent_run_id"]
+
+
+def test_diverged_compare_parent_is_failed(cli, workdir):
+    report = parse(cli("compare", "--seeds", "1", "experiment=unknown_disturbance", "--json"))
+    assert report["status"] == "diverged"
+    assert client(workdir).get_run(report["runs"][0]["run_id"]).info.status == "FAILED"
