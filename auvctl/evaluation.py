@@ -143,13 +143,14 @@ def channel_stats(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for channel in CHANNELS:
         out[channel] = {
-            stat: ({"mean": _num(mean.loc[channel, stat]), "spread": _num(spread.loc[channel, stat])}
-                   if with_spread else _num(mean.loc[channel, stat]))
+            stat: ({"mean": json_number(mean.loc[channel, stat]), "spread": json_number(spread.loc[channel, stat])}
+                   if with_spread else json_number(mean.loc[channel, stat]))
             for stat in METRIC_COLUMNS
         }
     return out
 
 
-def _num(value: Any) -> float | None:
+def json_number(value: Any) -> float | None:
+    """A float for JSON: NaN and inf become null (JSON has neither)."""
     value = float(value)
     return value if np.isfinite(value) else None

@@ -18,7 +18,7 @@ import pandas as pd
 
 from auvctl.control import build_controller
 from auvctl.control.tracking_error import CHANNELS
-from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate
+from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
 from auvctl.schema import validate
 from auvctl.sim import Scenario
 from auvctl.tracking import PARENT_ENV, Run, flatten, prepare_store, tracking_uri
@@ -100,12 +100,7 @@ def _attempt(fn: Callable[[], Any]) -> tuple[Any, Exception | None]:
 
 def _controller_result(ev: Evaluation, run_id: str, with_spread: bool) -> dict[str, Any]:
     return {"run_id": run_id, "status": ev.status, "reason": ev.reason, "seeds": ev.seeds,
-            "channels": channel_stats(ev, with_spread), "summary": {k: _num(v) for k, v in ev.summary().items()}}
-
-
-def _num(value: Any) -> float | None:
-    value = float(value)
-    return value if np.isfinite(value) else None
+            "channels": channel_stats(ev, with_spread), "summary": {k: json_number(v) for k, v in ev.summary().items()}}
 
 
 def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str], parent: str | None) -> Run:
@@ -173,7 +168,8 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         parent.log_table(summary, "tables/summary")
         parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
                             for key, value in row.items() if key != "status"})
-        parent.log_metrics({"paper_headline_pct": comparison.paper_headline()})
+        paper_headline = comparison.paper_headline()
+        parent.log_metrics({"paper_headline_pct": paper_headline})
         log_figures(parent)
         diverged = [name for name, ev in evaluations.items() if ev.status != "completed"]
         status = "diverged" if diverged else "completed"
@@ -185,9 +181,9 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         "run_id": parent.run_id, "status": status, "reason": reason, "baseline": cfg.baseline,
         "controllers": results,
         "table4": _records(table), "improvement": _records(improvements),
-        "summary": {name: {k: (v if isinstance(v, str) else _num(v)) for k, v in row.items()}
+        "summary": {name: {k: (v if isinstance(v, str) else json_number(v)) for k, v in row.items()}
                     for name, row in summary.iterrows()},
-        "paper_headline_pct": comparison.paper_headline(),
+        "paper_headline_pct": paper_headline,
     }
 
 
@@ -195,7 +191,7 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
     flat = frame.copy()
     if hasattr(flat.columns, "levels"):
         flat.columns = [".".join(str(c) for c in col) for col in flat.columns]
-    return {str(idx): {k: (bool(v) if isinstance(v, (bool, np.bool_)) else _num(v)) for k, v in row.items()}
+    return {str(idx): {k: (bool(v) if isinstance(v, (bool, np.bool_)) else json_number(v)) for k, v in row.items()}
             for idx, row in flat.iterrows()}
 
 
