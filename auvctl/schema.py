@@ -352,6 +352,59 @@ class CompareConfig(ScenarioConfig):
             yield "baseline", self.baseline, f"must be one of the compared controllers {sorted(self.controllers)}"
 
 
+@dataclass
+class RewardConfig:
+    """Eq. 26 with the printed conditions corrected (spec 9): r_t = sum_i r_i + k t - penalty Omega,
+    r_i = 1 / (|e_i| + iota) where |e_i| < chi_i, else -kappa |e_i|, over the 12 reported channels.
+    The paper gives no values; these are ours (12 / iota bounds the per-step sum)."""
+
+    chi: Any = field(default_factory=lambda: [0.05] * 6 + [0.1] * 6)  # a number or 12 thresholds
+    kappa: float = 10.0
+    iota: float = 0.1
+    time_bonus: float = 1.0  # k [1/s]
+    penalty: float = 1000.0  # for Omega = 1: an error left its limit or the plant diverged
+
+    def check(self) -> Iterator[Violation]:
+        yield from _check_vector("chi", self.chi, 12, "must be > 0", lambda a: a > 0)
+        yield from _check_positive(self, "iota")
+        for name in ("kappa", "time_bonus", "penalty"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                yield name, getattr(self, name), "must be >= 0"
+
+
+@dataclass
+class EnvConfig:
+    """The DIISMC tuning environment (spec 9): observation Eq. 25, action onto Table 3's ranges."""
+
+    policy_period: int = 1  # control steps per policy step (h = policy_period * dt)
+    # Table 3's DIISMC ranges, in the action order lam1, mu, xi, lam, beta, a.
+    action_low: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.01, 1.0, 0.01, 0.01])
+    action_high: list[float] = field(default_factory=lambda: [10.0, 5.0, 0.05, 10.0, 0.1, 0.5])
+    error_limits: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 0.5, 0.5, 1.0])  # |e| pose
+    obs_scale_e: list[float] = field(default_factory=lambda: [0.1] * 6)  # [m, rad]
+    obs_scale_e_dot: list[float] = field(default_factory=lambda: [0.5] * 6)  # [m/s, rad/s]
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def check(self) -> Iterator[Violation]:
+        if not (isinstance(self.policy_period, int) and self.policy_period >= 1):
+            yield "policy_period", self.policy_period, "must be a whole number of control steps >= 1"
+        yield from _check_list("action_low", self.action_low, 6, "must be finite", lambda a: True)
+        yield from _check_list("action_high", self.action_high, 6, "must be finite", lambda a: True)
+        low, high = _vector(self.action_low, 6), _vector(self.action_high, 6)
+        if low is not None and high is not None and not np.all(high > low):
+            yield "action_high", self.action_high, "must exceed action_low in every entry"
+        for name in ("error_limits", "obs_scale_e", "obs_scale_e_dot"):
+            yield from _check_list(name, getattr(self, name), 6, "entries must be > 0", lambda a: a > 0)
+
+
+@dataclass
+class TrainConfig(ScenarioConfig):
+    """Root config of training the DDPG gain tuner (`auvctl train`, `auvctl.rl.TrackingEnv`)."""
+
+    controller: Any = MISSING  # the IISMC law whose gains the agent sets
+    env: EnvConfig = field(default_factory=EnvConfig)
+
+
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig}
 
 
@@ -386,6 +439,8 @@ def register_configs() -> None:
     cs.store(group="schema", name="compare", node=CompareConfig)
     cs.store(group="schema/mlflow", name="mlflow", node=MLflowConfig)
     cs.store(group="schema/eval", name="eval", node=EvalSettings)
+    cs.store(group="schema", name="train", node=TrainConfig)
+    cs.store(group="schema/env", name="env", node=EnvConfig)
     cs.store(group="schema/vehicle", name="vehicle", node=VehicleConfig)
     cs.store(group="schema/trajectory", name="helix", node=HelixConfig)
     cs.store(group="schema/disturbance", name="disturbance", node=DisturbanceConfig)

@@ -1,0 +1,176 @@
+"""The DIISMC tuning environment: a DDPG agent sets IISMC's six parameters online (spec 9).
+
+One policy step holds the action's gains for ``env.policy_period`` control steps of the
+compiled closed loop (the integral state z persists across gain changes). Observation
+(Eq. 25, 36 values, from the *measured* state):
+
+    [e, e_dot, int_{t-h}^t e, int_{t-h}^t e_dot, e(t-h), e_dot(t-h)] / scales
+
+with e the pose error (angles wrapped), e_dot = J(eta) nu - eta_d_dot (NED), h one policy
+period, the trapezoid rule for int e over the window's samples, int e_dot = e(t) - e(t-h)
+exactly, and e(-h) = e(0), e_dot(-h) = e_dot(0) at the start. Scales: e by ``obs_scale_e``,
+e_dot by ``obs_scale_e_dot``, the integrals by the same scales times h.
+
+Action: 6 values in [-1, 1] onto Table 3's ranges, lo + (a + 1)(hi - lo) / 2, in the order
+lam1, mu, xi, lam, beta, a, each shared by the six DOFs.
+
+Reward (Eq. 26, conditions corrected): sum over the 12 reported channels (e, e_nu of the true
+state) of 1 / (|e_i| + iota) where |e_i| < chi_i, else -kappa |e_i|; plus k t; minus
+``penalty`` when the episode terminates. ``terminated``: a pose error beyond ``error_limits``
+or the plant diverged; ``truncated``: the episode's duration reached.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from auvctl.control.sliding_mode import BETA, LAM, LAM1, MU, POWER, XI
+from auvctl.control.tracking_error import tracking_errors_into
+from auvctl.scenario.trajectory import helix_reference_into
+from auvctl.sim.kernel import RUNNING, advance_member, new_batch_state, new_traces
+from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
+
+ACTION_ROWS = (LAM1, MU, XI, LAM, BETA, POWER)  # the order of the action vector
+OBS_SIZE = 36
+
+
+class TrackingEnv(gym.Env):
+    """Gymnasium environment `auvctl/IISMCTuning-v0`; build from overrides of conf/train.yaml."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, overrides: Sequence[str] = (), config: Any = None) -> None:
+        from auvctl.compose import compose_config
+        from auvctl.control import SlidingModeController, build_controller
+        from auvctl.sim import Scenario
+
+        self.config = config if config is not None else compose_config("train", list(overrides))
+        self.scenario = Scenario.from_config(self.config)
+        self.controller = build_controller(self.config.controller, self.scenario)
+        if not isinstance(self.controller, SlidingModeController):
+            raise TypeError("the tuning environment needs a sliding-mode controller config (controller=iismc)")
+        env = self.config.env
+        self.period = int(env.policy_period)
+        self.h = self.period * self.scenario.dt
+        self.low = np.asarray(env.action_low, dtype=np.float64)
+        self.high = np.asarray(env.action_high, dtype=np.float64)
+        self.limits = np.asarray(env.error_limits, dtype=np.float64)
+        scale_e = np.asarray(env.obs_scale_e, dtype=np.float64)
+        scale_de = np.asarray(env.obs_scale_e_dot, dtype=np.float64)
+        self.obs_scale = np.concatenate([scale_e, scale_de, scale_e * self.h, scale_de * self.h, scale_e, scale_de])
+        r = env.reward
+        self.chi = np.broadcast_to(np.asarray(r.chi, dtype=np.float64), (12,)).copy()
+        self.kappa, self.iota, self.time_bonus, self.penalty = r.kappa, r.iota, r.time_bonus, r.penalty
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
+        self._trig = np.empty(N_TRIG)
+        self._ref = [np.empty(6) for _ in range(3)]
+        self._err = [np.empty(6) for _ in range(3)]
+        self._state = None
+
+    # --- gymnasium API ---------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        sc = self.scenario
+        noise_seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._state = new_batch_state(sc.x0[None])
+        self._traces = new_traces(1, sc.n_steps, True)
+        draw = sc.noise.allocate(1, sc.n_steps)
+        sc.noise.fill(noise_seed, draw.sensor[0], draw.process[0])
+        self._sensor, self._process = draw.sensor, draw.process
+        self._gains = self.controller.gains[None].copy()
+        self._k = 0
+        e, e_dot = self._measured_errors(0, sc.x0)
+        self._e, self._e_dot = e, e_dot
+        self.episode_return = 0.0
+        obs = self._observation(e, e_dot, self.h * e, np.zeros(6), e, e_dot)  # e(-h) = e(0)
+        return obs, {"t": 0.0, "gains": self._gain_dict()}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        sc = self.scenario
+        gains = self.gains_from_action(action)
+        for row, value in zip(ACTION_ROWS, gains, strict=True):
+            self._gains[0, row, :] = value
+        k0, k1 = self._k, min(self._k + self.period, sc.n_steps)
+        # One member: the serial kernel, without the parallel launch of advance_sliding_mode.
+        advance_member(
+            0, k0, k1, self._state, self._gains[0], int(self.controller.switching), int(self.controller.compensation),
+            sc.plant.model, self.controller.model, sc.thrusters, sc.trajectory.params, sc.disturbance.params,
+            self.controller.disturbance.params, self._sensor, self._process, sc.params, self._traces,
+        )
+        self._k = k1
+        t = k1 * sc.dt
+        x = self._state.x[0]
+        diverged = self._state.outcome[0] != RUNNING or not np.all(np.isfinite(x))
+        if diverged:
+            e = e_dot = np.zeros(6)
+            true = np.zeros(12)
+        else:
+            e, e_dot = self._measured_errors(k1, x)
+            true = self._true_errors(k1, x)
+        window = self._window_errors(k0, k1, e) if not diverged else np.zeros((2, 6))
+        int_e = 0.5 * sc.dt * np.sum(window[1:] + window[:-1], axis=0)
+        obs = self._observation(e, e_dot, int_e, e - self._e, self._e, self._e_dot)
+        out_of_limits = bool(np.any(np.abs(true[:6]) > self.limits))
+        terminated = diverged or out_of_limits
+        reward = self.reward(true, t, terminated)
+        truncated = not terminated and k1 >= sc.n_steps
+        self._e, self._e_dot = e, e_dot
+        self.episode_return += reward
+        info = {"t": t, "gains": self._gain_dict(), "mean_abs_error": float(np.mean(np.abs(true[:6]))),
+                "termination": "diverged" if diverged else ("error_limit" if out_of_limits else "")}
+        return obs, float(reward), terminated, truncated, info
+
+    # --- pieces, public for tests and for the trainer ---------------------------------------
+
+    def gains_from_action(self, action) -> np.ndarray:
+        """lo + (a + 1)(hi - lo) / 2 for a clipped to [-1, 1]: (lam1, mu, xi, lam, beta, a)."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(6), -1.0, 1.0)
+        return self.low + (a + 1.0) * (self.high - self.low) / 2.0
+
+    def reward(self, errors: np.ndarray, t: float, terminated: bool) -> float:
+        """Eq. 26 for the 12 channel errors at time t."""
+        a = np.abs(errors)
+        per_channel = np.where(a < self.chi, 1.0 / (a + self.iota), -self.kappa * a)
+        return float(per_channel.sum() + self.time_bonus * t - (self.penalty if terminated else 0.0))
+
+    def _observation(self, e, e_dot, int_e, int_e_dot, e_prev, e_dot_prev) -> np.ndarray:
+        raw = np.concatenate([e, e_dot, int_e, int_e_dot, e_prev, e_dot_prev])
+        return (raw / self.obs_scale).astype(np.float32)
+
+    def _errors(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        eta_d, eta_d_dot, eta_d_ddot = self._ref
+        helix_reference_into(k * self.scenario.dt, self.scenario.trajectory.params, eta_d, eta_d_dot, eta_d_ddot)
+        euler_trig_into(x[:6], self._trig)
+        e, e_dot, e_nu = (np.empty(6) for _ in range(3))
+        tracking_errors_into(x[:6], x[6:], eta_d, eta_d_dot, self._trig, e, e_dot, e_nu)
+        return e, e_dot, e_nu
+
+    def _measured_errors(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        meas = x + self._sensor[0, k] if self._sensor.shape[1] else x
+        e, e_dot, _ = self._errors(k, np.ascontiguousarray(meas))
+        return e, e_dot
+
+    def _true_errors(self, k: int, x: np.ndarray) -> np.ndarray:
+        e, _, e_nu = self._errors(k, np.ascontiguousarray(x))
+        return np.concatenate([e, e_nu])
+
+    def _window_errors(self, k0: int, k1: int, e_end: np.ndarray) -> np.ndarray:
+        """Measured e at the samples k0 ... k1 of the policy period (for the trapezoid rule)."""
+        rows = [self._e]
+        for k in range(k0 + 1, k1):
+            x = np.concatenate([self._traces.eta[0, k], self._traces.nu[0, k]])
+            rows.append(self._measured_errors(k, x)[0])
+        rows.append(e_end)
+        return np.stack(rows)
+
+    def _gain_dict(self) -> dict[str, float]:
+        names = ("lam1", "mu", "xi", "lam", "beta", "a")
+        return {n: float(self._gains[0, row, 0]) for n, row in zip(names, ACTION_ROWS, strict=True)}
