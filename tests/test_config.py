@@ -22,20 +22,23 @@ def group_options() -> list[tuple[str, str]]:
     return found
 
 
-PRIMARY = ("simulate", "eval", "compare")
+PRIMARY = ("simulate", "eval", "compare", "train")
+ONLY_IN = {"env": "train"}  # groups that one primary config alone has
 
 
 def test_the_tree_has_the_groups_of_the_engine():
     groups = {g for g, _ in group_options()}
     assert {"vehicle", "trajectory", "disturbance", "noise", "controller", "sim", "eval", "mlflow",
-            "experiment"} <= groups
+            "experiment", "env"} <= groups
 
 
 @pytest.mark.parametrize(("group", "option"), group_options())
 def test_every_option_composes_and_builds(group, option):
-    # `eval` has every group; compare places controller options under controllers.<name>.
-    cfg = compose_config("eval", [f"{group}={option}"])
+    # `eval` has every shared group; compare places controller options under controllers.<name>.
+    cfg = compose_config(ONLY_IN.get(group, "eval"), [f"{group}={option}"])
     Scenario.from_config(cfg)
+    if group in ONLY_IN:
+        return
     if group == "controller":
         compose_config("compare", [f"+controller@controllers.extra={option}"])
     else:
