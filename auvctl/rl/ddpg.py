@@ -1,0 +1,153 @@
+"""DDPG and TD3 from one agent (spec 9, paper Sec. 3.3-3.4 and Table 1), CleanRL style.
+
+Actor 36 -> 128 -> 64 -> 6 (ReLU, tanh out: actions in [-1, 1]); critic: state -> 128
+(ReLU), the action concatenated at the second layer, -> 64 (ReLU) -> 1. Adam for both.
+TD3 (the paper's own suggestion, Sec. 5.1) adds twin critics (the minimum in the target),
+a delayed policy update and target-policy smoothing. One update:
+
+    a' = clip(actor_targ(s') + clip(N(0, sigma_t), -c, c), -1, 1)      (sigma_t = 0 for DDPG)
+    y  = r + gamma (1 - terminated) min_i Q_i,targ(s', a')           (bootstraps through truncation)
+    critic loss = sum_i mean (Q_i(s, a) - y)^2
+    every policy_delay updates: actor loss = -mean Q_1(s, actor(s)), then
+    theta_targ <- (1 - tau) theta_targ + tau theta                    (Polyak)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass
+class AgentSettings:
+    """Table 1's hyper-parameters (DDPG); TD3 sets twin_critics, policy_delay, target_noise."""
+
+    obs_dim: int = 36
+    act_dim: int = 6
+    actor_hidden: tuple[int, int] = (128, 64)
+    critic_hidden: tuple[int, int] = (128, 64)
+    lr_actor: float = 1e-3
+    lr_critic: float = 1e-3
+    gamma: float = 0.99
+    tau: float = 0.005
+    batch_size: int = 128
+    buffer_size: int = 1_000_000
+    twin_critics: bool = False
+    policy_delay: int = 1
+    target_noise: float = 0.0
+    target_noise_clip: float = 0.5
+
+
+class Actor(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int]) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(obs_dim, hidden[0]), nn.ReLU(), nn.Linear(hidden[0], hidden[1]), nn.ReLU(),
+                                 nn.Linear(hidden[1], act_dim), nn.Tanh())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class Critic(nn.Module):
+    """Q(s, a) with the action entering at the second layer (the paper's architecture)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, int]) -> None:
+        super().__init__()
+        self.state = nn.Linear(obs_dim, hidden[0])
+        self.joint = nn.Linear(hidden[0] + act_dim, hidden[1])
+        self.out = nn.Linear(hidden[1], 1)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        h = torch.relu(self.state(obs))
+        h = torch.relu(self.joint(torch.cat([h, act], dim=-1)))
+        return self.out(h).squeeze(-1)
+
+
+class ReplayBuffer:
+    """A ring buffer of (s, a, r, s', terminated); truncation is not stored: it bootstraps."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int) -> None:
+        self.capacity = int(capacity)
+        self.obs = np.zeros((self.capacity, obs_dim), np.float32)
+        self.act = np.zeros((self.capacity, act_dim), np.float32)
+        self.rew = np.zeros(self.capacity, np.float32)
+        self.next_obs = np.zeros((self.capacity, obs_dim), np.float32)
+        self.terminated = np.zeros(self.capacity, np.float32)
+        self.ptr = 0
+        self.size = 0
+
+    def add(self, obs, act, rew: float, next_obs, terminated: bool) -> None:
+        i = self.ptr
+        self.obs[i], self.act[i], self.rew[i], self.next_obs[i], self.terminated[i] = (
+            obs, act, rew, next_obs, float(terminated))
+        self.ptr = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, rng: np.random.Generator, batch: int) -> tuple[torch.Tensor, ...]:
+        idx = rng.integers(0, self.size, batch)
+        return tuple(torch.from_numpy(a[idx]) for a in (self.obs, self.act, self.rew, self.next_obs, self.terminated))
+
+
+class Agent:
+    """Networks, targets and optimisers of DDPG (or TD3) with one update rule."""
+
+    def __init__(self, settings: AgentSettings, seed: int = 0) -> None:
+        self.s = settings
+        torch.manual_seed(seed)
+        self.actor = Actor(settings.obs_dim, settings.act_dim, settings.actor_hidden)
+        n_critics = 2 if settings.twin_critics else 1
+        self.critics = nn.ModuleList(Critic(settings.obs_dim, settings.act_dim, settings.critic_hidden)
+                                     for _ in range(n_critics))
+        self.actor_targ = Actor(settings.obs_dim, settings.act_dim, settings.actor_hidden)
+        self.critics_targ = nn.ModuleList(Critic(settings.obs_dim, settings.act_dim, settings.critic_hidden)
+                                          for _ in range(n_critics))
+        self.actor_targ.load_state_dict(self.actor.state_dict())
+        self.critics_targ.load_state_dict(self.critics.state_dict())
+        for p in (*self.actor_targ.parameters(), *self.critics_targ.parameters()):
+            p.requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=settings.lr_actor)
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=settings.lr_critic)
+        self.updates = 0
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic policy, in [-1, 1]."""
+        return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    @torch.no_grad()
+    def td_target(self, rew: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
+        """y = r + gamma (1 - terminated) min_i Q_i,targ(s', a'), with TD3's smoothing when enabled."""
+        next_act = self.actor_targ(next_obs)
+        if self.s.target_noise > 0:
+            noise = (torch.randn_like(next_act) * self.s.target_noise).clamp(-self.s.target_noise_clip,
+                                                                           self.s.target_noise_clip)
+            next_act = (next_act + noise).clamp(-1.0, 1.0)
+        q_next = torch.stack([q(next_obs, next_act) for q in self.critics_targ]).min(dim=0).values
+        return rew + self.s.gamma * (1.0 - terminated) * q_next
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
+        obs, act, rew, next_obs, terminated = batch
+        y = self.td_target(rew, next_obs, terminated)
+        critic_loss = sum(((q(obs, act) - y) ** 2).mean() for q in self.critics)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.updates += 1
+        losses = {"critic_loss": float(critic_loss.detach())}
+        if self.updates % self.s.policy_delay == 0:
+            actor_loss = -self.critics[0](obs, self.actor(obs)).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            self.soft_update()
+            losses["actor_loss"] = float(actor_loss.detach())
+        return losses
+
+    @torch.no_grad()
+    def soft_update(self) -> None:
+        """theta_targ <- (1 - tau) theta_targ + tau theta, for the actor and every critic."""
+        for targ, online in ((self.actor_targ, self.actor), (self.critics_targ, self.critics)):
+            torch._foreach_lerp_(list(targ.parameters()), list(online.parameters()), self.s.tau)

@@ -1,0 +1,103 @@
+"""DDPG/TD3 agent: buffer, targets, Polyak, determinism, and learning a known best gain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from auvctl.rl.ddpg import Agent, AgentSettings, ReplayBuffer  # noqa: E402
+
+torch.set_num_threads(1)
+SMALL = AgentSettings(obs_dim=3, act_dim=2, actor_hidden=(16, 16), critic_hidden=(16, 16), batch_size=8)
+
+
+def test_architecture_follows_the_paper():
+    agent = Agent(AgentSettings())
+    shapes = [tuple(p.shape) for p in agent.actor.parameters()]
+    assert shapes == [(128, 36), (128,), (64, 128), (64,), (6, 64), (6,)]
+    critic = agent.critics[0]
+    assert critic.state.in_features == 36 and critic.joint.in_features == 128 + 6  # action at layer 2
+    out = agent.act(np.full(36, 100.0, np.float32))
+    assert out.shape == (6,) and np.all(np.abs(out) <= 1.0)
+
+
+def test_buffer_wraps_around():
+    buf = ReplayBuffer(5, 3, 2)
+    for i in range(7):
+        buf.add(np.full(3, i), np.full(2, i), float(i), np.full(3, i + 1), i == 6)
+    assert buf.size == 5 and buf.ptr == 2
+    np.testing.assert_array_equal(buf.rew, [5, 6, 2, 3, 4])  # 0 and 1 overwritten
+    assert buf.terminated[1] == 1.0 and buf.terminated[0] == 0.0
+    sample = buf.sample(np.random.default_rng(0), 64)
+    assert set(sample[2].numpy().tolist()) <= {2.0, 3.0, 4.0, 5.0, 6.0}
+
+
+def test_target_bootstraps_through_truncation_but_not_termination():
+    agent = Agent(SMALL)
+    next_obs = torch.randn(4, 3)
+    rew = torch.ones(4)
+    q_next = agent.critics_targ[0](next_obs, agent.actor_targ(next_obs))
+    y_alive = agent.td_target(rew, next_obs, torch.zeros(4))  # a truncated step is stored as not terminated
+    y_dead = agent.td_target(rew, next_obs, torch.ones(4))
+    torch.testing.assert_close(y_alive, rew + 0.99 * q_next.detach())
+    torch.testing.assert_close(y_dead, rew)
+
+
+def test_twin_critics_take_the_minimum():
+    agent = Agent(AgentSettings(obs_dim=3, act_dim=2, actor_hidden=(8, 8), critic_hidden=(8, 8), twin_critics=True))
+    next_obs = torch.randn(5, 3)
+    a = agent.actor_targ(next_obs)
+    q = torch.minimum(agent.critics_targ[0](next_obs, a), agent.critics_targ[1](next_obs, a)).detach()
+    torch.testing.assert_close(agent.td_target(torch.zeros(5), next_obs, torch.zeros(5)), 0.99 * q)
+
+
+def test_polyak_update():
+    agent = Agent(SMALL)
+    with torch.no_grad():
+        for p in agent.actor.parameters():
+            p.add_(1.0)
+    before = [p.clone() for p in agent.actor_targ.parameters()]
+    agent.soft_update()
+    for targ, online, old in zip(agent.actor_targ.parameters(), agent.actor.parameters(), before, strict=True):
+        torch.testing.assert_close(targ, 0.995 * old + 0.005 * online)
+
+
+def test_policy_delay():
+    agent = Agent(AgentSettings(obs_dim=3, act_dim=2, actor_hidden=(8, 8), critic_hidden=(8, 8), policy_delay=2))
+    batch = tuple(torch.randn(8, d) if d else torch.randn(8) for d in (3, 2, 0, 3, 0))
+    batch = (*batch[:4], torch.zeros(8))
+    assert "actor_loss" not in agent.update(batch)
+    assert "actor_loss" in agent.update(batch)
+
+
+def train_bandit(seed: int, updates: int) -> Agent:
+    """A one-step plant: obs x, reward -(a - 0.5 x)^2; the best gain is 0.5."""
+    agent = Agent(AgentSettings(obs_dim=1, act_dim=1, actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=64,
+                                lr_actor=3e-3, lr_critic=3e-3), seed=seed)
+    rng = np.random.default_rng(seed)
+    buf = ReplayBuffer(10_000, 1, 1)
+    for _ in range(2000):
+        x = rng.uniform(-1, 1, 1).astype(np.float32)
+        a = rng.uniform(-1, 1, 1).astype(np.float32)
+        buf.add(x, a, float(-(a[0] - 0.5 * x[0]) ** 2), x, True)
+    for _ in range(updates):
+        agent.update(buf.sample(rng, 64))
+    return agent
+
+
+def test_learns_the_best_gain_of_a_one_dimensional_plant():
+    agent = train_bandit(0, 1500)
+    x = np.linspace(-1, 1, 41, dtype=np.float32)
+    a = agent.act(x[:, None])[:, 0]
+    gain = float(np.dot(x, a) / np.dot(x, x))
+    assert gain == pytest.approx(0.5, abs=0.15)
+    # Expected regret E[(a - 0.5 x)^2]: a random policy has ~0.42; the learned one a few percent of it.
+    assert np.mean((a - 0.5 * x) ** 2) < 0.015
+
+
+def test_same_seed_same_result():
+    a, b = train_bandit(3, 50), train_bandit(3, 50)
+    for pa, pb in zip(a.actor.parameters(), b.actor.parameters(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
