@@ -1,0 +1,143 @@
+"""The training loop of the gain tuner: warm-up, exploration noise, one update per env step,
+and checkpoints that resume exactly (spec 9).
+
+A checkpoint, written at episode boundaries, holds everything the next episode depends on:
+networks, targets, optimisers, the replay buffer, the numpy and torch RNG states and the
+counters. Episode e resets the environment with seed ``seed * 1_000_003 + e``, so the
+environment needs no saved state. N episodes straight equal N/2, save, load, N/2.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from auvctl.rl.ddpg import Agent, AgentSettings, ReplayBuffer
+
+
+@dataclass
+class TrainerSettings:
+    episodes: int = 200  # the paper: 200 episodes of 10 s
+    warmup_steps: int = 1000  # uniform random actions before the policy acts
+    noise_start: float = 0.2  # Gaussian exploration std, decaying linearly over the episodes ...
+    noise_end: float = 0.1  # ... to this (Table 1's "0.1 ~ 0.2")
+    updates_per_step: int = 1
+    seed: int = 0
+    threads: int = 1  # torch threads: one is never slower for these tiny networks here
+
+
+@dataclass
+class EpisodeStats:
+    episode: int
+    steps: int
+    episode_return: float
+    termination: str  # "", "error_limit", "diverged" or "truncated"
+    mean_abs_error: float
+    noise_sigma: float
+    critic_loss: float
+    actor_loss: float
+
+
+@dataclass
+class TrainerState:
+    """Counters of the run (saved with every checkpoint)."""
+
+    episode: int = 0
+    global_step: int = 0
+    history: list[EpisodeStats] = field(default_factory=list)
+
+
+class Trainer:
+    def __init__(self, env: Any, agent: AgentSettings, settings: TrainerSettings) -> None:
+        torch.set_num_threads(settings.threads)
+        self.env = env
+        self.settings = settings
+        self.agent = Agent(agent, seed=settings.seed)
+        self.buffer = ReplayBuffer(agent.buffer_size, agent.obs_dim, agent.act_dim)
+        self.rng = np.random.default_rng(settings.seed)
+        self.state = TrainerState()
+
+    def noise_sigma(self, episode: int) -> float:
+        s = self.settings
+        frac = episode / max(s.episodes - 1, 1)
+        return s.noise_start + (s.noise_end - s.noise_start) * min(frac, 1.0)
+
+    def run_episode(self) -> EpisodeStats:
+        """One training episode: act, store (terminated only: truncation bootstraps), update."""
+        s, agent, st = self.settings, self.agent, self.state
+        sigma = self.noise_sigma(st.episode)
+        obs, _ = self.env.reset(seed=s.seed * 1_000_003 + st.episode)
+        ret, steps, losses, errors = 0.0, 0, {}, []
+        termination = ""
+        while True:
+            if st.global_step < s.warmup_steps:
+                action = self.rng.uniform(-1.0, 1.0, agent.s.act_dim).astype(np.float32)
+            else:
+                action = np.clip(agent.act(obs) + self.rng.normal(0.0, sigma, agent.s.act_dim), -1.0, 1.0)
+                action = action.astype(np.float32)
+            next_obs, reward, terminated, truncated, info = self.env.step(action)
+            self.buffer.add(obs, action, reward, next_obs, terminated)
+            obs = next_obs
+            ret += reward
+            steps += 1
+            st.global_step += 1
+            errors.append(info.get("mean_abs_error", np.nan))
+            if self.buffer.size >= agent.s.batch_size and st.global_step > s.warmup_steps:
+                for _ in range(s.updates_per_step):
+                    losses = agent.update(self.buffer.sample(self.rng, agent.s.batch_size))
+            if terminated or truncated:
+                termination = info.get("termination", "") if terminated else "truncated"
+                break
+        stats = EpisodeStats(st.episode, steps, float(ret), termination, float(np.nanmean(errors)), sigma,
+                             float(losses.get("critic_loss", np.nan)), float(losses.get("actor_loss", np.nan)))
+        st.history.append(stats)
+        st.episode += 1
+        return stats
+
+    def train(self, until_episode: int | None = None) -> list[EpisodeStats]:
+        until = self.settings.episodes if until_episode is None else until_episode
+        done = []
+        while self.state.episode < until:
+            done.append(self.run_episode())
+        return done
+
+    # --- checkpoints ------------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> None:
+        """Everything the next episode depends on, in one file (written atomically)."""
+        a = self.agent
+        payload = {
+            "actor": a.actor.state_dict(), "critics": a.critics.state_dict(),
+            "actor_targ": a.actor_targ.state_dict(), "critics_targ": a.critics_targ.state_dict(),
+            "actor_opt": a.actor_opt.state_dict(), "critic_opt": a.critic_opt.state_dict(), "updates": a.updates,
+            "buffer": {k: getattr(self.buffer, k) for k in ("obs", "act", "rew", "next_obs", "terminated", "ptr",
+                                                            "size")},
+            "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+            "state": self.state, "settings": asdict(self.settings), "agent_settings": asdict(a.s),
+        }
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with open(tmp, "wb") as fh:
+            torch.save(payload, fh, pickle_protocol=pickle.HIGHEST_PROTOCOL)
+        tmp.replace(path)
+
+    def load(self, path: str | Path) -> None:
+        payload = torch.load(path, weights_only=False)
+        a = self.agent
+        a.actor.load_state_dict(payload["actor"])
+        a.critics.load_state_dict(payload["critics"])
+        a.actor_targ.load_state_dict(payload["actor_targ"])
+        a.critics_targ.load_state_dict(payload["critics_targ"])
+        a.actor_opt.load_state_dict(payload["actor_opt"])
+        a.critic_opt.load_state_dict(payload["critic_opt"])
+        a.updates = payload["updates"]
+        for key, value in payload["buffer"].items():
+            setattr(self.buffer, key, value)
+        self.rng.bit_generator.state = payload["rng"]
+        torch.set_rng_state(payload["torch_rng"])
+        self.state = payload["state"]

@@ -1,0 +1,65 @@
+"""The training loop: warm-up, noise schedule, determinism and exact resume from a checkpoint."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("gymnasium")
+
+from auvctl.rl import TrackingEnv  # noqa: E402
+from auvctl.rl.ddpg import AgentSettings  # noqa: E402
+from auvctl.rl.train import Trainer, TrainerSettings  # noqa: E402
+
+AGENT = AgentSettings(actor_hidden=(16, 16), critic_hidden=(16, 16), batch_size=16, buffer_size=500)
+SETTINGS = TrainerSettings(episodes=4, warmup_steps=20, seed=7)
+
+
+def make_trainer() -> Trainer:
+    return Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), AGENT, SETTINGS)
+
+
+def actor_params(trainer: Trainer) -> list[np.ndarray]:
+    return [p.detach().numpy().copy() for p in trainer.agent.actor.parameters()]
+
+
+def test_noise_decays_from_0_2_to_0_1():
+    t = Trainer.__new__(Trainer)
+    t.settings = TrainerSettings(episodes=200)
+    assert t.noise_sigma(0) == pytest.approx(0.2)
+    assert t.noise_sigma(199) == pytest.approx(0.1)
+    assert t.noise_sigma(99) == pytest.approx(0.2 - 0.1 * 99 / 199)
+
+
+def test_episodes_run_and_record():
+    trainer = make_trainer()
+    stats = trainer.train()
+    assert [s.episode for s in stats] == [0, 1, 2, 3]
+    assert all(s.steps == 15 for s in stats)  # 0.3 s / (2 x 0.01 s)
+    assert stats[-1].termination == "truncated"
+    assert trainer.state.global_step == 60 and trainer.buffer.size == 60
+    assert np.isfinite(stats[-1].critic_loss)
+
+
+def test_same_seed_same_result():
+    a, b = make_trainer(), make_trainer()
+    a.train()
+    b.train()
+    for pa, pb in zip(actor_params(a), actor_params(b), strict=True):
+        np.testing.assert_array_equal(pa, pb)
+
+
+def test_resume_equals_training_straight_through(tmp_path):
+    straight = make_trainer()
+    straight.train()
+    first = make_trainer()
+    first.train(until_episode=2)
+    first.save(tmp_path / "ckpt.pt")
+    resumed = make_trainer()
+    resumed.load(tmp_path / "ckpt.pt")
+    assert resumed.state.episode == 2
+    resumed.train()
+    for pa, pb in zip(actor_params(straight), actor_params(resumed), strict=True):
+        np.testing.assert_array_equal(pa, pb)
+    assert [s.episode_return for s in straight.state.history] == [s.episode_return for s in resumed.state.history]
