@@ -398,11 +398,53 @@ class EnvConfig:
 
 
 @dataclass
+class TrainerConfig:
+    """The agent and its training (Table 1 for DDPG; TD3 adds twin critics, delay, smoothing)."""
+
+    name: str = "ddpg"
+    actor_hidden: list[int] = field(default_factory=lambda: [128, 64])
+    critic_hidden: list[int] = field(default_factory=lambda: [128, 64])
+    lr_actor: float = 1e-3
+    lr_critic: float = 1e-3
+    gamma: float = 0.99
+    tau: float = 0.005
+    batch_size: int = 128
+    buffer_size: int = 1_000_000
+    twin_critics: bool = False
+    policy_delay: int = 1
+    target_noise: float = 0.0
+    target_noise_clip: float = 0.5
+    episodes: int = 200
+    warmup_steps: int = 1000
+    noise_start: float = 0.2
+    noise_end: float = 0.1
+    updates_per_step: int = 1
+    threads: int = 1
+    checkpoint_every: int = 10  # episodes
+
+    def check(self) -> Iterator[Violation]:
+        yield from _check_positive(self, "lr_actor", "lr_critic", "tau", "batch_size", "buffer_size", "episodes",
+                                   "policy_delay", "threads", "checkpoint_every")
+        if not 0.0 <= self.gamma < 1.0:
+            yield "gamma", self.gamma, "must be in [0, 1)"
+        if self.tau > 1.0:
+            yield "tau", self.tau, "must be in (0, 1]"
+        for name in ("warmup_steps", "noise_start", "noise_end", "target_noise", "target_noise_clip"):
+            if not getattr(self, name) >= 0:
+                yield name, getattr(self, name), "must be >= 0"
+        for name in ("actor_hidden", "critic_hidden"):
+            sizes = getattr(self, name)
+            if len(sizes) != 2 or not all(isinstance(n, int) and n > 0 for n in sizes):
+                yield name, sizes, "must be two positive layer sizes"
+
+
+@dataclass
 class TrainConfig(ScenarioConfig):
     """Root config of training the DDPG gain tuner (`auvctl train`, `auvctl.rl.TrackingEnv`)."""
 
     controller: Any = MISSING  # the IISMC law whose gains the agent sets
     env: EnvConfig = field(default_factory=EnvConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
 
 
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig}
@@ -441,6 +483,7 @@ def register_configs() -> None:
     cs.store(group="schema/eval", name="eval", node=EvalSettings)
     cs.store(group="schema", name="train", node=TrainConfig)
     cs.store(group="schema/env", name="env", node=EnvConfig)
+    cs.store(group="schema/trainer", name="trainer", node=TrainerConfig)
     cs.store(group="schema/vehicle", name="vehicle", node=VehicleConfig)
     cs.store(group="schema/trajectory", name="helix", node=HelixConfig)
     cs.store(group="schema/disturbance", name="disturbance", node=DisturbanceConfig)

@@ -10,6 +10,7 @@ defaults:
   - controller: iismc
   - sim: train
   - env: paper
+  - trainer: ddpg
   - mlflow: local
   - experiment: null
 

@@ -23,7 +23,7 @@ def group_options() -> list[tuple[str, str]]:
 
 
 PRIMARY = ("simulate", "eval", "compare", "train")
-ONLY_IN = {"env": "train"}  # groups that one primary config alone has
+ONLY_IN = {"env": "train", "trainer": "train"}  # groups that one primary config alone has
 
 
 def test_the_tree_has_the_groups_of_the_engine():

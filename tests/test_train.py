@@ -63,3 +63,14 @@ def test_resume_equals_training_straight_through(tmp_path):
     for pa, pb in zip(actor_params(straight), actor_params(resumed), strict=True):
         np.testing.assert_array_equal(pa, pb)
     assert [s.episode_return for s in straight.state.history] == [s.episode_return for s in resumed.state.history]
+
+
+@pytest.mark.parametrize("name", ["ddpg", "td3"])
+def test_trainer_configs(name):
+    from auvctl.compose import compose_config
+    from auvctl.rl.train import settings_from_config
+
+    agent, loop = settings_from_config(compose_config("train", [f"trainer={name}"]))
+    assert agent.actor_hidden == (128, 64) and agent.batch_size == 128 and loop.episodes == 200
+    assert agent.twin_critics == (name == "td3") and agent.policy_delay == (2 if name == "td3" else 1)
+    assert (loop.noise_start, loop.noise_end) == (0.2, 0.1)

@@ -52,6 +52,20 @@ class TrainerState:
     history: list[EpisodeStats] = field(default_factory=list)
 
 
+def settings_from_config(cfg: Any) -> tuple[AgentSettings, TrainerSettings]:
+    """The agent's and the loop's settings from a composed train config (`trainer=ddpg|td3`)."""
+    t = cfg.trainer
+    agent = AgentSettings(
+        actor_hidden=tuple(t.actor_hidden), critic_hidden=tuple(t.critic_hidden), lr_actor=t.lr_actor,
+        lr_critic=t.lr_critic, gamma=t.gamma, tau=t.tau, batch_size=t.batch_size, buffer_size=t.buffer_size,
+        twin_critics=t.twin_critics, policy_delay=t.policy_delay, target_noise=t.target_noise,
+        target_noise_clip=t.target_noise_clip)
+    loop = TrainerSettings(episodes=t.episodes, warmup_steps=t.warmup_steps, noise_start=t.noise_start,
+                           noise_end=t.noise_end, updates_per_step=t.updates_per_step, seed=cfg.seed,
+                           threads=t.threads)
+    return agent, loop
+
+
 class Trainer:
     def __init__(self, env: Any, agent: AgentSettings, settings: TrainerSettings) -> None:
         torch.set_num_threads(settings.threads)
