@@ -7,14 +7,18 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from auvctl.rl.ddpg import Agent, AgentSettings, ReplayBuffer  # noqa: E402
+from auvctl.rl.ddpg import Agent, ReplayBuffer  # noqa: E402
+from auvctl.schema import TrainerConfig  # noqa: E402
 
 torch.set_num_threads(1)
-SMALL = AgentSettings(obs_dim=3, act_dim=2, actor_hidden=(16, 16), critic_hidden=(16, 16), batch_size=8)
+
+
+def small(**kw) -> TrainerConfig:
+    return TrainerConfig(**{"actor_hidden": [16, 16], "critic_hidden": [16, 16], "batch_size": 8, **kw})
 
 
 def test_architecture_follows_the_paper():
-    agent = Agent(AgentSettings())
+    agent = Agent(TrainerConfig())
     shapes = [tuple(p.shape) for p in agent.actor.parameters()]
     assert shapes == [(128, 36), (128,), (64, 128), (64,), (6, 64), (6,)]
     critic = agent.critics[0]
@@ -35,7 +39,7 @@ def test_buffer_wraps_around():
 
 
 def test_target_bootstraps_through_truncation_but_not_termination():
-    agent = Agent(SMALL)
+    agent = Agent(small(), 3, 2)
     next_obs = torch.randn(4, 3)
     rew = torch.ones(4)
     q_next = agent.critics_targ[0](next_obs, agent.actor_targ(next_obs))
@@ -46,7 +50,7 @@ def test_target_bootstraps_through_truncation_but_not_termination():
 
 
 def test_twin_critics_take_the_minimum():
-    agent = Agent(AgentSettings(obs_dim=3, act_dim=2, actor_hidden=(8, 8), critic_hidden=(8, 8), twin_critics=True))
+    agent = Agent(small(twin_critics=True), 3, 2)
     next_obs = torch.randn(5, 3)
     a = agent.actor_targ(next_obs)
     q = torch.minimum(agent.critics_targ[0](next_obs, a), agent.critics_targ[1](next_obs, a)).detach()
@@ -54,7 +58,7 @@ def test_twin_critics_take_the_minimum():
 
 
 def test_polyak_update():
-    agent = Agent(SMALL)
+    agent = Agent(small(), 3, 2)
     with torch.no_grad():
         for p in agent.actor.parameters():
             p.add_(1.0)
@@ -65,7 +69,7 @@ def test_polyak_update():
 
 
 def test_policy_delay():
-    agent = Agent(AgentSettings(obs_dim=3, act_dim=2, actor_hidden=(8, 8), critic_hidden=(8, 8), policy_delay=2))
+    agent = Agent(small(policy_delay=2), 3, 2)
     batch = tuple(torch.randn(8, d) if d else torch.randn(8) for d in (3, 2, 0, 3, 0))
     batch = (*batch[:4], torch.zeros(8))
     assert "actor_loss" not in agent.update(batch)
@@ -74,8 +78,8 @@ def test_policy_delay():
 
 def train_bandit(seed: int, updates: int) -> Agent:
     """A one-step plant: obs x, reward -(a - 0.5 x)^2; the best gain is 0.5."""
-    agent = Agent(AgentSettings(obs_dim=1, act_dim=1, actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=64,
-                                lr_actor=3e-3, lr_critic=3e-3), seed=seed)
+    agent = Agent(small(actor_hidden=[32, 32], critic_hidden=[32, 32], batch_size=64, lr_actor=3e-3, lr_critic=3e-3),
+                  1, 1, seed=seed)
     rng = np.random.default_rng(seed)
     buf = ReplayBuffer(10_000, 1, 1)
     for _ in range(2000):

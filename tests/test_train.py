@@ -9,15 +9,15 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("gymnasium")
 
 from auvctl.rl import TrackingEnv  # noqa: E402
-from auvctl.rl.ddpg import AgentSettings  # noqa: E402
-from auvctl.rl.train import Trainer, TrainerSettings  # noqa: E402
+from auvctl.rl.train import Trainer  # noqa: E402
+from auvctl.schema import TrainerConfig  # noqa: E402
 
-AGENT = AgentSettings(actor_hidden=(16, 16), critic_hidden=(16, 16), batch_size=16, buffer_size=500)
-SETTINGS = TrainerSettings(episodes=4, warmup_steps=20, seed=7)
+SETTINGS = TrainerConfig(actor_hidden=[16, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=500, episodes=4,
+                         warmup_steps=20)
 
 
 def make_trainer() -> Trainer:
-    return Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), AGENT, SETTINGS)
+    return Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), SETTINGS, seed=7)
 
 
 def actor_params(trainer: Trainer) -> list[np.ndarray]:
@@ -26,7 +26,7 @@ def actor_params(trainer: Trainer) -> list[np.ndarray]:
 
 def test_noise_decays_from_0_2_to_0_1():
     t = Trainer.__new__(Trainer)
-    t.settings = TrainerSettings(episodes=200)
+    t.settings = TrainerConfig(episodes=200)
     assert t.noise_sigma(0) == pytest.approx(0.2)
     assert t.noise_sigma(199) == pytest.approx(0.1)
     assert t.noise_sigma(99) == pytest.approx(0.2 - 0.1 * 99 / 199)
@@ -68,9 +68,9 @@ def test_resume_equals_training_straight_through(tmp_path):
 @pytest.mark.parametrize("name", ["ddpg", "td3"])
 def test_trainer_configs(name):
     from auvctl.compose import compose_config
-    from auvctl.rl.train import settings_from_config
 
-    agent, loop = settings_from_config(compose_config("train", [f"trainer={name}"]))
-    assert agent.actor_hidden == (128, 64) and agent.batch_size == 128 and loop.episodes == 200
-    assert agent.twin_critics == (name == "td3") and agent.policy_delay == (2 if name == "td3" else 1)
-    assert (loop.noise_start, loop.noise_end) == (0.2, 0.1)
+    trainer = Trainer.from_config(compose_config("train", [f"trainer={name}", "seed=3"]))
+    cfg = trainer.settings
+    assert trainer.agent.actor.net[0].out_features == 128 and cfg.batch_size == 128 and cfg.episodes == 200
+    assert len(trainer.agent.critics) == (2 if name == "td3" else 1) and cfg.policy_delay == (2 if name == "td3" else 1)
+    assert (cfg.noise_start, cfg.noise_end) == (0.2, 0.1) and trainer.seed == 3

@@ -14,31 +14,14 @@ a delayed policy update and target-policy smoothing. One update:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import nn
 
-
-@dataclass
-class AgentSettings:
-    """Table 1's hyper-parameters (DDPG); TD3 sets twin_critics, policy_delay, target_noise."""
-
-    obs_dim: int = 36
-    act_dim: int = 6
-    actor_hidden: tuple[int, int] = (128, 64)
-    critic_hidden: tuple[int, int] = (128, 64)
-    lr_actor: float = 1e-3
-    lr_critic: float = 1e-3
-    gamma: float = 0.99
-    tau: float = 0.005
-    batch_size: int = 128
-    buffer_size: int = 1_000_000
-    twin_critics: bool = False
-    policy_delay: int = 1
-    target_noise: float = 0.0
-    target_noise_clip: float = 0.5
+if TYPE_CHECKING:
+    from auvctl.schema import TrainerConfig
 
 
 class Actor(nn.Module):
@@ -92,18 +75,21 @@ class ReplayBuffer:
 
 
 class Agent:
-    """Networks, targets and optimisers of DDPG (or TD3) with one update rule."""
+    """Networks, targets and optimisers of DDPG (or TD3) with one update rule.
 
-    def __init__(self, settings: AgentSettings, seed: int = 0) -> None:
+    ``settings`` is a :class:`~auvctl.schema.TrainerConfig` (``trainer=ddpg|td3``).
+    """
+
+    def __init__(self, settings: TrainerConfig, obs_dim: int = 36, act_dim: int = 6, seed: int = 0) -> None:
         self.s = settings
+        self.obs_dim, self.act_dim = obs_dim, act_dim
         torch.manual_seed(seed)
-        self.actor = Actor(settings.obs_dim, settings.act_dim, settings.actor_hidden)
+        actor_hidden, critic_hidden = tuple(settings.actor_hidden), tuple(settings.critic_hidden)
         n_critics = 2 if settings.twin_critics else 1
-        self.critics = nn.ModuleList(Critic(settings.obs_dim, settings.act_dim, settings.critic_hidden)
-                                     for _ in range(n_critics))
-        self.actor_targ = Actor(settings.obs_dim, settings.act_dim, settings.actor_hidden)
-        self.critics_targ = nn.ModuleList(Critic(settings.obs_dim, settings.act_dim, settings.critic_hidden)
-                                          for _ in range(n_critics))
+        self.actor = Actor(obs_dim, act_dim, actor_hidden)
+        self.critics = nn.ModuleList(Critic(obs_dim, act_dim, critic_hidden) for _ in range(n_critics))
+        self.actor_targ = Actor(obs_dim, act_dim, actor_hidden)
+        self.critics_targ = nn.ModuleList(Critic(obs_dim, act_dim, critic_hidden) for _ in range(n_critics))
         self.actor_targ.load_state_dict(self.actor.state_dict())
         self.critics_targ.load_state_dict(self.critics.state_dict())
         for p in (*self.actor_targ.parameters(), *self.critics_targ.parameters()):

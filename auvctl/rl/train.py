@@ -10,25 +10,17 @@ environment needs no saved state. N episodes straight equal N/2, save, load, N/2
 from __future__ import annotations
 
 import pickle
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
-from auvctl.rl.ddpg import Agent, AgentSettings, ReplayBuffer
+from auvctl.rl.ddpg import Agent, ReplayBuffer
 
-
-@dataclass
-class TrainerSettings:
-    episodes: int = 200  # the paper: 200 episodes of 10 s
-    warmup_steps: int = 1000  # uniform random actions before the policy acts
-    noise_start: float = 0.2  # Gaussian exploration std, decaying linearly over the episodes ...
-    noise_end: float = 0.1  # ... to this (Table 1's "0.1 ~ 0.2")
-    updates_per_step: int = 1
-    seed: int = 0
-    threads: int = 1  # torch threads: one is never slower for these tiny networks here
+if TYPE_CHECKING:
+    from auvctl.schema import TrainerConfig
 
 
 @dataclass
@@ -52,29 +44,26 @@ class TrainerState:
     history: list[EpisodeStats] = field(default_factory=list)
 
 
-def settings_from_config(cfg: Any) -> tuple[AgentSettings, TrainerSettings]:
-    """The agent's and the loop's settings from a composed train config (`trainer=ddpg|td3`)."""
-    t = cfg.trainer
-    agent = AgentSettings(
-        actor_hidden=tuple(t.actor_hidden), critic_hidden=tuple(t.critic_hidden), lr_actor=t.lr_actor,
-        lr_critic=t.lr_critic, gamma=t.gamma, tau=t.tau, batch_size=t.batch_size, buffer_size=t.buffer_size,
-        twin_critics=t.twin_critics, policy_delay=t.policy_delay, target_noise=t.target_noise,
-        target_noise_clip=t.target_noise_clip)
-    loop = TrainerSettings(episodes=t.episodes, warmup_steps=t.warmup_steps, noise_start=t.noise_start,
-                           noise_end=t.noise_end, updates_per_step=t.updates_per_step, seed=cfg.seed,
-                           threads=t.threads)
-    return agent, loop
-
-
 class Trainer:
-    def __init__(self, env: Any, agent: AgentSettings, settings: TrainerSettings) -> None:
+    """Trains an :class:`Agent` on ``env`` with the settings of a ``TrainerConfig`` and a seed."""
+
+    def __init__(self, env: Any, settings: TrainerConfig, seed: int = 0) -> None:
         torch.set_num_threads(settings.threads)
         self.env = env
         self.settings = settings
-        self.agent = Agent(agent, seed=settings.seed)
-        self.buffer = ReplayBuffer(agent.buffer_size, agent.obs_dim, agent.act_dim)
-        self.rng = np.random.default_rng(settings.seed)
+        self.seed = int(seed)
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        self.agent = Agent(settings, obs_dim, act_dim, seed=self.seed)
+        self.buffer = ReplayBuffer(settings.buffer_size, obs_dim, act_dim)
+        self.rng = np.random.default_rng(self.seed)
         self.state = TrainerState()
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> Trainer:
+        """The tuning environment and the agent of a composed train config."""
+        from auvctl.rl.env import TrackingEnv
+
+        return cls(TrackingEnv(config=cfg), cfg.trainer, cfg.seed)
 
     def noise_sigma(self, episode: int) -> float:
         s = self.settings
@@ -85,14 +74,14 @@ class Trainer:
         """One training episode: act, store (terminated only: truncation bootstraps), update."""
         s, agent, st = self.settings, self.agent, self.state
         sigma = self.noise_sigma(st.episode)
-        obs, _ = self.env.reset(seed=s.seed * 1_000_003 + st.episode)
+        obs, _ = self.env.reset(seed=self.seed * 1_000_003 + st.episode)
         ret, steps, losses, errors = 0.0, 0, {}, []
         termination = ""
         while True:
             if st.global_step < s.warmup_steps:
-                action = self.rng.uniform(-1.0, 1.0, agent.s.act_dim).astype(np.float32)
+                action = self.rng.uniform(-1.0, 1.0, agent.act_dim).astype(np.float32)
             else:
-                action = np.clip(agent.act(obs) + self.rng.normal(0.0, sigma, agent.s.act_dim), -1.0, 1.0)
+                action = np.clip(agent.act(obs) + self.rng.normal(0.0, sigma, agent.act_dim), -1.0, 1.0)
                 action = action.astype(np.float32)
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             self.buffer.add(obs, action, reward, next_obs, terminated)
@@ -132,7 +121,7 @@ class Trainer:
             "buffer": {k: getattr(self.buffer, k) for k in ("obs", "act", "rew", "next_obs", "terminated", "ptr",
                                                             "size")},
             "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-            "state": self.state, "settings": asdict(self.settings), "agent_settings": asdict(a.s),
+            "state": self.state, "seed": self.seed,
         }
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
