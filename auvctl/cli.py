@@ -239,15 +239,22 @@ def _progress(result: dict[str, Any]) -> None:
 def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
             debug: bool) -> None:
     """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130."""
+    from auvctl.tracking import tracking_process
+
     previous_term = signal.signal(signal.SIGTERM, _terminate)  # kill: end the runs like Ctrl-C does
     try:
         overrides, flags = merge_options(args, options)
         jobs = expand_sweeps(overrides, multirun)
-        configs = check_jobs(command, jobs)
         if any(f in INSPECTION_FLAGS for f in flags):
+            check_jobs(command, jobs)
             _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection: no run
             return
-        results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug, len(jobs))
+        # MLflow loads in a forked process while this one composes and simulates (~3 s saved).
+        with tracking_process():
+            configs = check_jobs(command, jobs)
+            results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug, len(jobs))
+        global _ran
+        _ran = True
     except BadInput as exc:
         _fail(str(exc), debug, exc)
     except KeyboardInterrupt:
@@ -304,7 +311,7 @@ def _fail(message: str, debug: bool, exc: BaseException) -> None:
 def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
             debug: bool, n_jobs: int = 1) -> tuple[list[dict[str, Any]], str | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results."""
-    from auvctl.tracking import PARENT_ENV, Run, check_reachable, prepare_store, tracking_uri
+    from auvctl.tracking import PARENT_ENV, check_reachable, open_experiment, open_run, tracking_uri
 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     check_reachable(uri)  # before any simulation; mlflow itself loads later, in the job
@@ -317,9 +324,9 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
         _hydra_run(command, argv, debug)
         return _collect_results(run_dir, 1, single=True), None
     # A multirun creates the store and its parent run once, before any job can touch them.
-    experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     previous = os.environ.get(PARENT_ENV)
-    with Run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+    with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
                                                      "multirun": "true"}) as parent:
         os.environ[PARENT_ENV] = parent.run_id
         try:
@@ -447,8 +454,21 @@ def ui(
     os.execv(sys.executable, cmd)
 
 
+_ran = False  # a run command ran to its report in this process
+
+
 def main() -> None:
-    app(prog_name="auvctl")
+    try:
+        app(prog_name="auvctl")
+    except SystemExit as exc:
+        if not _ran:
+            raise
+        # After a run command everything is written, closed and terminated; skip the
+        # interpreter's teardown of mlflow, pandas, numba and friends (~1 s).
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 if __name__ == "__main__":

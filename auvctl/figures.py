@@ -48,6 +48,13 @@ def trajectory_3d(episodes: dict[str, Episode]) -> Figure:
 def _grid(rows: int, cols: int, title: str, height: float = 2.0):
     plt = _pyplot()
     fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, height * rows), sharex=True, squeeze=False)
+    # Fixed margins instead of tight_layout, which draws every figure once more (~0.8 s of
+    # 1.8); tick labels stay short (1e-3 and below get a x10^n offset) so the margins hold.
+    width, tall = 5.0 * cols, height * rows
+    fig.subplots_adjust(left=1.0 / width, right=1.0 - 0.25 / width, bottom=0.5 / tall, top=1.0 - 0.5 / tall,
+                        wspace=0.28, hspace=0.2)
+    for ax in axes.ravel():
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 4))
     fig.suptitle(title)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
@@ -67,7 +74,6 @@ def _six_panels(episodes: dict[str, Episode], title: str, labels: tuple[str, ...
                 ax.plot(ep.t, target[:, i], "--", lw=0.8, color=line.get_color(), alpha=0.7)
             ax.set_ylabel(labels[i])
     axes[0].legend(fontsize="small", title=legend_title)
-    fig.tight_layout()
     return fig
 
 
@@ -100,7 +106,6 @@ def tracking_errors(episodes: dict[str, Episode]) -> Figure:
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(f"e_{CHANNELS[channel]} [{ERROR_UNITS[channel]}]")
     axes[0].legend(fontsize="small")
-    fig.tight_layout()
     return fig
 
 
@@ -118,48 +123,42 @@ FIGURES = {
 }
 
 
-def render_all(episodes: dict[str, Episode]) -> dict[str, Figure]:
-    """Every figure for these episodes; empty episodes (diverged at t = 0) are left out."""
-    shown = {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
-    if not shown:
-        return {}
-    return {name: make(shown) for name, make in FIGURES.items()}
-
-
-def close(figures: dict[str, Figure]) -> None:
-    plt = _pyplot()
-    for fig in figures.values():
-        plt.close(fig)
-
-
-def save_all(episodes: dict[str, Episode], folder: Path) -> list[Path]:
-    """Render every figure to ``folder/<name>.png``; returns the files written."""
+def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] | None = None) -> list[Path]:
+    """Render every figure (or those named) to ``folder/<name>.png``; returns the files written."""
     folder.mkdir(parents=True, exist_ok=True)
-    rendered = render_all(episodes)
+    shown = {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
+    if not shown:  # diverged at t = 0: nothing to draw
+        return []
+    plt = _pyplot()
     paths = []
-    try:
-        for name, fig in rendered.items():
+    for name in names or tuple(FIGURES):
+        fig = FIGURES[name](shown)
+        try:
             path = folder / f"{name}.png"
             fig.savefig(path, dpi=100)
             paths.append(path)
-    finally:
-        close(rendered)
+        finally:
+            plt.close(fig)
     return paths
 
 
-def _save_quietly(episodes: dict[str, Episode], folder: Path) -> None:
-    """The figure child: Ctrl-C is the parent's to handle (it ends the runs), not ours."""
+def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...]) -> None:
+    """A figure child: Ctrl-C is the parent's to handle (it ends the runs), not ours."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    save_all(episodes, folder)
+    save_all(episodes, folder, names)
+
+
+# Two children of about equal work (measured: the error and thruster figures cost the most).
+SHARES = (("tracking_errors", "trajectory_3d", "velocity_tracking"), ("pose_tracking", "thruster_commands"))
 
 
 class BackgroundFigures:
     """Render the figures in a forked process while the caller logs everything else.
 
-    Rendering five figures takes ~2 s here, half of a `compare`; on two cores it overlaps
-    with the MLflow logging. Without ``fork`` (or if the child fails) it renders in-process.
+    Rendering five figures takes ~2 s here; split over two children it overlaps with the
+    MLflow logging. Without ``fork`` (or if the child fails) it renders in-process.
     """
 
     def __init__(self, episodes: dict[str, Episode]) -> None:
@@ -168,20 +167,22 @@ class BackgroundFigures:
 
         self.episodes = episodes
         self.folder = Path(tempfile.mkdtemp(prefix="auvctl-figures-"))
-        self.process = None
+        self.processes = []
         if "fork" in multiprocessing.get_all_start_methods():
-            self.process = multiprocessing.get_context("fork").Process(
-                target=_save_quietly, args=(episodes, self.folder), daemon=True)
-            self.process.start()
+            ctx = multiprocessing.get_context("fork")
+            self.processes = [ctx.Process(target=_save_quietly, args=(episodes, self.folder, names), daemon=True)
+                              for names in SHARES]
+            for process in self.processes:
+                process.start()
 
     def files(self, timeout: float = 120.0) -> list[Path]:
-        """Wait for the figures; the PNG files, rendered here if the child did not deliver."""
-        if self.process is not None:
-            self.process.join(timeout)
-            if self.process.is_alive():
-                self.process.kill()
-            if self.process.exitcode == 0:
-                return sorted(self.folder.glob("*.png"))
+        """Wait for the figures; the PNG files, rendered here if a child did not deliver."""
+        for process in self.processes:
+            process.join(timeout)
+            if process.is_alive():
+                process.kill()
+        if self.processes and all(p.exitcode == 0 for p in self.processes):
+            return sorted(self.folder.glob("*.png"))
         return save_all(self.episodes, self.folder)
 
     def cleanup(self) -> None:

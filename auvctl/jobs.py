@@ -11,7 +11,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -21,7 +21,10 @@ from auvctl.control.tracking_error import CHANNELS
 from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
 from auvctl.schema import validate
 from auvctl.sim import Scenario
-from auvctl.tracking import PARENT_ENV, Run, flatten, prepare_store, tracking_uri
+from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
+
+if TYPE_CHECKING:
+    from auvctl.tracking import Run  # or its RemoteRun twin: the same methods
 
 
 def _config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
@@ -36,27 +39,28 @@ def _config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
 
 
 def _timeseries(ev: Evaluation) -> str:
+    """The first seed's episode as CSV: t, pose and reference, velocities, tau, u_p, errors."""
+    import io
+
     ep = ev.episode
-    columns = {"t": ep.t}
+    names, columns = ["t"], [ep.t[:, None]]
     for i, name in enumerate(("x", "y", "z", "phi", "theta", "psi")):
-        columns[name] = ep.eta[:, i]
-        columns[f"{name}_d"] = ep.eta_d[:, i]
-    for i, name in enumerate(("u", "v", "w", "p", "q", "r")):
-        columns[name] = ep.nu[:, i]
-    for i, name in enumerate(("X", "Y", "Z", "K", "M", "N")):
-        columns[f"tau_{name}"] = ep.tau[:, i]
-    for i in range(6):
-        columns[f"u_p{i + 1}"] = ep.u_p[:, i]
-    for i, name in enumerate(CHANNELS):
-        columns[f"e_{name}"] = ep.errors[:, i]
-    return pd.DataFrame(columns).to_csv(index=False, float_format="%.8g")
+        names += [name, f"{name}_d"]
+        columns += [ep.eta[:, i:i + 1], ep.eta_d[:, i:i + 1]]
+    names += ["u", "v", "w", "p", "q", "r", *(f"tau_{n}" for n in "XYZKMN"), *(f"u_p{i + 1}" for i in range(6)),
+              *(f"e_{name}" for name in CHANNELS)]
+    columns += [ep.nu, ep.tau, ep.u_p, ep.errors]
+    buffer = io.StringIO()
+    # np.savetxt, not DataFrame.to_csv: 3-4x faster for the ~100k numbers of a 20 s episode
+    np.savetxt(buffer, np.hstack(columns), fmt="%.8g", delimiter=",", header=",".join(names), comments="")
+    return buffer.getvalue()
 
 
 def _metrics(ev: Evaluation, with_spread: bool) -> dict[str, float]:
-    mean, spread = ev.mean(), ev.spread()
-    out = {f"{ch}.{stat}": mean.loc[ch, stat] for ch in CHANNELS for stat in mean.columns}
-    if with_spread:
-        out.update({f"{ch}.{stat}.spread": spread.loc[ch, stat] for ch in CHANNELS for stat in spread.columns})
+    tables = {"": ev.mean(), ".spread": ev.spread()} if with_spread else {"": ev.mean()}
+    out = {f"{ch}.{stat}{suffix}": value for suffix, table in tables.items()
+           for ch, row in zip(table.index, table.to_numpy(), strict=True)
+           for stat, value in zip(table.columns, row, strict=True)}
     out.update(ev.summary())
     return {k: float(v) for k, v in out.items()}
 
@@ -103,10 +107,10 @@ def _controller_result(ev: Evaluation, run_id: str, with_spread: bool) -> dict[s
             "channels": channel_stats(ev, with_spread), "summary": {k: json_number(v) for k, v in ev.summary().items()}}
 
 
-def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str], parent: str | None) -> Run:
+def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str], parent: str | None) -> Any:
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    experiment_id = prepare_store(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    return Run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent)
+    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    return open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent)
 
 
 def _log_config(run: Run, container: dict[str, Any]) -> None:
@@ -156,7 +160,7 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         if error is not None:
             raise error
         for name, ev in evaluations.items():
-            with Run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
+            with open_run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
                      parent.run_id) as child:
                 child.log_params(flatten({"controller": container["controllers"][name]}))
                 _log_evaluation(child, ev, cfg, with_spread=True)

@@ -9,6 +9,7 @@ store is created once, under a file lock, before any job starts.
 from __future__ import annotations
 
 import fcntl
+import functools
 import os
 import subprocess
 import urllib.error
@@ -22,6 +23,7 @@ import auvctl
 
 DEFAULT_URI = "sqlite:///runs/mlflow.db"
 PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
+PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
 REACH_TIMEOUT_S = 5.0
 
 
@@ -81,6 +83,7 @@ def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
         return client.create_experiment(experiment, artifact_location=location)
 
 
+@functools.cache
 def git_commit() -> str:
     """The commit of the auvctl source tree, or 'unknown' outside a checkout."""
     try:
@@ -103,6 +106,15 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+def outcome(exc_type: type[BaseException] | None, exc: BaseException | None) -> tuple[str | None, str]:
+    """How a ``with`` block left a run: (None, ''), ('killed', 'interrupted') or ('failed', reason)."""
+    if exc_type is None:
+        return None, ""
+    if issubclass(exc_type, KeyboardInterrupt):
+        return "killed", "interrupted"
+    return "failed", f"{exc_type.__name__}: {exc}"
+
+
 class Run:
     """An MLflow run that is never left RUNNING: ``with Run(...) as run:`` ends it as FINISHED,
     FAILED (an exception or a diverged result) or KILLED (Ctrl-C)."""
@@ -123,15 +135,18 @@ class Run:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
+        self.end(*outcome(exc_type, exc))
+        return False
+
+    def end(self, ended: str | None, reason: str = "") -> None:
+        """Terminate the run: ``ended`` None is FINISHED (FAILED after :meth:`fail`), 'killed'
+        KILLED, 'failed' FAILED, with the reason as a tag."""
         try:
-            if exc_type is not None:
-                killed = issubclass(exc_type, KeyboardInterrupt)
-                self.status = "KILLED" if killed else "FAILED"
-                self.set_tags({"status": "killed" if killed else "failed",
-                               "reason": "interrupted" if killed else f"{exc_type.__name__}: {exc}"[:5000]})
+            if ended is not None:
+                self.status = "KILLED" if ended == "killed" else "FAILED"
+                self.set_tags({"status": ended, "reason": reason[:5000]})
         finally:  # whatever happened above, the run ends
             self._client.set_terminated(self.run_id, status=self.status)
-        return False
 
     def fail(self, reason: str) -> None:
         """End as FAILED (a diverged episode), with the reason as a tag."""
@@ -176,3 +191,46 @@ class Run:
     def log_files(self, paths: list[Path], folder: str) -> None:
         for path in paths:
             self._client.log_artifact(self.run_id, str(path), folder)
+
+
+# --- where the MLflow calls are made --------------------------------------------------------
+
+_process: Any = None  # a TrackingProcess while a CLI run command holds one (auvctl.tracking_process)
+
+
+@contextmanager
+def tracking_process() -> Iterator[None]:
+    """Make this block's MLflow calls in a forked process that starts loading MLflow now.
+
+    In-process instead where ``fork`` does not exist, or with ``AUVCTL_TRACKING_PROCESS=0``.
+    """
+    global _process
+    import multiprocessing
+
+    if os.environ.get(PROCESS_ENV, "1") == "0" or "fork" not in multiprocessing.get_all_start_methods():
+        yield
+        return
+    from auvctl.tracking_process import TrackingProcess
+
+    previous, _process = _process, TrackingProcess()
+    try:
+        yield
+    finally:
+        worker, _process = _process, previous
+        worker.close()
+
+
+def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
+    """:func:`prepare_store`, in the tracking process when there is one."""
+    if _process is not None:
+        return _process.call("prepare_store", uri, experiment, artifact_root)
+    return prepare_store(uri, experiment, artifact_root)
+
+
+def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None) -> Any:
+    """A :class:`Run`, or its :class:`~auvctl.tracking_process.RemoteRun` twin in the tracking process."""
+    if _process is not None:
+        from auvctl.tracking_process import RemoteRun
+
+        return RemoteRun(_process, experiment_id, name, tags, parent_run_id)
+    return Run(experiment_id, name, tags, parent_run_id)

@@ -1,0 +1,171 @@
+"""A forked process that loads MLflow while the CLI composes and simulates.
+
+``import mlflow`` and opening its sqlite store take ~3 s on a laptop, longer than composing a
+config and simulating a comparison. A thread cannot overlap them (the imports hold the GIL),
+so a run command forks this process first thing: it imports MLflow while the parent works,
+then makes the MLflow calls the parent sends it over a pipe (:class:`RemoteRun` mirrors
+:class:`auvctl.tracking.Run`). Calls are synchronous, so an error surfaces at the call that
+caused it, with its own type.
+
+Nothing is left RUNNING: the process ignores SIGINT/SIGTERM (the parent ends the runs, as
+KILLED, when it is interrupted), and when the pipe closes without a goodbye (the parent was
+killed), it ends every run it still holds as KILLED itself.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from collections.abc import Mapping
+from multiprocessing.connection import Connection
+from typing import Any
+
+from auvctl import tracking
+from auvctl.tracking import TrackingError, outcome
+
+
+def _serve(conn: Connection, parents_end: Connection) -> None:
+    """The worker's loop: (op, args) in, (ok, value) out, until 'close' or EOF."""
+    parents_end.close()  # else this process keeps the pipe open and never sees the parent die
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    runs: dict[str, Any] = {}
+    try:
+        import mlflow  # noqa: F401 - the point of this process: load it while the parent works
+        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401 - the store's ~1 s of imports
+    except BaseException as exc:  # noqa: BLE001 - reported on the first call
+        failure: BaseException | None = exc
+    else:
+        failure = None
+    while True:
+        try:
+            op, args = conn.recv()
+        except (EOFError, OSError):  # the parent is gone: end what it left open
+            for run in runs.values():
+                run.end("killed", "the auvctl process was killed")
+            return
+        if op == "close":
+            conn.send((True, None))
+            return
+        try:
+            if failure is not None:
+                raise failure
+            value = _dispatch(tracking, runs, op, args)
+            conn.send((True, value))
+        except BaseException as exc:  # noqa: BLE001 - every error goes back to the caller
+            conn.send((False, _portable(exc)))
+
+
+def _dispatch(tracking: Any, runs: dict[str, Any], op: str, args: tuple) -> Any:
+    if op == "prepare_store":
+        return tracking.prepare_store(*args)
+    if op == "open":
+        run = tracking.Run(*args)
+        runs[run.run_id] = run
+        return run.run_id, run.info.experiment_id
+    run_id, *rest = args
+    run = runs[run_id]
+    if op == "end":
+        del runs[run_id]
+        run.end(*rest)
+        return run.status
+    method, call_args = rest
+    if method not in RemoteRun.FORWARDED:
+        raise ValueError(f"not a Run method: {method}")
+    return getattr(run, method)(*call_args)
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """The exception itself if it pickles, else a TrackingError carrying its text."""
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # noqa: BLE001
+        return TrackingError(f"{type(exc).__name__}: {exc}")
+
+
+class TrackingProcess:
+    """The parent's handle on the worker: start it early, call it, close it."""
+
+    def __init__(self) -> None:
+        ctx = multiprocessing.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(target=_serve, args=(child, self._conn), name="auvctl-tracking", daemon=True)
+        self._process.start()
+        child.close()
+        self.used = False
+
+    def call(self, op: str, *args: Any) -> Any:
+        self.used = True
+        try:
+            self._conn.send((op, args))
+            ok, value = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            raise TrackingError(f"the tracking process ended unexpectedly ({exc})") from None
+        if not ok:
+            raise value
+        return value
+
+    def close(self) -> None:
+        """Wait for the worker to finish its calls and leave; one never used is just stopped."""
+        if not self.used:
+            self._process.kill()  # mid-import at worst: it holds no run, writes nothing
+        else:
+            try:
+                self.call("close")
+            except TrackingError:
+                pass
+        self._process.join(timeout=10)
+        self._conn.close()
+
+
+class _Info:
+    def __init__(self, run_id: str, experiment_id: str):
+        self.run_id, self.experiment_id = run_id, experiment_id
+
+
+class RemoteRun:
+    """:class:`auvctl.tracking.Run`, its MLflow calls made by the tracking process."""
+
+    FORWARDED = ("set_tags", "log_params", "log_metrics", "log_text", "log_table", "log_files", "fail")
+
+    def __init__(self, worker: TrackingProcess, experiment_id: str, name: str, tags: Mapping[str, str],
+                 parent_run_id: str | None = None):
+        self._worker = worker
+        self.run_id, experiment = worker.call("open", experiment_id, name, dict(tags), parent_run_id)
+        self.info = _Info(self.run_id, experiment)
+        self.status = "FINISHED"
+
+    def __enter__(self) -> RemoteRun:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        self.status = self._worker.call("end", self.run_id, *outcome(exc_type, exc))
+        return False
+
+    def _forward(self, method: str, *args: Any) -> Any:
+        return self._worker.call("run", self.run_id, method, args)
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        self._forward("set_tags", dict(tags))
+
+    def log_params(self, params: Mapping[str, Any]) -> None:
+        self._forward("log_params", dict(params))
+
+    def log_metrics(self, metrics: Mapping[str, float]) -> None:
+        self._forward("log_metrics", dict(metrics))
+
+    def log_text(self, text: str, path: str) -> None:
+        self._forward("log_text", text, path)
+
+    def log_table(self, frame: Any, path: str) -> None:
+        self._forward("log_table", frame, path)
+
+    def log_files(self, paths: list[Any], folder: str) -> None:
+        self._forward("log_files", list(paths), folder)
+
+    def fail(self, reason: str) -> None:
+        self.status = "FAILED"
+        self._forward("fail", reason)

@@ -1,0 +1,133 @@
+"""MLflow calls made by the tracking process: the same runs as in-process, errors that come
+back with their type, and no run left RUNNING when the CLI process is killed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from contextlib import nullcontext
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from auvctl import tracking
+from auvctl.tracking_process import RemoteRun
+
+
+@pytest.fixture(scope="module")
+def store_dir(tmp_path_factory) -> Path:
+    """One store for the module: creating a sqlite store costs seconds."""
+    return tmp_path_factory.mktemp("tracking")
+
+
+@pytest.fixture()
+def store(store_dir, monkeypatch) -> str:
+    monkeypatch.chdir(store_dir)
+    return f"sqlite:///{store_dir}/mlflow.db"
+
+
+def client(uri: str):
+    import mlflow
+
+    return mlflow.MlflowClient(uri)
+
+
+def _log_everything(run, tmp_path: Path) -> None:
+    run.log_params({"a.b": 1, "c": [1, 2]})
+    run.log_metrics({"x.std": 0.5, "nan_is_dropped": float("nan")})
+    run.set_tags({"status": "completed"})
+    run.log_text("hello", "notes/hello.txt")
+    run.log_table(pd.DataFrame({"std": [0.1, 0.2]}, index=pd.Index(["x", "y"], name="channel")), "tables/t")
+    (tmp_path / "fig.png").write_bytes(b"png")
+    run.log_files([tmp_path / "fig.png"], "figures")
+
+
+def _snapshot(uri: str, run_id: str) -> dict:
+    c = client(uri)
+    run = c.get_run(run_id)
+    tags = {k: v for k, v in run.data.tags.items() if not k.startswith("mlflow.")}
+    artifacts = sorted(a.path for folder in ("notes", "tables", "figures") for a in c.list_artifacts(run_id, folder))
+    return {"status": run.info.status, "params": run.data.params, "metrics": run.data.metrics, "tags": tags,
+            "artifacts": artifacts}
+
+
+def test_remote_run_logs_what_a_local_run_logs(store, tmp_path):
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.Run(experiment, "local", {"command": "test"}) as local:
+        _log_everything(local, tmp_path)
+    with tracking.tracking_process():
+        assert tracking.open_experiment(store, "test", str(tmp_path / "artifacts")) == experiment
+        with tracking.open_run(experiment, "remote", {"command": "test"}) as remote:
+            assert isinstance(remote, RemoteRun)
+            _log_everything(remote, tmp_path)
+    assert _snapshot(store, remote.run_id) == _snapshot(store, local.run_id)
+    assert _snapshot(store, remote.run_id)["status"] == "FINISHED"
+
+
+@pytest.mark.parametrize("ending", ["exception", "fail", "interrupt"])
+def test_remote_run_ends_as_a_local_one(store, tmp_path, ending):
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.tracking_process():
+        run = None
+        with pytest.raises((ValueError, KeyboardInterrupt)) if ending != "fail" else nullcontext():
+            with tracking.open_run(experiment, ending, {}) as run:
+                if ending == "exception":
+                    raise ValueError("bad gain")
+                if ending == "interrupt":
+                    raise KeyboardInterrupt
+                run.fail("diverged at 4.3 s")
+    logged = client(store).get_run(run.run_id)
+    expected = {"exception": ("FAILED", "ValueError: bad gain"), "fail": ("FAILED", "diverged at 4.3 s"),
+                "interrupt": ("KILLED", "interrupted")}[ending]
+    assert (logged.info.status, logged.data.tags["reason"]) == expected
+
+
+def test_an_error_in_the_tracking_process_comes_back_with_its_type(store, tmp_path):
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.tracking_process():
+        with tracking.open_run(experiment, "errors", {}) as run:
+            with pytest.raises(ValueError, match="not a Run method"):
+                tracking._process.call("run", run.run_id, "__del__", ())
+            run.log_metrics({"after": 1.0})  # the process is still serving
+    assert client(store).get_run(run.run_id).data.metrics == {"after": 1.0}
+
+
+def test_opt_out_makes_the_calls_in_process(store, monkeypatch):
+    monkeypatch.setenv(tracking.PROCESS_ENV, "0")
+    with tracking.tracking_process():
+        assert tracking._process is None
+
+
+def test_killed_cli_process_leaves_no_run_running(store, tmp_path):
+    """kill -9 of the process that holds a run: the tracking process sees the pipe close and
+    ends the run as KILLED."""
+    script = textwrap.dedent(f"""
+        import time
+        from auvctl import tracking
+        with tracking.tracking_process():
+            experiment = tracking.open_experiment({store!r}, "test", {str(tmp_path / "artifacts")!r})
+            with tracking.open_run(experiment, "doomed", {{}}) as run:
+                print(run.run_id, flush=True)
+                time.sleep(600)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=tmp_path, stdout=subprocess.PIPE, text=True)
+    try:
+        run_id = proc.stdout.readline().strip()
+        assert run_id, "the script never opened its run"
+        assert client(store).get_run(run_id).info.status == "RUNNING"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    deadline = time.monotonic() + 30
+    while client(store).get_run(run_id).info.status == "RUNNING" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    logged = client(store).get_run(run_id)
+    assert logged.info.status == "KILLED"
+    assert logged.data.tags["reason"] == "the auvctl process was killed"
