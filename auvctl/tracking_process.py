@@ -96,12 +96,18 @@ class TrackingProcess:
         self._process.start()
         child.close()
         self.used = False
+        self._unread = 0
 
     def call(self, op: str, *args: Any) -> Any:
         self.used = True
         try:
+            while self._unread:  # answers to calls that Ctrl-C interrupted: not this call's
+                self._conn.recv()
+                self._unread -= 1
             self._conn.send((op, args))
+            self._unread += 1
             ok, value = self._conn.recv()
+            self._unread -= 1
         except (EOFError, OSError) as exc:
             raise TrackingError(f"the tracking process ended unexpectedly ({exc})") from None
         if not ok:

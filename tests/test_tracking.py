@@ -97,6 +97,17 @@ def test_an_error_in_the_tracking_process_comes_back_with_its_type(store, tmp_pa
     assert client(store).get_run(run.run_id).data.metrics == {"after": 1.0}
 
 
+def test_a_call_interrupted_before_its_answer_does_not_shift_the_answers(store, tmp_path):
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.tracking_process():
+        worker = tracking._process
+        with tracking.open_run(experiment, "interrupted", {}) as run:
+            worker._conn.send(("run", (run.run_id, "log_metrics", ({"lost": 1.0},))))
+            worker._unread += 1  # as if Ctrl-C struck while waiting for that answer
+            assert worker.call("prepare_store", store, "test", str(tmp_path / "artifacts")) == experiment
+    assert client(store).get_run(run.run_id).info.status == "FINISHED"
+
+
 def test_opt_out_makes_the_calls_in_process(store, monkeypatch):
     monkeypatch.setenv(tracking.PROCESS_ENV, "0")
     with tracking.tracking_process():
