@@ -168,13 +168,16 @@ def config_error_message(exc: BaseException) -> str | None:
 def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
     """Compose and validate every job before any runs; the first bad one raises BadInput."""
     from auvctl.compose import compose_config
+    from auvctl.control import build_controller
     from auvctl.sim import Scenario
 
     configs = []
     for job in jobs:
         try:
             cfg = compose_config(command, job)
-            Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
+            scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
+            for controller in _controller_configs(command, cfg):
+                build_controller(controller, scenario)  # its own model; a DIISMC policy file that loads
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc)
             if message is None:
@@ -183,6 +186,12 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
             raise BadInput(message + where) from exc
         configs.append(cfg)
     return configs
+
+
+def _controller_configs(command: str, cfg: Any) -> list[Any]:
+    if command == "compare":
+        return list(cfg.controllers.values())
+    return [] if command == "train" else [cfg.controller]
 
 
 # --- running -------------------------------------------------------------------------------
@@ -418,6 +427,29 @@ def compare(
     execute("compare", ctx.args, {"eval.seeds": seeds}, multirun, as_json, debug)
 
 
+@app.command(context_settings=RUN_SETTINGS)
+def train(
+    ctx: typer.Context,
+    resume: str = typer.Option(None, "--resume", help="Continue training run RUN_ID from its last checkpoint."),
+    episodes: int = typer.Option(None, "--episodes", help="trainer.episodes=<n>"),
+    seed: int = typer.Option(None, "--seed", help="seed=<n>: the run's seed (networks, noise, episodes)"),
+    trainer: str = typer.Option(None, "--trainer", help="trainer=<name>: ddpg | td3"),
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """Train the DDPG gain tuner of DIISMC (conf/train.yaml); the policy is an artifact of the run [OVERRIDES]."""
+    if resume:
+        from auvctl.rl.session import RESUME_OVERRIDES
+
+        extra = [a for a in ctx.args if not a.startswith("-") and not a.startswith(RESUME_OVERRIDES)]
+        if extra or seed is not None or trainer is not None:
+            shown = " ".join(extra) or ("--seed" if seed is not None else "--trainer")
+            _fail(f"{shown}: --resume continues the run with its own config; only --episodes "
+                  "(trainer.episodes) and mlflow.* may change", debug, BadInput(shown))
+    options = {"resume": resume, "trainer.episodes": episodes, "seed": seed, "trainer": trainer}
+    execute("train", ctx.args, options, False, as_json, debug)
+
+
 @config_app.command("show", context_settings=RUN_SETTINGS)
 def config_show(
     ctx: typer.Context,
@@ -427,8 +459,8 @@ def config_show(
     """Print the composed, resolved config [OVERRIDES]."""
     try:
         overrides, _ = merge_options(ctx.args, {})
-        if command not in ("simulate", "eval", "compare"):
-            raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare")
+        if command not in ("simulate", "eval", "compare", "train"):
+            raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare, train")
         from omegaconf import OmegaConf
 
         check_jobs(command, [overrides])

@@ -199,10 +199,18 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
             for idx, row in flat.iterrows()}
 
 
+def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """`train`: see :mod:`auvctl.rl.session` (torch loads only here)."""
+    from auvctl.rl.session import train_job as run_training
+
+    return run_training(command, cfg_node, overrides)
+
+
 JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
     "simulate": single_controller_job,
     "eval": single_controller_job,
     "compare": compare_job,
+    "train": train_job,
 }
 
 

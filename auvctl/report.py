@@ -78,6 +78,22 @@ def _summary(run: dict[str, Any]) -> Table:
     return table
 
 
+def _training(run: dict[str, Any]) -> Table:
+    train = run["train"]
+    title = f"Training run {run['run_id']} ({train['trainer']}, seed {train['seed']})"
+    table = Table(title=title, title_justify="left")
+    table.add_column("")
+    table.add_column("value", justify="right")
+    rows = [("episodes", train["episodes"]), ("env steps", train["env_steps"]),
+            ("wall time (s)", train["wall_time_s"]), ("env steps/s (this session)", train["steps_per_s"]),
+            ("last episode's return", train["final_return"]),
+            (f"eval on {train['eval_experiment']} ({train['eval_seeds']} seeds): pose RMS", train.get("eval.pose_rms")),
+            ("eval: mean of the 12 stds", train.get("eval.mean_std_12"))]
+    for name, value in rows:
+        table.add_row(name, _fmt(value))
+    return table
+
+
 def print_report(report: dict[str, Any], console: Console | None = None) -> None:
     if console is None:
         console = Console()
@@ -89,7 +105,10 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
         if run["status"] == "failed":
             console.print(f"[red]failed[/red]: {run['reason']}")
             continue
-        if report["command"] == "compare":
+        if report["command"] == "train":
+            console.print(_training(run))
+            console.print(f"policy: {run['policy']}  (auvctl eval --controller diismc policy={run['policy']})")
+        elif report["command"] == "compare":
             console.print(_table4(run))
             console.print(_summary(run))
             console.print(f"The paper's own headline (DIISMC vs SMC, mean of the 12 std improvements): "

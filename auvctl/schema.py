@@ -243,6 +243,28 @@ class IISMCConfig:
 
 
 @dataclass
+class DIISMCConfig:
+    """IISMC whose (lam1, mu, xi, lam, beta, a) a trained policy sets online (spec 6, 9).
+
+    ``policy``: ``shipped`` (the policy inside the package, trained by ``auvctl train`` at the
+    paper's scale), ``runs:/<run_id>/policy`` (a training run's artifact) or a file path."""
+
+    name: str = "diismc"
+    policy: str = "shipped"
+    boundary_layer: Any = 1.0  # Phi of Eq. 13
+    switching: Switching = Switching.sign
+    width: float = 0.1
+    compensation: Compensation = Compensation.feedforward
+    model: VehicleConfig | None = None
+
+    def check(self) -> Iterator[Violation]:
+        yield from _check_gains(self, ("boundary_layer",), ())
+        yield from _check_positive(self, "width")
+        if not self.policy:
+            yield "policy", self.policy, "must be 'shipped', runs:/<run_id>/policy or a path"
+
+
+@dataclass
 class SimConfig:
     """Fixed-step simulation and its divergence limits (spec 7)."""
 
@@ -314,6 +336,7 @@ class ScenarioConfig:
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     compensation: Compensation = Compensation.feedforward  # what controllers are told of tau_d (their default)
+    policy: str = "shipped"  # the DIISMC policy controller configs take by default (controller/diismc.yaml)
     seed: int = 0
     mlflow: MLflowConfig = field(default_factory=MLflowConfig)
 
@@ -421,10 +444,13 @@ class TrainerConfig:
     updates_per_step: int = 1
     threads: int = 1
     checkpoint_every: int = 10  # episodes
+    eval_every: int = 10  # episodes: the current actor as DIISMC on the evaluation scenario
+    eval_seeds: int = 2  # noise seeds of that evaluation
+    eval_experiment: str = "paper_table4"  # the experiment preset that defines it
 
     def check(self) -> Iterator[Violation]:
         yield from _check_positive(self, "lr_actor", "lr_critic", "tau", "batch_size", "buffer_size", "episodes",
-                                   "policy_delay", "threads", "checkpoint_every")
+                                   "policy_delay", "threads", "checkpoint_every", "eval_every", "eval_seeds")
         if not 0.0 <= self.gamma < 1.0:
             yield "gamma", self.gamma, "must be in [0, 1)"
         if self.tau > 1.0:
@@ -445,9 +471,10 @@ class TrainConfig(ScenarioConfig):
     controller: Any = MISSING  # the IISMC law whose gains the agent sets
     env: EnvConfig = field(default_factory=EnvConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    resume: str | None = None  # a training run's id: continue it from its last checkpoint
 
 
-CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig}
+CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig, "diismc": DIISMCConfig}
 
 
 def violations(obj: Any, prefix: str = "") -> Iterator[Violation]:

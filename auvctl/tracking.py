@@ -119,16 +119,24 @@ class Run:
     """An MLflow run that is never left RUNNING: ``with Run(...) as run:`` ends it as FINISHED,
     FAILED (an exception or a diverged result) or KILLED (Ctrl-C)."""
 
-    def __init__(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None):
+    def __init__(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
+                 resume_run_id: str | None = None):
+        """A new run, or with ``resume_run_id`` that existing run, set RUNNING again."""
         import mlflow
 
         self._mlflow = mlflow
         self._client = mlflow.MlflowClient()
-        all_tags = {"auvctl.version": auvctl.__version__, "git_commit": git_commit(), **tags}
-        if parent_run_id:
-            all_tags["mlflow.parentRunId"] = parent_run_id
-        self.info = self._client.create_run(experiment_id, run_name=name, tags=all_tags).info
-        self.run_id = self.info.run_id
+        if resume_run_id:
+            self._client.update_run(resume_run_id, status="RUNNING")
+            self.info = self._client.get_run(resume_run_id).info
+            self.run_id = self.info.run_id
+            self.set_tags({"resumed": "true"})
+        else:
+            all_tags = {"auvctl.version": auvctl.__version__, "git_commit": git_commit(), **tags}
+            if parent_run_id:
+                all_tags["mlflow.parentRunId"] = parent_run_id
+            self.info = self._client.create_run(experiment_id, run_name=name, tags=all_tags).info
+            self.run_id = self.info.run_id
         self.status = "FINISHED"
 
     def __enter__(self) -> Run:
@@ -165,14 +173,16 @@ class Run:
         for i in range(0, len(items), 100):  # MLflow's batch limit for params
             self._client.log_batch(self.run_id, params=items[i:i + 100])
 
-    def log_metrics(self, metrics: Mapping[str, float]) -> None:
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        """One batched call (NaN and None are left out: MLflow's UI cannot plot them)."""
         import math
         import time
 
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        items = [Metric(k, float(v), now, 0) for k, v in metrics.items() if v is not None and math.isfinite(v)]
+        items = [Metric(k, float(v), now, int(step)) for k, v in metrics.items()
+                 if v is not None and math.isfinite(v)]
         for i in range(0, len(items), 1000):
             self._client.log_batch(self.run_id, metrics=items[i:i + 1000])
 
@@ -227,10 +237,31 @@ def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
     return prepare_store(uri, experiment, artifact_root)
 
 
-def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None) -> Any:
+def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
+             resume_run_id: str | None = None) -> Any:
     """A :class:`Run`, or its :class:`~auvctl.tracking_process.RemoteRun` twin in the tracking process."""
     if _process is not None:
         from auvctl.tracking_process import RemoteRun
 
-        return RemoteRun(_process, experiment_id, name, tags, parent_run_id)
-    return Run(experiment_id, name, tags, parent_run_id)
+        return RemoteRun(_process, experiment_id, name, tags, parent_run_id, resume_run_id)
+    return Run(experiment_id, name, tags, parent_run_id, resume_run_id)
+
+
+def download_artifacts(uri: str) -> Path:
+    """A ``runs:/<run_id>/<path>`` artifact as a local path (from $MLFLOW_TRACKING_URI or the
+    local store); :class:`~auvctl.control.diismc.PolicyError` when it cannot be fetched."""
+    if _process is not None:
+        return Path(_process.call("download_artifacts", uri, tracking_uri(None)))
+    return Path(fetch_artifacts(uri, tracking_uri(None)))
+
+
+def fetch_artifacts(uri: str, store: str) -> str:
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    from auvctl.control.diismc import PolicyError
+
+    try:
+        return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=store)
+    except (MlflowException, OSError) as exc:
+        raise PolicyError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None

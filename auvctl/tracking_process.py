@@ -59,6 +59,8 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
 def _dispatch(tracking: Any, runs: dict[str, Any], op: str, args: tuple) -> Any:
     if op == "prepare_store":
         return tracking.prepare_store(*args)
+    if op == "download_artifacts":
+        return tracking.fetch_artifacts(*args)
     if op == "open":
         run = tracking.Run(*args)
         runs[run.run_id] = run
@@ -138,9 +140,9 @@ class RemoteRun:
     FORWARDED = ("set_tags", "log_params", "log_metrics", "log_text", "log_table", "log_files", "fail")
 
     def __init__(self, worker: TrackingProcess, experiment_id: str, name: str, tags: Mapping[str, str],
-                 parent_run_id: str | None = None):
+                 parent_run_id: str | None = None, resume_run_id: str | None = None):
         self._worker = worker
-        self.run_id, experiment = worker.call("open", experiment_id, name, dict(tags), parent_run_id)
+        self.run_id, experiment = worker.call("open", experiment_id, name, dict(tags), parent_run_id, resume_run_id)
         self.info = _Info(self.run_id, experiment)
         self.status = "FINISHED"
 
@@ -160,8 +162,8 @@ class RemoteRun:
     def log_params(self, params: Mapping[str, Any]) -> None:
         self._forward("log_params", dict(params))
 
-    def log_metrics(self, metrics: Mapping[str, float]) -> None:
-        self._forward("log_metrics", dict(metrics))
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        self._forward("log_metrics", dict(metrics), step)
 
     def log_text(self, text: str, path: str) -> None:
         self._forward("log_text", text, path)

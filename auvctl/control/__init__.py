@@ -25,12 +25,19 @@ def _iismc(cfg: Any, model, dt: float, disturbance) -> IISMC:
                  compensation=cfg.compensation, disturbance=disturbance)
 
 
+def _diismc(cfg: Any, model, dt: float, disturbance) -> Controller:
+    from auvctl.control.diismc import DIISMC, load_policy
+
+    return DIISMC(load_policy(cfg.policy), model, dt, boundary_layer=cfg.boundary_layer, switching=cfg.switching,
+                  width=cfg.width, compensation=cfg.compensation, disturbance=disturbance)
+
+
 def build_controller(cfg: Any, scenario: Scenario) -> Controller:
     """The controller a controller config describes, computing with its own model (the plant's if null)."""
-    from auvctl.schema import IISMCConfig, SMCConfig
+    from auvctl.schema import DIISMCConfig, IISMCConfig, SMCConfig
     from auvctl.vehicle import AUV
 
-    builders = {SMCConfig: _smc, IISMCConfig: _iismc}
+    builders = {SMCConfig: _smc, IISMCConfig: _iismc, DIISMCConfig: _diismc}
     build = builders.get(type(cfg))
     if build is None:
         raise TypeError(f"no controller is registered for config type {type(cfg).__name__}")

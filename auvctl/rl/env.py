@@ -28,14 +28,18 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from auvctl.control.sliding_mode import BETA, LAM, LAM1, MU, POWER, XI
+from auvctl.control.diismc import (
+    ACTION_NAMES,
+    ACTION_ROWS,
+    OBS_SIZE,
+    gains_from_action,
+    observation_scale,
+    tuning_observations_into,
+)
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.scenario.trajectory import helix_reference_into
 from auvctl.sim.kernel import RUNNING, advance_member, new_batch_state, new_traces
 from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
-
-ACTION_ROWS = (LAM1, MU, XI, LAM, BETA, POWER)  # the order of the action vector
-OBS_SIZE = 36
 
 
 class TrackingEnv(gym.Env):
@@ -59,9 +63,7 @@ class TrackingEnv(gym.Env):
         self.low = np.asarray(env.action_low, dtype=np.float64)
         self.high = np.asarray(env.action_high, dtype=np.float64)
         self.limits = np.asarray(env.error_limits, dtype=np.float64)
-        scale_e = np.asarray(env.obs_scale_e, dtype=np.float64)
-        scale_de = np.asarray(env.obs_scale_e_dot, dtype=np.float64)
-        self.obs_scale = np.concatenate([scale_e, scale_de, scale_e * self.h, scale_de * self.h, scale_e, scale_de])
+        self.obs_scale = observation_scale(env.obs_scale_e, env.obs_scale_e_dot, self.h)
         r = env.reward
         self.chi = np.broadcast_to(np.asarray(r.chi, dtype=np.float64), (12,)).copy()
         self.kappa, self.iota, self.time_bonus, self.penalty = r.kappa, r.iota, r.time_bonus, r.penalty
@@ -85,11 +87,10 @@ class TrackingEnv(gym.Env):
         self._sensor, self._process = draw.sensor, draw.process
         self._gains = self.controller.gains[None].copy()
         self._k = 0
-        e, e_dot = self._measured_errors(0, sc.x0)
-        self._e, self._e_dot = e, e_dot
+        self._e_prev, self._e_dot_prev, self._obs = np.empty((1, 6)), np.empty((1, 6)), np.empty((1, OBS_SIZE))
+        self._observe(True, 0, 0, np.ones(1, dtype=np.bool_))  # e(-h) = e(0)
         self.episode_return = 0.0
-        obs = self._observation(e, e_dot, self.h * e, np.zeros(6), e, e_dot)  # e(-h) = e(0)
-        return obs, {"t": 0.0, "gains": self._gain_dict()}
+        return self._obs[0].astype(np.float32), {"t": 0.0, "gains": self._gain_dict()}
 
     def step(self, action):
         if self._state is None:
@@ -109,22 +110,16 @@ class TrackingEnv(gym.Env):
         t = k1 * sc.dt
         x = self._state.x[0]
         diverged = self._state.outcome[0] != RUNNING or not np.all(np.isfinite(x))
-        if diverged:
-            e = e_dot = np.zeros(6)
-            true = np.zeros(12)
-        else:
-            e, e_dot = self._measured_errors(k1, x)
-            true = self._true_errors(k1, x)
-        window = self._window_errors(k0, k1, e) if not diverged else np.zeros((2, 6))
-        int_e = 0.5 * sc.dt * np.sum(window[1:] + window[:-1], axis=0)
-        obs = self._observation(e, e_dot, int_e, e - self._e, self._e, self._e_dot)
+        true = np.zeros(12) if diverged else self._true_errors(k1, x)
+        self._observe(False, k0, k1, np.array([not diverged]))  # zeros once diverged: nothing bootstraps
+        obs = self._obs[0].astype(np.float32)
         out_of_limits = bool(np.any(np.abs(true[:6]) > self.limits))
         terminated = diverged or out_of_limits
         reward = self.reward(true, t, terminated)
         truncated = not terminated and k1 >= sc.n_steps
-        self._e, self._e_dot = e, e_dot
         self.episode_return += reward
         info = {"t": t, "gains": self._gain_dict(), "mean_abs_error": float(np.mean(np.abs(true[:6]))),
+                "max_abs_error": float(np.max(np.abs(true[:6]))),
                 "termination": "diverged" if diverged else ("error_limit" if out_of_limits else "")}
         return obs, float(reward), terminated, truncated, info
 
@@ -132,8 +127,7 @@ class TrackingEnv(gym.Env):
 
     def gains_from_action(self, action) -> np.ndarray:
         """lo + (a + 1)(hi - lo) / 2 for a clipped to [-1, 1]: (lam1, mu, xi, lam, beta, a)."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(6), -1.0, 1.0)
-        return self.low + (a + 1.0) * (self.high - self.low) / 2.0
+        return gains_from_action(np.asarray(action, dtype=np.float64).reshape(6), self.low, self.high)
 
     def reward(self, errors: np.ndarray, t: float, terminated: bool) -> float:
         """Eq. 26 for the 12 channel errors at time t."""
@@ -141,9 +135,12 @@ class TrackingEnv(gym.Env):
         per_channel = np.where(a < self.chi, 1.0 / (a + self.iota), -self.kappa * a)
         return float(per_channel.sum() + self.time_bonus * t - (self.penalty if terminated else 0.0))
 
-    def _observation(self, e, e_dot, int_e, int_e_dot, e_prev, e_dot_prev) -> np.ndarray:
-        raw = np.concatenate([e, e_dot, int_e, int_e_dot, e_prev, e_dot_prev])
-        return (raw / self.obs_scale).astype(np.float32)
+    def _observe(self, first: bool, k0: int, k1: int, running: np.ndarray) -> None:
+        """Eq. 25 at sample k1 into self._obs, with the kernel DIISMC evaluates with."""
+        sc, st = self.scenario, self._state
+        tuning_observations_into(first, k0, k1, sc.dt, st.x, self._traces.eta, self._traces.nu, self._sensor,
+                                 sc.trajectory.params, running, self.obs_scale, self._e_prev, self._e_dot_prev,
+                                 self._obs)
 
     def _errors(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         eta_d, eta_d_dot, eta_d_ddot = self._ref
@@ -153,24 +150,9 @@ class TrackingEnv(gym.Env):
         tracking_errors_into(x[:6], x[6:], eta_d, eta_d_dot, self._trig, e, e_dot, e_nu)
         return e, e_dot, e_nu
 
-    def _measured_errors(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        meas = x + self._sensor[0, k] if self._sensor.shape[1] else x
-        e, e_dot, _ = self._errors(k, np.ascontiguousarray(meas))
-        return e, e_dot
-
     def _true_errors(self, k: int, x: np.ndarray) -> np.ndarray:
         e, _, e_nu = self._errors(k, np.ascontiguousarray(x))
         return np.concatenate([e, e_nu])
 
-    def _window_errors(self, k0: int, k1: int, e_end: np.ndarray) -> np.ndarray:
-        """Measured e at the samples k0 ... k1 of the policy period (for the trapezoid rule)."""
-        rows = [self._e]
-        for k in range(k0 + 1, k1):
-            x = np.concatenate([self._traces.eta[0, k], self._traces.nu[0, k]])
-            rows.append(self._measured_errors(k, x)[0])
-        rows.append(e_end)
-        return np.stack(rows)
-
     def _gain_dict(self) -> dict[str, float]:
-        names = ("lam1", "mu", "xi", "lam", "beta", "a")
-        return {n: float(self._gains[0, row, 0]) for n, row in zip(names, ACTION_ROWS, strict=True)}
+        return {n: float(self._gains[0, row, 0]) for n, row in zip(ACTION_NAMES, ACTION_ROWS, strict=True)}

@@ -33,6 +33,7 @@ class EpisodeStats:
     noise_sigma: float
     critic_loss: float
     actor_loss: float
+    max_abs_error: float = float("nan")  # the largest pose error of the episode
 
 
 @dataclass
@@ -46,6 +47,8 @@ class TrainerState:
 
 class Trainer:
     """Trains an :class:`Agent` on ``env`` with the settings of a ``TrainerConfig`` and a seed."""
+
+    BUFFER_ARRAYS = ("obs", "act", "rew", "next_obs", "terminated")
 
     def __init__(self, env: Any, settings: TrainerConfig, seed: int = 0) -> None:
         torch.set_num_threads(settings.threads)
@@ -75,7 +78,7 @@ class Trainer:
         s, agent, st = self.settings, self.agent, self.state
         sigma = self.noise_sigma(st.episode)
         obs, _ = self.env.reset(seed=self.seed * 1_000_003 + st.episode)
-        ret, steps, losses, errors = 0.0, 0, {}, []
+        ret, steps, losses, errors, worst = 0.0, 0, {}, [], 0.0
         termination = ""
         while True:
             if st.global_step < s.warmup_steps:
@@ -90,6 +93,7 @@ class Trainer:
             steps += 1
             st.global_step += 1
             errors.append(info.get("mean_abs_error", np.nan))
+            worst = max(worst, info.get("max_abs_error", np.nan))
             if self.buffer.size >= agent.s.batch_size and st.global_step > s.warmup_steps:
                 for _ in range(s.updates_per_step):
                     losses = agent.update(self.buffer.sample(self.rng, agent.s.batch_size))
@@ -97,7 +101,8 @@ class Trainer:
                 termination = info.get("termination", "") if terminated else "truncated"
                 break
         stats = EpisodeStats(st.episode, steps, float(ret), termination, float(np.nanmean(errors)), sigma,
-                             float(losses.get("critic_loss", np.nan)), float(losses.get("actor_loss", np.nan)))
+                             float(losses.get("critic_loss", np.nan)), float(losses.get("actor_loss", np.nan)),
+                             float(worst))
         st.history.append(stats)
         st.episode += 1
         return stats
@@ -118,8 +123,9 @@ class Trainer:
             "actor": a.actor.state_dict(), "critics": a.critics.state_dict(),
             "actor_targ": a.actor_targ.state_dict(), "critics_targ": a.critics_targ.state_dict(),
             "actor_opt": a.actor_opt.state_dict(), "critic_opt": a.critic_opt.state_dict(), "updates": a.updates,
-            "buffer": {k: getattr(self.buffer, k) for k in ("obs", "act", "rew", "next_obs", "terminated", "ptr",
-                                                            "size")},
+            # the filled part only: a 10^6 buffer is 320 MB, 200 episodes fill 64 MB of it
+            "buffer": {**{k: getattr(self.buffer, k)[:self.buffer.size] for k in self.BUFFER_ARRAYS},
+                       "ptr": self.buffer.ptr, "size": self.buffer.size},
             "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
             "state": self.state, "seed": self.seed,
         }
@@ -139,8 +145,10 @@ class Trainer:
         a.actor_opt.load_state_dict(payload["actor_opt"])
         a.critic_opt.load_state_dict(payload["critic_opt"])
         a.updates = payload["updates"]
-        for key, value in payload["buffer"].items():
-            setattr(self.buffer, key, value)
+        saved = payload["buffer"]
+        for key in self.BUFFER_ARRAYS:
+            getattr(self.buffer, key)[:saved["size"]] = saved[key]
+        self.buffer.ptr, self.buffer.size = saved["ptr"], saved["size"]
         self.rng.bit_generator.state = payload["rng"]
         torch.set_rng_state(payload["torch_rng"])
         self.state = payload["state"]

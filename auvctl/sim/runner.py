@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auvctl.control.base import Controller
+from auvctl.control.diismc import ACTION_ROWS, DIISMC, tuning_observations_into
 from auvctl.control.sliding_mode import N_GAIN_ROWS, SlidingModeController
 from auvctl.errors import ConfigError
 from auvctl.scenario.disturbance import SinusoidalDisturbance
@@ -18,6 +19,7 @@ from auvctl.scenario.trajectory import Helix, Reference
 from auvctl.schema import SimConfig, SimulateConfig
 from auvctl.sim.episode import BatchResult, Episode, outcome_text
 from auvctl.sim.kernel import (
+    RUNNING,
     SimParams,
     ThrusterModel,
     advance_sliding_mode,
@@ -106,6 +108,8 @@ def run_batch(
     Member b with seed s equals ``run_episode`` with that seed, gains and state. Each member
     starts from a reset law (z = 0); ``controller`` itself is not changed.
     """
+    if isinstance(controller, DIISMC) and gains is not None:
+        raise ValueError("DIISMC's gains come from its policy; run_batch(gains=...) is for fixed-gain laws")
     sizes = [len(a) for a in (seeds, gains, x0) if a is not None]
     n = max(sizes) if sizes else 1
     seeds_arr = _broadcast_members("seeds", np.asarray([0] if seeds is None else seeds, dtype=np.int64), n)
@@ -161,6 +165,8 @@ def _run_chunk(
     scenario: Scenario, controller: SlidingModeController, seeds: np.ndarray, gains: np.ndarray,
     x0: np.ndarray, record: bool, noise_buffers: NoiseDraw | None = None,
 ) -> BatchResult:
+    if isinstance(controller, DIISMC):
+        return _run_tuned_chunk(scenario, controller, seeds, x0, record, noise_buffers)
     state = new_batch_state(x0)
     traces = new_traces(len(seeds), scenario.n_steps, record)
     sensor, process = _draw_noise(scenario, seeds, noise_buffers)
@@ -169,6 +175,38 @@ def _run_chunk(
         scenario.plant.model, controller.model, scenario.thrusters, scenario.trajectory.params,
         scenario.disturbance.params, controller.disturbance.params, sensor, process, scenario.params, traces,
     )
+    return _collect(scenario, state, traces, record)
+
+
+def _run_tuned_chunk(
+    scenario: Scenario, controller: DIISMC, seeds: np.ndarray, x0: np.ndarray, record: bool,
+    noise_buffers: NoiseDraw | None = None,
+) -> BatchResult:
+    """DIISMC: every policy period, Eq. 25 for all members (compiled), the policy (one batched
+    numpy forward pass), then the compiled law for the period under the new gains."""
+    policy, period, n = controller.policy, controller.period, len(seeds)
+    state = new_batch_state(x0)
+    traces = new_traces(n, scenario.n_steps, record or period > 1)  # the window's inner samples
+    sensor, process = _draw_noise(scenario, seeds, noise_buffers)
+    gains = np.repeat(controller.gains[None], n, axis=0)
+    obs, e_prev, e_dot_prev = np.empty((n, 36)), np.empty((n, 6)), np.empty((n, 6))
+    helix = scenario.trajectory.params
+    k0 = 0
+    tuning_observations_into(True, 0, 0, scenario.dt, state.x, traces.eta, traces.nu, sensor, helix,
+                             state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
+    while k0 <= scenario.n_steps:
+        gains[:, ACTION_ROWS, :] = policy.gains(obs)[:, :, None]
+        k1 = min(k0 + period, scenario.n_steps + 1)
+        advance_sliding_mode(
+            k0, k1, state, gains, int(controller.switching), int(controller.compensation),
+            scenario.plant.model, controller.model, scenario.thrusters, helix,
+            scenario.disturbance.params, controller.disturbance.params, sensor, process, scenario.params, traces,
+        )
+        if k1 > scenario.n_steps or not np.any(state.outcome == RUNNING):
+            break
+        tuning_observations_into(False, k0, k1, scenario.dt, state.x, traces.eta, traces.nu, sensor, helix,
+                                 state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
+        k0 = k1
     return _collect(scenario, state, traces, record)
 
 

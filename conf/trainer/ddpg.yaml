@@ -23,3 +23,6 @@ noise_end: 0.1
 updates_per_step: 1
 threads: 1                  # torch threads
 checkpoint_every: 10        # episodes
+eval_every: 10              # episodes: the current actor as DIISMC on the evaluation scenario
+eval_seeds: 2               # noise seeds of that evaluation
+eval_experiment: paper_table4

@@ -1,0 +1,1 @@
+"""Trained policies shipped with auvctl (``diismc/``: the DIISMC gain tuner, see its README)."""

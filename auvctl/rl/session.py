@@ -1,0 +1,216 @@
+"""`auvctl train`: the :class:`~auvctl.rl.train.Trainer` with a progress bar, an MLflow run,
+periodic evaluation, checkpoints and resume.
+
+The MLflow run gets per-episode metrics (return, length, termination, mean and max error,
+actor and critic loss, noise sigma; step = episode), an evaluation of the current actor as
+DIISMC on the evaluation scenario every ``trainer.eval_every`` episodes (``eval.*``), and
+every ``trainer.checkpoint_every`` episodes a checkpoint, written to
+``runs/checkpoints/<run_id>/checkpoint.pt`` and logged as the artifact
+``checkpoints/checkpoint.pt``. At the end: the policy artifact ``policy/`` (``policy.npz``:
+actor, observation scales, action ranges, policy period, dt; ``policy.json``: what it is).
+
+``auvctl train --resume RUN_ID`` reopens that run with the config it was started with and
+continues from its last checkpoint: after a crash or ``kill -9`` only the episodes since that
+checkpoint are redone (and then logged again at the same steps).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
+
+CHECKPOINTS = Path("runs") / "checkpoints"
+TERMINATIONS = {"truncated": 0, "error_limit": 1, "diverged": 2, "": 3}  # the metric's code
+
+
+def _episode_metrics(s: Any) -> dict[str, float]:
+    return {"return": s.episode_return, "length": s.steps, "termination": TERMINATIONS.get(s.termination, 3),
+            "mean_abs_error": s.mean_abs_error, "max_abs_error": s.max_abs_error, "critic_loss": s.critic_loss,
+            "actor_loss": s.actor_loss, "noise_sigma": s.noise_sigma}
+
+
+class Evaluator:
+    """The current actor as DIISMC on the evaluation scenario (``trainer.eval_experiment``)."""
+
+    def __init__(self, cfg: Any) -> None:
+        from auvctl.compose import compose_config
+        from auvctl.sim import Scenario
+
+        self.cfg = cfg
+        ecfg = compose_config("eval", [f"experiment={cfg.trainer.eval_experiment}", "controller=iismc"])
+        self.scenario = Scenario.from_config(ecfg)
+        self.seeds = list(range(cfg.trainer.eval_seeds))
+
+    def policy(self, actor: Any, meta: dict[str, Any] | None = None):
+        from auvctl.control.diismc import GainPolicy
+
+        return GainPolicy.from_actor(actor, self.cfg.env, self.cfg.sim.dt, meta)
+
+    def __call__(self, actor: Any) -> dict[str, float]:
+        from auvctl.control.diismc import DIISMC
+        from auvctl.evaluation import evaluate
+
+        sc = self.scenario
+        controller = DIISMC(self.policy(actor), sc.plant.model, sc.dt, disturbance=sc.disturbance,
+                            compensation=self.cfg.compensation)
+        ev = evaluate(sc, controller, self.seeds, "diismc")
+        summary = ev.summary()
+        return {"eval.pose_rms": summary["pose_rms"], "eval.mean_std_12": summary["mean_std_12"],
+                "eval.completed": float(ev.status == "completed")}
+
+
+def _progress():
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[status]}"),
+                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), transient=False,
+                    console=_stderr_console())
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _checkpoint_path(run_id: str) -> Path:
+    return CHECKPOINTS / run_id / "checkpoint.pt"
+
+
+def _find_checkpoint(run_id: str) -> Path:
+    """The run's last checkpoint: on disk if it is there, else its artifact."""
+    from auvctl.errors import ConfigError
+
+    local = _checkpoint_path(run_id)
+    if local.is_file():
+        return local
+    from auvctl.control.diismc import PolicyError
+    from auvctl.tracking import download_artifacts
+
+    try:
+        fetched = download_artifacts(f"runs:/{run_id}/checkpoints/checkpoint.pt")
+    except PolicyError as exc:
+        raise ConfigError("--resume", run_id, f"has no checkpoint to resume from ({exc})") from None
+    return fetched
+
+
+RESUME_OVERRIDES = ("trainer.episodes=", "resume=", "mlflow.")  # what --resume may change
+
+
+def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:
+    """The run's own config (its config.yaml artifact), with trainer.episodes from the command line."""
+    from omegaconf import OmegaConf
+
+    from auvctl.control.diismc import PolicyError
+    from auvctl.errors import ConfigError
+    from auvctl.schema import IISMCConfig, TrainConfig
+    from auvctl.tracking import download_artifacts
+
+    run_id = cfg_node.resume
+    try:
+        stored = OmegaConf.load(download_artifacts(f"runs:/{run_id}/config.yaml"))
+    except PolicyError as exc:
+        raise ConfigError("--resume", run_id, f"is not a training run of this store ({exc})") from None
+    controller = stored.pop("controller")
+    merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored)
+    merged.controller = OmegaConf.merge(OmegaConf.structured(IISMCConfig), controller)
+    merged.resume = run_id
+    merged.mlflow = cfg_node.mlflow
+    if any(o.startswith("trainer.episodes=") for o in overrides):
+        merged.trainer.episodes = cfg_node.trainer.episodes
+    return merged
+
+
+def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """Train (or continue) the gain tuner; one MLflow run; returns the JSON-ready result."""
+    from omegaconf import OmegaConf
+
+    from auvctl.rl.train import Trainer
+    from auvctl.schema import validate
+
+    if cfg_node.resume:
+        cfg_node = _resumed_config(cfg_node, overrides)
+    container = OmegaConf.to_container(cfg_node, resolve=True, enum_to_str=True)
+    container.pop("hydra", None)
+    cfg = OmegaConf.to_object(cfg_node)
+    validate(cfg)
+    resume = cfg.resume
+    trainer = Trainer.from_config(cfg)
+    evaluator = Evaluator(cfg)
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    if resume:
+        trainer.load(_find_checkpoint(resume))
+    tags = {"command": command, "overrides": " ".join(overrides), "controller": "diismc",
+            "trainer": cfg.trainer.name}
+    t0 = time.perf_counter()
+    steps0 = trainer.state.global_step
+    last_eval: dict[str, float] = {}
+    with open_run(experiment_id, f"train-{cfg.trainer.name}", tags, os.environ.get(PARENT_ENV), resume) as run:
+        if not resume:
+            run.log_params(flatten(container))
+            run.log_text(OmegaConf.to_yaml(container), "config.yaml")
+        checkpoint = _checkpoint_path(run.run_id)
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        episodes = cfg.trainer.episodes
+        with _progress() as bar:
+            task = bar.add_task("train", total=episodes, completed=trainer.state.episode, status="")
+            while trainer.state.episode < episodes:
+                stats = trainer.run_episode()
+                ep = stats.episode
+                metrics = _episode_metrics(stats)
+                if (ep + 1) % cfg.trainer.eval_every == 0 or ep + 1 == episodes:
+                    last_eval = evaluator(trainer.agent.actor)
+                    metrics.update(last_eval)
+                run.log_metrics(metrics, step=ep)
+                if (ep + 1) % cfg.trainer.checkpoint_every == 0 or ep + 1 == episodes:
+                    trainer.save(checkpoint)
+                    run.log_files([checkpoint], "checkpoints")
+                rate = (trainer.state.global_step - steps0) / max(time.perf_counter() - t0, 1e-9)
+                bar.update(task, completed=ep + 1, status=f"return {stats.episode_return:9.0f}  "
+                           f"mean|e| {stats.mean_abs_error:.4f}  {rate:5.0f} steps/s")
+        wall = time.perf_counter() - t0
+        summary = {
+            "run_id": run.run_id, "trainer": cfg.trainer.name, "episodes": episodes, "seed": cfg.seed,
+            "env_steps": trainer.state.global_step, "wall_time_s": wall,
+            "steps_per_s": (trainer.state.global_step - steps0) / max(wall, 1e-9),
+            "final_return": trainer.state.history[-1].episode_return if trainer.state.history else None,
+            "eval_experiment": cfg.trainer.eval_experiment, "eval_seeds": cfg.trainer.eval_seeds, **last_eval,
+        }
+        policy = evaluator.policy(trainer.agent.actor, {"source": f"runs:/{run.run_id}/policy", **summary})
+        folder = CHECKPOINTS / run.run_id / "policy"
+        policy.save(folder)
+        (folder / "policy.json").write_text(json.dumps(_describe(policy), indent=1))
+        run.log_files(sorted(folder.iterdir()), "policy")
+        run.log_metrics({"wall_time_s": wall, "steps_per_s": summary["steps_per_s"]}, step=episodes)
+        run.set_tags({"status": "completed"})
+    return {"run_id": run.run_id, "status": "completed", "reason": "", "controllers": {}, "train": summary,
+            "policy": f"runs:/{run.run_id}/policy", "policy_dir": str(folder.resolve())}
+
+
+def _describe(policy: Any) -> dict[str, Any]:
+    """policy.json: a reader's view of policy.npz."""
+    from auvctl.control.diismc import ACTION_NAMES
+
+    return {
+        "what": "DIISMC gain policy: actor 36 -> H0 -> H1 -> 6 (ReLU, tanh), numpy arrays w0 b0 w1 b1 w2 b2",
+        "hidden": [int(policy.weights[0].shape[0]), int(policy.weights[2].shape[0])],
+        "actions": list(ACTION_NAMES),
+        "action_low": policy.action_low.tolist(), "action_high": policy.action_high.tolist(),
+        "obs_scale": policy.obs_scale.tolist(), "policy_period": policy.policy_period, "dt": policy.dt,
+        "meta": {k: (v if not isinstance(v, float) or np.isfinite(v) else None) for k, v in policy.meta.items()},
+    }
