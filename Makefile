@@ -34,8 +34,10 @@ lint: install
 	$(BIN)/ruff check auvctl tests benchmarks
 
 bench: install
+	$(BIN)/pip install -q -e ".[bench]"  # stable-baselines3, the baseline of bench_train.py
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_cli.py
+	$(BIN)/python benchmarks/bench_train.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -178,6 +178,10 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
             scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
             for controller in _controller_configs(command, cfg):
                 build_controller(controller, scenario)  # its own model; a DIISMC policy file that loads
+            if command == "train" and cfg.resume:
+                from auvctl.rl.session import stored_config
+
+                stored_config(cfg.resume)  # a training run of this store, with its config
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc)
             if message is None:

@@ -131,6 +131,24 @@ class Comparison:
                           "channels_below_floor": int(improvement(base, mean)["below_floor"].sum())}
         return pd.DataFrame(rows).T
 
+    def pairs(self) -> pd.DataFrame:
+        """Each controller against each one before it (config order: smc, iismc, diismc): the %
+        reduction of pose RMS and of the mean of the 12 stds, and the paper's mean-of-12 headline."""
+        names = list(self.evaluations)
+        rows = {}
+        for i, cand in enumerate(names):
+            for ref in names[:i]:
+                a, b = self.evaluations[cand], self.evaluations[ref]
+                sa, sb = a.summary(), b.summary()
+                rows[f"{cand} vs {ref}"] = {
+                    "pose_rms_reduction_pct": 100.0 * (sb["pose_rms"] - sa["pose_rms"]) / sb["pose_rms"],
+                    "mean_std_12_reduction_pct": 100.0 * (sb["mean_std_12"] - sa["mean_std_12"]) / sb["mean_std_12"],
+                    "headline_pct": headline(b.mean(), a.mean()),
+                }
+        frame = pd.DataFrame(rows).T
+        frame.index.name = "pair"
+        return frame
+
     @staticmethod
     def paper_headline() -> float:
         paper = paper_table4()

@@ -170,6 +170,11 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         parent.log_table(table, "tables/table4")
         parent.log_table(improvements, "tables/improvement")
         parent.log_table(summary, "tables/summary")
+        pairs = comparison.pairs()
+        if len(pairs):
+            parent.log_table(pairs, "tables/pairs")
+            parent.log_metrics({f"{pair.replace(' vs ', '_vs_')}.{key}": value for pair, row in pairs.iterrows()
+                                for key, value in row.items()})
         parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
                             for key, value in row.items() if key != "status"})
         paper_headline = comparison.paper_headline()
@@ -188,6 +193,7 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         "summary": {name: {k: (v if isinstance(v, str) else json_number(v)) for k, v in row.items()}
                     for name, row in summary.iterrows()},
         "paper_headline_pct": paper_headline,
+        "pairs": _records(pairs),
     }
 
 

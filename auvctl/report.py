@@ -78,6 +78,17 @@ def _summary(run: dict[str, Any]) -> Table:
     return table
 
 
+def _pairs(run: dict[str, Any]) -> Table:
+    table = Table(title="Each controller against the ones before it: % reduction (positive: better)",
+                  title_justify="left")
+    for column in ("pair", "pose RMS", "mean of 12 stds", "mean of 12 per-channel std reductions (paper's way)"):
+        table.add_column(column, justify="left" if column == "pair" else "right")
+    for pair, row in run["pairs"].items():
+        table.add_row(pair, _fmt(row["pose_rms_reduction_pct"], 1), _fmt(row["mean_std_12_reduction_pct"], 1),
+                      _fmt(row["headline_pct"], 1))
+    return table
+
+
 def _training(run: dict[str, Any]) -> Table:
     train = run["train"]
     title = f"Training run {run['run_id']} ({train['trainer']}, seed {train['seed']})"
@@ -111,6 +122,8 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
         elif report["command"] == "compare":
             console.print(_table4(run))
             console.print(_summary(run))
+            if run.get("pairs"):
+                console.print(_pairs(run))
             console.print(f"The paper's own headline (DIISMC vs SMC, mean of the 12 std improvements): "
                           f"{run['paper_headline_pct']:.1f} %")
         else:

@@ -27,6 +27,7 @@ import numpy as np
 from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
 
 CHECKPOINTS = Path("runs") / "checkpoints"
+LOG_EVERY = 10  # episodes between progress lines when stderr is not a terminal
 TERMINATIONS = {"truncated": 0, "error_limit": 1, "diverged": 2, "": 3}  # the metric's code
 
 
@@ -111,20 +112,31 @@ def _find_checkpoint(run_id: str) -> Path:
 RESUME_OVERRIDES = ("trainer.episodes=", "resume=", "mlflow.")  # what --resume may change
 
 
-def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:
-    """The run's own config (its config.yaml artifact), with trainer.episodes from the command line."""
+def stored_config(run_id: str) -> Any:
+    """A training run's own config (its config.yaml artifact); ConfigError if there is none."""
     from omegaconf import OmegaConf
 
     from auvctl.control.diismc import PolicyError
     from auvctl.errors import ConfigError
-    from auvctl.schema import IISMCConfig, TrainConfig
     from auvctl.tracking import download_artifacts
 
-    run_id = cfg_node.resume
     try:
         stored = OmegaConf.load(download_artifacts(f"runs:/{run_id}/config.yaml"))
     except PolicyError as exc:
         raise ConfigError("--resume", run_id, f"is not a training run of this store ({exc})") from None
+    if "trainer" not in stored or "env" not in stored:
+        raise ConfigError("--resume", run_id, "is not a training run (its config has no trainer)")
+    return stored
+
+
+def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:
+    """The run's own config, with trainer.episodes (and mlflow) from the command line."""
+    from omegaconf import OmegaConf
+
+    from auvctl.schema import IISMCConfig, TrainConfig
+
+    run_id = cfg_node.resume
+    stored = stored_config(run_id)
     controller = stored.pop("controller")
     merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored)
     merged.controller = OmegaConf.merge(OmegaConf.structured(IISMCConfig), controller)
@@ -181,8 +193,12 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
                     trainer.save(checkpoint)
                     run.log_files([checkpoint], "checkpoints")
                 rate = (trainer.state.global_step - steps0) / max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, completed=ep + 1, status=f"return {stats.episode_return:9.0f}  "
-                           f"mean|e| {stats.mean_abs_error:.4f}  {rate:5.0f} steps/s")
+                status = f"return {stats.episode_return:9.0f}  mean|e| {stats.mean_abs_error:.4f}  {rate:5.0f} steps/s"
+                bar.update(task, completed=ep + 1, status=status)
+                if not bar.console.is_terminal and ((ep + 1) % LOG_EVERY == 0 or ep + 1 == episodes):
+                    # a log file (cluster job, nohup) gets a line now and then instead of a bar
+                    extra = f"  eval pose RMS {last_eval['eval.pose_rms']:.4f}" if last_eval else ""
+                    bar.console.print(f"episode {ep + 1}/{episodes}  {status}{extra}")
         wall = time.perf_counter() - t0
         summary = {
             "run_id": run.run_id, "trainer": cfg.trainer.name, "episodes": episodes, "seed": cfg.seed,

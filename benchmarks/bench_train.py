@@ -1,0 +1,99 @@
+"""Training speed: env steps/s with one gradient update per step, auvctl's DDPG against
+Stable-Baselines3's DDPG on the same environment, in the same run. Prints JSON.
+
+Both: `auvctl/IISMCTuning-v0` (conf/train.yaml: 10 s episodes at dt = 0.01), 1 torch
+thread, batch 128, actor 128-64, critic 128-64 (SB3's critic takes the action at its input,
+ours at the second layer: the closest SB3 allows), Gaussian exploration sigma 0.2, a
+uniform-random warm-up of the same length, one update per env step. Target: >= 2x SB3.
+Also reports the wall time of the paper-scale run (200 episodes x 1,000 steps): the one
+recorded with the shipped policy (``auvctl train`` end to end), and this run's rate times
+200,000 steps.
+
+    pip install -e ".[bench]"     # stable-baselines3: a benchmark-only extra
+    python benchmarks/bench_train.py [--steps 3000] [--warmup 500]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+
+def ours(steps: int, warmup: int) -> float:
+    from auvctl.compose import compose_config
+    from auvctl.rl.train import Trainer
+
+    cfg = compose_config("train", [f"trainer.warmup_steps={warmup}"])
+    trainer = Trainer.from_config(cfg)
+    while trainer.state.global_step < warmup:  # the same warm-up as SB3's learning_starts, untimed
+        trainer.run_episode()
+    start, t0 = trainer.state.global_step, time.perf_counter()
+    while trainer.state.global_step - start < steps:
+        trainer.run_episode()
+    return (trainer.state.global_step - start) / (time.perf_counter() - t0)
+
+
+def stable_baselines3(steps: int, warmup: int) -> float:
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    import auvctl.rl  # noqa: F401 - registers the environment
+
+    torch.set_num_threads(1)
+    env = gym.make("auvctl/IISMCTuning-v0")
+    model = DDPG("MlpPolicy", env, learning_rate=1e-3, buffer_size=1_000_000, learning_starts=warmup,
+                 batch_size=128, tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1,
+                 action_noise=NormalActionNoise(np.zeros(6), 0.2 * np.ones(6)),
+                 policy_kwargs={"net_arch": {"pi": [128, 64], "qf": [128, 64]}}, device="cpu", seed=0, verbose=0)
+
+    class Clock(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps == warmup:
+                self.t0 = time.perf_counter()
+            return True
+
+    clock = Clock()
+    model.learn(total_timesteps=warmup + steps, callback=clock)
+    return steps / (time.perf_counter() - clock.t0)
+
+
+def shipped_run() -> dict:
+    from auvctl.control.diismc import shipped_policy_path
+
+    summary = shipped_policy_path().with_name("summary.json")
+    if not summary.is_file():
+        return {}
+    data = json.loads(summary.read_text())
+    return {"shipped_run_wall_time_s": round(data["wall_time_s"], 1),
+            "shipped_run_steps_per_s": round(data["steps_per_s"], 1), "shipped_run_env_steps": data["env_steps"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=3000, help="timed env steps (after the warm-up)")
+    parser.add_argument("--warmup", type=int, default=500)
+    args = parser.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    ours_rate = ours(args.steps, args.warmup)
+    sb3_rate = stable_baselines3(args.steps, args.warmup)
+    print(json.dumps({
+        "timed_steps": args.steps,
+        "auvctl_ddpg_steps_per_s": round(ours_rate, 1),
+        "baseline_sb3_ddpg_steps_per_s": round(sb3_rate, 1),
+        "speedup": round(ours_rate / sb3_rate, 2),
+        "paper_scale_estimate_s": round(200_000 / ours_rate, 1),
+        **shipped_run(),
+        "targets": {"speedup": 2.0},
+        "meets_targets": ours_rate / sb3_rate >= 2.0,
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()

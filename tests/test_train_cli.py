@@ -1,0 +1,116 @@
+"""`auvctl train`: the run it logs, its policy artifact, and resume after `kill -9`."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+# Short episodes, a small buffer and batch: seconds, not minutes; the logic is the same.
+TINY = ["sim.duration=0.3", "trainer.warmup_steps=20", "trainer.batch_size=16", "trainer.buffer_size=2000",
+        "trainer.checkpoint_every=2", "trainer.eval_every=4", "trainer.eval_seeds=1", "mlflow.log_figures=false"]
+ONE_EVAL = "trainer.eval_every=1000"  # only the final one
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("train")
+
+
+def auvctl(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    return subprocess.run([sys.executable, "-m", "auvctl", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=600, env=env)
+
+
+def client(workdir: Path):
+    import mlflow
+
+    return mlflow.MlflowClient(f"sqlite:///{workdir}/runs/mlflow.db")
+
+
+def policy_of(report: dict):
+    from auvctl.control.diismc import GainPolicy
+
+    return GainPolicy.load(report["runs"][0]["policy_dir"])
+
+
+def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(workdir):
+    done = auvctl("train", "--episodes", "4", *TINY, "--json", cwd=workdir)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    (run,) = report["runs"]
+    assert run["status"] == "completed" and run["train"]["episodes"] == 4
+    c = client(workdir)
+    logged = c.get_run(run["run_id"])
+    assert logged.info.status == "FINISHED"
+    assert logged.data.params["trainer.name"] == "ddpg" and logged.data.params["env.policy_period"] == "1"
+    for key in ("return", "length", "termination", "mean_abs_error", "max_abs_error", "critic_loss", "actor_loss",
+                "noise_sigma"):
+        assert [m.step for m in c.get_metric_history(run["run_id"], key)] == [0, 1, 2, 3], key
+    assert [m.step for m in c.get_metric_history(run["run_id"], "eval.pose_rms")] == [3]
+    artifacts = {a.path for folder in ("checkpoints", "policy") for a in c.list_artifacts(run["run_id"], folder)}
+    assert artifacts == {"checkpoints/checkpoint.pt", "policy/policy.npz", "policy/policy.json"}
+    # the policy runs as controller=diismc straight from the run's artifact
+    ev = auvctl("eval", "--controller", "diismc", f"policy={run['policy']}", "--seeds", "2", "sim.duration=2",
+                "--json", cwd=workdir)
+    assert ev.returncode == 0, ev.stderr
+    assert json.loads(ev.stdout)["runs"][0]["status"] == "completed"
+
+
+def test_kill_9_then_resume_equals_an_uninterrupted_run(workdir):
+    """Only the episodes since the last checkpoint are redone, and the result is the same."""
+    episodes = "16"
+    straight = auvctl("train", "--episodes", episodes, *TINY, ONE_EVAL, "--json", cwd=workdir)
+    assert straight.returncode == 0, straight.stderr
+    before = {p.name for p in (workdir / "runs" / "checkpoints").iterdir()}
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    proc = subprocess.Popen([sys.executable, "-m", "auvctl", "train", "--episodes", episodes, *TINY, ONE_EVAL],
+                            cwd=workdir, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 300
+        checkpoint = None
+        while time.monotonic() < deadline and checkpoint is None and proc.poll() is None:
+            new = [p for p in (workdir / "runs" / "checkpoints").iterdir() if p.name not in before]
+            found = [p / "checkpoint.pt" for p in new if (p / "checkpoint.pt").is_file()]
+            checkpoint = found[0] if found else None
+            time.sleep(0.02)
+        assert checkpoint is not None and proc.poll() is None, "no checkpoint while the run was alive"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    run_id = checkpoint.parent.name
+    import torch
+
+    saved = torch.load(checkpoint, weights_only=False)["state"].episode
+    assert 0 < saved < int(episodes)  # killed mid-training
+    deadline = time.monotonic() + 30  # the tracking process ends the orphaned run
+    while client(workdir).get_run(run_id).info.status == "RUNNING" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert client(workdir).get_run(run_id).info.status == "KILLED"
+
+    resumed = auvctl("train", "--resume", run_id, "--json", cwd=workdir)
+    assert resumed.returncode == 0, resumed.stderr
+    report = json.loads(resumed.stdout)
+    assert report["runs"][0]["run_id"] == run_id
+    assert client(workdir).get_run(run_id).info.status == "FINISHED"
+    a, b = policy_of(json.loads(straight.stdout)), policy_of(report)
+    for wa, wb in zip(a.weights, b.weights, strict=True):
+        np.testing.assert_array_equal(wa, wb)
+
+
+def test_resume_keeps_the_runs_own_config(workdir):
+    done = auvctl("train", "--resume", "0123", "trainer.gamma=0.5", cwd=workdir)
+    assert done.returncode == 2
+    assert "--resume continues the run with its own config" in done.stderr and "Traceback" not in done.stderr
+    missing = auvctl("train", "--resume", "0123", cwd=workdir)
+    assert missing.returncode == 2 and "0123" in missing.stderr and "Traceback" not in missing.stderr
