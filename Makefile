@@ -7,7 +7,7 @@ PIP_FLAGS ?= --disable-pip-version-check
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench policy clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,13 @@ bench: install
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_cli.py
 	$(BIN)/python benchmarks/bench_train.py
+
+# Train the DIISMC policy at the paper's scale (200 episodes of 10 s; ~10-15 min on 2 cores)
+# with `auvctl train`, then install it, its config and run summary as the shipped policy.
+policy: install
+	mkdir -p runs/policy
+	cd runs/policy && ../../$(BIN)/auvctl train --json > train.json
+	$(BIN)/python -m auvctl.policies runs/policy/train.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -396,7 +396,7 @@ DEBUG = typer.Option(False, "--debug", help="Show full tracebacks.")
 @app.command(context_settings=RUN_SETTINGS)
 def simulate(
     ctx: typer.Context,
-    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc | diismc"),
     seed: int = typer.Option(None, "--seed", help="seed=<n>: the noise seed"),
     multirun: bool = MULTIRUN,
     as_json: bool = JSON,
@@ -409,7 +409,7 @@ def simulate(
 @app.command("eval", context_settings=RUN_SETTINGS)
 def evaluate(
     ctx: typer.Context,
-    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc | diismc"),
     seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>: evaluate over seeds 0 ... n-1"),
     multirun: bool = MULTIRUN,
     as_json: bool = JSON,
@@ -427,7 +427,7 @@ def compare(
     as_json: bool = JSON,
     debug: bool = DEBUG,
 ) -> None:
-    """SMC and IISMC under identical conditions, in Table 4's layout beside the paper's [OVERRIDES]."""
+    """SMC, IISMC and DIISMC under identical conditions, in Table 4's layout beside the paper's [OVERRIDES]."""
     execute("compare", ctx.args, {"eval.seeds": seeds}, multirun, as_json, debug)
 
 
@@ -457,7 +457,8 @@ def train(
 @config_app.command("show", context_settings=RUN_SETTINGS)
 def config_show(
     ctx: typer.Context,
-    command: str = typer.Option("simulate", "--command", help="whose primary config: simulate | eval | compare"),
+    command: str = typer.Option("simulate", "--command",
+                                help="whose primary config: simulate | eval | compare | train"),
     debug: bool = DEBUG,
 ) -> None:
     """Print the composed, resolved config [OVERRIDES]."""

@@ -72,17 +72,26 @@ class Evaluation:
         }
 
 
+RECORD_ALL_UP_TO = 64  # seeds: DIISMC records them all rather than running seed 0 twice
+
+
 def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name: str) -> Evaluation:
     """All seeds on the batched path (statistics only), plus the first seed recorded for figures."""
     from auvctl.control import SlidingModeController
+    from auvctl.control.diismc import DIISMC
 
     t0 = time.perf_counter()
-    if isinstance(controller, SlidingModeController):
+    separate = True  # the recorded episode is a run of its own
+    if isinstance(controller, DIISMC) and len(seeds) <= RECORD_ALL_UP_TO:
+        # its per-policy-step cost is Python's, not the members': record all in one pass
+        batch = run_batch(scenario, controller, seeds=seeds, record=True)
+        episode, separate = batch.episodes[0], False
+    elif isinstance(controller, SlidingModeController):
         batch = run_batch(scenario, controller, seeds=seeds)
         episode = run_episode(scenario, controller, seed=seeds[0])
     else:  # a Python controller: one recorded episode per seed
         episodes = [run_episode(scenario, controller, seed=s) for s in seeds]
-        episode = episodes[0]
+        episode, separate = episodes[0], False
         batch = BatchResult(
             status=[e.status for e in episodes], reason=[e.reason for e in episodes],
             n_samples=np.array([len(e.t) for e in episodes]), dt=scenario.dt,
@@ -90,7 +99,7 @@ def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name:
             control_stats=np.stack([e.control_stats for e in episodes]),
         )
     wall = time.perf_counter() - t0
-    steps = int(np.sum(np.maximum(batch.n_samples - 1, 0))) + max(len(episode.t) - 1, 0)
+    steps = int(np.sum(np.maximum(batch.n_samples - 1, 0))) + (max(len(episode.t) - 1, 0) if separate else 0)
     return Evaluation(name, list(seeds), batch, episode, wall, steps)
 
 

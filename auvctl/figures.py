@@ -114,12 +114,28 @@ def thruster_commands(episodes: dict[str, Episode]) -> Figure:
     return _six_panels(episodes, "Thruster commands u_p", tuple(f"T{i + 1} [N]" for i in range(6)), "u_p")
 
 
+def gain_schedule(episodes: dict[str, Episode]) -> Figure:
+    """The six parameters DIISMC's policy chose over time (episodes without a schedule are left out)."""
+    from auvctl.control.diismc import ACTION_NAMES
+
+    fig, axes = _grid(3, 2, "DIISMC parameters set by the policy")
+    for name, ep in episodes.items():
+        if ep.gains is None:
+            continue
+        for i, ax in enumerate(axes):
+            ax.plot(ep.t, ep.gains[:, i], lw=1.0, label=name)
+            ax.set_ylabel(ACTION_NAMES[i])
+    axes[0].legend(fontsize="small")
+    return fig
+
+
 FIGURES = {
     "trajectory_3d": trajectory_3d,
     "pose_tracking": pose_tracking,
     "velocity_tracking": velocity_tracking,
     "tracking_errors": tracking_errors,
     "thruster_commands": thruster_commands,
+    "gain_schedule": gain_schedule,
 }
 
 
@@ -132,6 +148,8 @@ def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] 
     plt = _pyplot()
     paths = []
     for name in names or tuple(FIGURES):
+        if name == "gain_schedule" and all(ep.gains is None for ep in shown.values()):
+            continue  # no tuned controller among them
         fig = FIGURES[name](shown)
         try:
             path = folder / f"{name}.png"
@@ -151,7 +169,8 @@ def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, 
 
 
 # Two children of about equal work (measured: the error and thruster figures cost the most).
-SHARES = (("tracking_errors", "trajectory_3d", "velocity_tracking"), ("pose_tracking", "thruster_commands"))
+SHARES = (("tracking_errors", "trajectory_3d", "velocity_tracking"),
+          ("pose_tracking", "thruster_commands", "gain_schedule"))
 
 
 class BackgroundFigures:

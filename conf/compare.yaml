@@ -9,6 +9,7 @@ defaults:
   - noise: paper
   - controller@controllers.smc: smc
   - controller@controllers.iismc: iismc
+  - controller@controllers.diismc: diismc
   - sim: eval
   - eval: paper
   - mlflow: local

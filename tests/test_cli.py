@@ -87,14 +87,18 @@ def test_eval_reports_mean_and_spread_over_seeds(cli):
 def test_compare_has_a_child_per_controller_and_table4(cli, workdir):
     report = parse(cli("compare", "--seeds", "2", SHORT, "--json"))
     run = report["runs"][0]
-    assert set(run["controllers"]) == {"smc", "iismc"}
+    assert list(run["controllers"]) == ["smc", "iismc", "diismc"]  # DIISMC: the shipped policy
     assert run["table4"]["x"]["smc.paper_std"] == pytest.approx(0.043)
+    assert run["table4"]["x"]["diismc.paper_std"] == pytest.approx(0.027)
     assert run["paper_headline_pct"] == pytest.approx(18.8, abs=0.05)
-    assert "iismc.improvement_pct" in run["improvement"]["x"]
+    assert "iismc.improvement_pct" in run["improvement"]["x"] and "diismc.improvement_pct" in run["improvement"]["x"]
+    assert set(run["pairs"]) == {"iismc vs smc", "diismc vs smc", "diismc vs iismc"}
     children = [r for r in all_runs(workdir) if r.data.tags.get("mlflow.parentRunId") == run["run_id"]]
-    assert sorted(r.data.tags["controller"] for r in children) == ["iismc", "smc"]
+    assert sorted(r.data.tags["controller"] for r in children) == ["diismc", "iismc", "smc"]
     artifacts = {a.path for a in client(workdir).list_artifacts(run["run_id"], "tables")}
-    assert "tables/table4.csv" in artifacts and "tables/table4.json" in artifacts
+    assert {"tables/table4.csv", "tables/table4.json", "tables/pairs.csv"} <= artifacts
+    figures = {a.path for a in client(workdir).list_artifacts(run["run_id"], "figures")}
+    assert "figures/gain_schedule.png" in figures  # the parameters DIISMC's policy chose
 
 
 def test_multirun_two_jobs_are_two_children_of_one_parent(cli, workdir):
@@ -118,7 +122,7 @@ def test_diverged_run_is_failed_with_its_reason(cli, workdir):
 
 BAD = [
     (["simulate", "controller.lam=-1"], "controller.lam=-1: must be > 0"),
-    (["simulate", "controller=pid"], "available: iismc, smc"),
+    (["simulate", "controller=pid"], "available: diismc, iismc, smc"),
     (["simulate", "vehicle.masss=3"], "vehicle.masss"),
     (["simulate", "vehicle.mass=heavy"], "vehicle.mass"),
     (["simulate", "controller.switching=foo"], "expected one of [sign, sat, tanh]"),
@@ -134,9 +138,13 @@ BAD = [
     (["compare", "+controllers.foo.lam=1"], "controllers.foo.lam is not a key"),
     (["simulate", "hydra.run.dir=/tmp/x"], "is set by auvctl"),
     (["simulate", "-m", "controller=glob(*)"], "only choice"),
-    (["simulate", "controller=pid", "--cfg", "job"], "available: iismc, smc"),
+    (["simulate", "controller=pid", "--cfg", "job"], "available: diismc, iismc, smc"),
     (["eval", "eval.seeds=true"], "eval.seeds=True"),
     (["config", "show", "--bogus"], "--bogus: no such option"),
+    (["eval", "--controller", "diismc", "policy=/no/such/policy.npz"], "controller.policy='/no/such/policy.npz'"),
+    (["eval", "--controller", "diismc", "policy=runs:/0123/policy"], "cannot fetch runs:/0123/policy"),
+    (["compare", "controllers.diismc.policy=runs/mlflow.db"], "is not a policy file"),
+    (["simulate", "--controller", "diismc", "sim.dt=0.02"], "trained at dt = 0.01 s"),
 ]
 
 

@@ -8,8 +8,9 @@ import pytest
 
 from auvctl import simulate
 from auvctl.compose import compose_config
+from auvctl.control import build_controller
 from auvctl.errors import ConfigError
-from auvctl.schema import IISMCConfig, SMCConfig
+from auvctl.schema import DIISMCConfig, IISMCConfig, SMCConfig
 from auvctl.sim import Scenario
 
 
@@ -36,9 +37,10 @@ def test_the_tree_has_the_groups_of_the_engine():
 def test_every_option_composes_and_builds(group, option):
     # `eval` has every shared group; compare places controller options under controllers.<name>.
     cfg = compose_config(ONLY_IN.get(group, "eval"), [f"{group}={option}"])
-    Scenario.from_config(cfg)
+    scenario = Scenario.from_config(cfg)
     if group in ONLY_IN:
         return
+    build_controller(cfg.controller, scenario)  # diismc: the shipped policy loads
     if group == "controller":
         compose_config("compare", [f"+controller@controllers.extra={option}"])
     else:
@@ -54,6 +56,7 @@ def test_every_primary_config_composes(primary):
 def test_controller_configs_are_typed():
     assert isinstance(compose_config("simulate", ["controller=smc"]).controller, SMCConfig)
     assert isinstance(compose_config("simulate", ["controller=iismc"]).controller, IISMCConfig)
+    assert isinstance(compose_config("simulate", ["controller=diismc"]).controller, DIISMCConfig)
 
 
 def test_per_dof_gains_and_controller_model():

@@ -65,6 +65,7 @@ class Episode:
     dt: float
     error_stats: np.ndarray
     control_stats: np.ndarray
+    gains: np.ndarray | None = None  # DIISMC: (samples, 6) lam1, mu, xi, lam, beta, a in force at each sample
 
     @property
     def channels(self) -> tuple[str, ...]:

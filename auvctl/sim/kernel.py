@@ -254,3 +254,18 @@ def advance_sliding_mode(
     for b in prange(state.x.shape[0]):
         advance_member(b, k0, k1, state, gains[b], switching, compensation, plant, ctrl_model, thrusters, helix,
                        disturbance, known_disturbance, sensor, process, sim, traces)
+
+
+@njit(cache=True)
+def advance_members_serial(
+    k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
+    plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
+    disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
+    sim: SimParams, traces: Traces,
+) -> None:
+    """:func:`advance_sliding_mode` on one thread: for the short periods of DIISMC's policy
+    loop, where a parallel launch per period costs more than the period itself (and much more
+    when another process holds the other core)."""
+    for b in range(state.x.shape[0]):
+        advance_member(b, k0, k1, state, gains[b], switching, compensation, plant, ctrl_model, thrusters, helix,
+                       disturbance, known_disturbance, sensor, process, sim, traces)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from auvctl.sim.kernel import (
     RUNNING,
     SimParams,
     ThrusterModel,
+    advance_members_serial,
     advance_sliding_mode,
     begin_sample,
     finish_sample,
@@ -194,10 +195,14 @@ def _run_tuned_chunk(
     k0 = 0
     tuning_observations_into(True, 0, 0, scenario.dt, state.x, traces.eta, traces.nu, sensor, helix,
                              state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
+    schedule = np.zeros((n, scenario.n_steps + 1, len(ACTION_ROWS))) if record else None
     while k0 <= scenario.n_steps:
-        gains[:, ACTION_ROWS, :] = policy.gains(obs)[:, :, None]
+        chosen = policy.gains(obs)
+        gains[:, ACTION_ROWS, :] = chosen[:, :, None]
         k1 = min(k0 + period, scenario.n_steps + 1)
-        advance_sliding_mode(
+        if schedule is not None:
+            schedule[:, k0:k1] = chosen[:, None, :]
+        advance_members_serial(
             k0, k1, state, gains, int(controller.switching), int(controller.compensation),
             scenario.plant.model, controller.model, scenario.thrusters, helix,
             scenario.disturbance.params, controller.disturbance.params, sensor, process, scenario.params, traces,
@@ -207,7 +212,11 @@ def _run_tuned_chunk(
         tuning_observations_into(False, k0, k1, scenario.dt, state.x, traces.eta, traces.nu, sensor, helix,
                                  state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
         k0 = k1
-    return _collect(scenario, state, traces, record)
+    result = _collect(scenario, state, traces, record)
+    if not result.episodes:
+        return result
+    return replace(result, episodes=[replace(ep, gains=schedule[b, :len(ep.t)].copy())
+                                     for b, ep in enumerate(result.episodes)])
 
 
 def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
