@@ -117,14 +117,20 @@ def thruster_commands(episodes: dict[str, Episode]) -> Figure:
 def gain_schedule(episodes: dict[str, Episode]) -> Figure:
     """The six parameters DIISMC's policy chose over time (episodes without a schedule are left out)."""
     from auvctl.control.diismc import ACTION_NAMES
+    from auvctl.schema import EnvConfig
 
-    fig, axes = _grid(3, 2, "DIISMC parameters set by the policy")
-    for name, ep in episodes.items():
-        if ep.gains is None:
-            continue
-        for i, ax in enumerate(axes):
-            ax.plot(ep.t, ep.gains[:, i], lw=1.0, label=name)
-            ax.set_ylabel(ACTION_NAMES[i])
+    fig, axes = _grid(3, 2, "DIISMC parameters set by the policy (axes: Table 3's DIISMC ranges)")
+    table3 = EnvConfig()
+    for i, ax in enumerate(axes):
+        ax.ticklabel_format(axis="y", style="plain", useOffset=False)  # values, not 1e-8 wiggles
+        lo, hi = table3.action_low[i], table3.action_high[i]
+        for name, ep in episodes.items():
+            if ep.gains is not None:
+                ax.plot(ep.t, ep.gains[:, i], lw=1.0, label=name)
+                lo, hi = min(lo, ep.gains[:, i].min()), max(hi, ep.gains[:, i].max())
+        pad = 0.05 * (hi - lo)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(ACTION_NAMES[i])
     axes[0].legend(fontsize="small")
     return fig
 
@@ -164,7 +170,10 @@ def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, 
     """A figure child: Ctrl-C is the parent's to handle (it ends the runs), not ours."""
     import signal
 
+    from auvctl.tracking import forget_tracking_process
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    forget_tracking_process()
     save_all(episodes, folder, names)
 
 

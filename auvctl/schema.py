@@ -220,37 +220,9 @@ class SMCConfig:
 
 
 @dataclass
-class IISMCConfig:
-    """Improved integral SMC (Table 3: lam1 5, mu 2, xi 0.03, lam 10, beta 0.03, a 0.2)."""
+class IntegralLawOptions:
+    """What IISMC and DIISMC share besides the six parameters (lam1, mu, xi, lam, beta, a)."""
 
-    name: str = "iismc"
-    lam1: Any = 5.0
-    mu: Any = 2.0
-    xi: Any = 0.03
-    lam: Any = 10.0
-    beta: Any = 0.03
-    a: Any = 0.2
-    boundary_layer: Any = 1.0  # Phi of Eq. 13
-    switching: Switching = Switching.sign
-    width: float = 0.1
-    compensation: Compensation = Compensation.feedforward
-    model: VehicleConfig | None = None
-
-    def check(self) -> Iterator[Violation]:
-        yield from _check_gains(self, ("lam1", "xi", "lam", "beta", "boundary_layer"), ("mu",))
-        yield from _check_vector("a", self.a, 6, "must be in (0, 1)", lambda v: (v > 0) & (v < 1))
-        yield from _check_positive(self, "width")
-
-
-@dataclass
-class DIISMCConfig:
-    """IISMC whose (lam1, mu, xi, lam, beta, a) a trained policy sets online (spec 6, 9).
-
-    ``policy``: ``shipped`` (the policy inside the package, trained by ``auvctl train`` at the
-    paper's scale), ``runs:/<run_id>/policy`` (a training run's artifact) or a file path."""
-
-    name: str = "diismc"
-    policy: str = "shipped"
     boundary_layer: Any = 1.0  # Phi of Eq. 13
     switching: Switching = Switching.sign
     width: float = 0.1
@@ -260,6 +232,38 @@ class DIISMCConfig:
     def check(self) -> Iterator[Violation]:
         yield from _check_gains(self, ("boundary_layer",), ())
         yield from _check_positive(self, "width")
+
+
+@dataclass
+class IISMCConfig(IntegralLawOptions):
+    """Improved integral SMC (Table 3: lam1 5, mu 2, xi 0.03, lam 10, beta 0.03, a 0.2)."""
+
+    name: str = "iismc"
+    lam1: Any = 5.0
+    mu: Any = 2.0
+    xi: Any = 0.03
+    lam: Any = 10.0
+    beta: Any = 0.03
+    a: Any = 0.2
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        yield from _check_gains(self, ("lam1", "xi", "lam", "beta"), ("mu",))
+        yield from _check_vector("a", self.a, 6, "must be in (0, 1)", lambda v: (v > 0) & (v < 1))
+
+
+@dataclass
+class DIISMCConfig(IntegralLawOptions):
+    """IISMC whose (lam1, mu, xi, lam, beta, a) a trained policy sets online (spec 6, 9).
+
+    ``policy``: ``shipped`` (the policy inside the package, trained by ``auvctl train`` at the
+    paper's scale), ``runs:/<run_id>/policy`` (a training run's artifact) or a file path."""
+
+    name: str = "diismc"
+    policy: str = "shipped"
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
         if not self.policy:
             yield "policy", self.policy, "must be 'shipped', runs:/<run_id>/policy or a path"
 

@@ -230,6 +230,15 @@ def tracking_process() -> Iterator[None]:
         worker.close()
 
 
+def forget_tracking_process() -> None:
+    """In a forked child (a figure renderer): drop this copy of the pipe, so that the tracking
+    process sees the pipe close when the CLI process dies, not when the child ends too."""
+    global _process
+    if _process is not None:
+        _process.detach()
+        _process = None
+
+
 def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
     """:func:`prepare_store`, in the tracking process when there is one."""
     if _process is not None:

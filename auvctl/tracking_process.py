@@ -116,6 +116,10 @@ class TrackingProcess:
             raise value
         return value
 
+    def detach(self) -> None:
+        """In a forked child: close its copy of the pipe without talking to the process."""
+        self._conn.close()
+
     def close(self) -> None:
         """Wait for the worker to finish its calls and leave; one never used is just stopped."""
         if not self.used:

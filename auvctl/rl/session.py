@@ -85,7 +85,9 @@ def _progress():
 def _stderr_console():
     from rich.console import Console
 
-    return Console(stderr=True)
+    console = Console(stderr=True)
+    # a log file is not 80 columns wide: keep the bar's fields whole
+    return console if console.is_terminal else Console(stderr=True, width=160)
 
 
 def _checkpoint_path(run_id: str) -> Path:
@@ -198,7 +200,7 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
                 if not bar.console.is_terminal and ((ep + 1) % LOG_EVERY == 0 or ep + 1 == episodes):
                     # a log file (cluster job, nohup) gets a line now and then instead of a bar
                     extra = f"  eval pose RMS {last_eval['eval.pose_rms']:.4f}" if last_eval else ""
-                    bar.console.print(f"episode {ep + 1}/{episodes}  {status}{extra}")
+                    bar.console.print(f"episode {ep + 1}/{episodes}  {status}{extra}", soft_wrap=True)
         wall = time.perf_counter() - t0
         summary = {
             "run_id": run.run_id, "trainer": cfg.trainer.name, "episodes": episodes, "seed": cfg.seed,
