@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q "$(TORCH_SPEC)"
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q -e ".[dev]"
 	@echo "Compiling the simulation kernels (numba, once; later runs load them from cache)..."
-	$(BIN)/python -c "import auvctl; auvctl.simulate('sim.duration=0.1')"
+	$(BIN)/python -c "import auvctl; auvctl.simulate('sim.duration=0.1'); auvctl.simulate('controller=diismc', 'sim.duration=0.1')"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -178,10 +178,10 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
             scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
             for controller in _controller_configs(command, cfg):
                 build_controller(controller, scenario)  # its own model; a DIISMC policy file that loads
-            if command == "train" and cfg.resume:
-                from auvctl.rl.session import stored_config
+            if command == "train":
+                from auvctl.rl.session import check_training
 
-                stored_config(cfg.resume)  # a training run of this store, with its config
+                check_training(cfg)  # the evaluation scenario matches; a resumed run exists
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc)
             if message is None:
@@ -442,6 +442,7 @@ def train(
     debug: bool = DEBUG,
 ) -> None:
     """Train the DDPG gain tuner of DIISMC (conf/train.yaml); the policy is an artifact of the run [OVERRIDES]."""
+    resume = resume or next((a.partition("=")[2] for a in ctx.args if a.startswith("resume=")), None)
     if resume:
         from auvctl.rl.session import RESUME_OVERRIDES
 
@@ -450,7 +451,8 @@ def train(
             shown = " ".join(extra) or ("--seed" if seed is not None else "--trainer")
             _fail(f"{shown}: --resume continues the run with its own config; only --episodes "
                   "(trainer.episodes) and mlflow.* may change", debug, BadInput(shown))
-    options = {"resume": resume, "trainer.episodes": episodes, "seed": seed, "trainer": trainer}
+    options = {"resume": resume if "resume=" not in " ".join(ctx.args) else None, "trainer.episodes": episodes,
+               "seed": seed, "trainer": trainer}
     execute("train", ctx.args, options, False, as_json, debug)
 
 
@@ -503,8 +505,11 @@ def main() -> None:
         # After a run command everything is written, closed and terminated; skip the
         # interpreter's teardown of mlflow, pandas, numba and friends (~1 s).
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (BrokenPipeError, ValueError):  # `auvctl ... | head`: the reader left
+                pass
         os._exit(code)
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import multiprocessing
 import signal
 from collections.abc import Mapping
+from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -24,36 +25,59 @@ from auvctl import tracking
 from auvctl.tracking import TrackingError, outcome
 
 
+class _Terminated(Exception):
+    """SIGTERM reached the tracking process: end the runs, then leave."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
 def _serve(conn: Connection, parents_end: Connection) -> None:
-    """The worker's loop: (op, args) in, (ok, value) out, until 'close' or EOF."""
+    """The worker's loop: (op, args) in, (ok, value) out, until 'close', EOF or SIGTERM.
+
+    However it leaves, every run it still holds is ended KILLED first: a run whose parent died
+    mid-call, or one whose opening the parent never saw (Ctrl-C while it waited for it).
+    """
     parents_end.close()  # else this process keeps the pipe open and never sees the parent die
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it ends the runs
+    signal.signal(signal.SIGTERM, _on_sigterm)
     runs: dict[str, Any] = {}
+    reason = "the auvctl process was killed"
     try:
-        import mlflow  # noqa: F401 - the point of this process: load it while the parent works
-        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401 - the store's ~1 s of imports
-    except BaseException as exc:  # noqa: BLE001 - reported on the first call
-        failure: BaseException | None = exc
-    else:
-        failure = None
-    while True:
         try:
-            op, args = conn.recv()
-        except (EOFError, OSError):  # the parent is gone: end what it left open
-            for run in runs.values():
-                run.end("killed", "the auvctl process was killed")
-            return
-        if op == "close":
-            conn.send((True, None))
-            return
-        try:
-            if failure is not None:
-                raise failure
-            value = _dispatch(tracking, runs, op, args)
-            conn.send((True, value))
-        except BaseException as exc:  # noqa: BLE001 - every error goes back to the caller
-            conn.send((False, _portable(exc)))
+            import mlflow  # noqa: F401 - the point of this process: load it while the parent works
+            import mlflow.store.tracking.sqlalchemy_store  # noqa: F401 - the store's ~1 s of imports
+        except Exception as exc:  # noqa: BLE001 - reported on the first call
+            failure: BaseException | None = exc
+        else:
+            failure = None
+        while True:
+            try:
+                op, args = conn.recv()
+            except Exception:  # noqa: BLE001 - EOF (the parent is gone) or a message cut short
+                return
+            if op == "close":
+                reason = "interrupted"
+                conn.send((True, None))
+                return
+            try:
+                if failure is not None:
+                    raise failure
+                answer = (True, _dispatch(tracking, runs, op, args))
+            except _Terminated:
+                raise
+            except Exception as exc:  # noqa: BLE001 - every error goes back to the caller
+                answer = (False, _portable(exc))
+            conn.send(answer)  # OSError (the parent died meanwhile) leaves through the finally
+    except (_Terminated, OSError):
+        pass
+    finally:
+        for run in runs.values():
+            try:
+                run.end("killed", reason)
+            except Exception:  # noqa: BLE001, S110 - the others still get ended
+                pass
 
 
 def _dispatch(tracking: Any, runs: dict[str, Any], op: str, args: tuple) -> Any:
@@ -106,8 +130,9 @@ class TrackingProcess:
             while self._unread:  # answers to calls that Ctrl-C interrupted: not this call's
                 self._conn.recv()
                 self._unread -= 1
-            self._conn.send((op, args))
-            self._unread += 1
+            with _signals_held():  # a message cut in half by Ctrl-C would desynchronise the pipe
+                self._conn.send((op, args))
+                self._unread += 1
             ok, value = self._conn.recv()
             self._unread -= 1
         except (EOFError, OSError) as exc:
@@ -122,15 +147,30 @@ class TrackingProcess:
 
     def close(self) -> None:
         """Wait for the worker to finish its calls and leave; one never used is just stopped."""
-        if not self.used:
-            self._process.kill()  # mid-import at worst: it holds no run, writes nothing
-        else:
-            try:
-                self.call("close")
-            except TrackingError:
-                pass
-        self._process.join(timeout=10)
-        self._conn.close()
+        try:
+            if not self.used:
+                self._process.kill()  # mid-import at worst: it holds no run, writes nothing
+            else:
+                try:
+                    self.call("close")
+                except TrackingError:
+                    pass
+        finally:
+            self._conn.close()  # EOF for the worker whatever happened above
+            self._process.join(timeout=30)
+            if self._process.is_alive():
+                self._process.terminate()  # it ends its runs on SIGTERM
+
+
+@contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM wait (they are delivered at the end of the block)."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class _Info:

@@ -216,9 +216,12 @@ def test_interrupt_leaves_no_run_running(workdir, sig):
     """Ctrl-C or kill in the middle of a multirun: the parent (created before the jobs) ends KILLED."""
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     before = {r.info.run_id for r in all_runs(workdir)}
+    # SIGINT at its default: a shell starts background jobs with it ignored, and Python then
+    # keeps ignoring it (as it should), which would make this test depend on how it was started.
     proc = subprocess.Popen([sys.executable, "-m", "auvctl", "eval", "-m", "controller=smc,iismc",
                              "eval.seeds=20000"], cwd=workdir, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         new = []

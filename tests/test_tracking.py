@@ -108,6 +108,28 @@ def test_a_call_interrupted_before_its_answer_does_not_shift_the_answers(store, 
     assert client(store).get_run(run.run_id).info.status == "FINISHED"
 
 
+def test_runs_the_parent_never_saw_are_ended_when_the_process_closes(store, tmp_path):
+    """Ctrl-C while the parent waited for a run to open: the run exists only in the tracking
+    process, which ends it KILLED when it is closed."""
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.tracking_process():
+        run_id, _ = tracking._process.call("open", experiment, "orphan", {}, None, None)
+    logged = client(store).get_run(run_id)
+    assert (logged.info.status, logged.data.tags["reason"]) == ("KILLED", "interrupted")
+
+
+def test_sigterm_to_the_tracking_process_ends_its_runs(store, tmp_path):
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.tracking_process():
+        worker = tracking._process
+        run_id, _ = worker.call("open", experiment, "terminated", {}, None, None)
+        worker._process.terminate()
+        worker._process.join(timeout=30)
+        with pytest.raises(tracking.TrackingError):
+            worker.call("run", run_id, "log_metrics", ({"x": 1.0},))
+    assert client(store).get_run(run_id).info.status == "KILLED"
+
+
 def test_opt_out_makes_the_calls_in_process(store, monkeypatch):
     monkeypatch.setenv(tracking.PROCESS_ENV, "0")
     with tracking.tracking_process():

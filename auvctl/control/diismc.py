@@ -72,13 +72,13 @@ def _measured_errors(k: int, dt: float, x: np.ndarray, sensor: np.ndarray, helix
 
 @njit(cache=True)
 def tuning_observations_into(
-    first: bool, k0: int, k1: int, dt: float, x: np.ndarray, eta_trace: np.ndarray, nu_trace: np.ndarray,
+    first: bool, k0: int, k1: int, dt: float, h: float, x: np.ndarray, eta_trace: np.ndarray, nu_trace: np.ndarray,
     sensor: np.ndarray, helix: HelixParams, running: np.ndarray, scale: np.ndarray,
     e_prev: np.ndarray, e_dot_prev: np.ndarray, obs: np.ndarray,
 ) -> None:
     """Eq. 25 for every member b at sample k1 (state x[b]) after the period k0 ... k1.
 
-    ``first``: the initial observation (k0 = k1), with e(-h) = e(0). ``e_prev``/``e_dot_prev``
+    ``first``: the initial observation (k0 = k1), with e(-h) = e(0) (h: one policy period). ``e_prev``/``e_dot_prev``
     (B, 6) hold the values at k0 and are advanced to k1. The window's inner samples come from
     the traces (B, N + 1, 6), which must be recorded when k1 - k0 > 1. Stopped members get 0.
     """
@@ -93,7 +93,7 @@ def tuning_observations_into(
         if first:
             e_prev[b, :] = e
             e_dot_prev[b, :] = e_dot
-        # int e over the window: trapezoid over k0 ... k1, times dt (first: h e(0))
+        # int e over the window: trapezoid over k0 ... k1 (first: h e(0), the constant e(0) over h)
         int_e = 0.5 * (e_prev[b] + e)
         for k in range(k0 + 1, k1):
             xk[:6] = eta_trace[b, k]
@@ -103,8 +103,7 @@ def tuning_observations_into(
         for i in range(6):
             obs[b, i] = e[i] / scale[i]
             obs[b, 6 + i] = e_dot[i] / scale[6 + i]
-            # scale[12 + i] = scale_e h, so h e(0) / scale[12 + i] = e(0) / scale_e
-            obs[b, 12 + i] = e[i] / scale[i] if first else int_e[i] * dt / scale[12 + i]
+            obs[b, 12 + i] = (h * e[i] if first else int_e[i] * dt) / scale[12 + i]
             obs[b, 18 + i] = (e[i] - e_prev[b, i]) / scale[18 + i]
             obs[b, 24 + i] = e_prev[b, i] / scale[24 + i]
             obs[b, 30 + i] = e_dot_prev[b, i] / scale[30 + i]
@@ -191,9 +190,13 @@ class GainPolicy:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
             raise PolicyError(f"{path} is not a readable policy file ({type(exc).__name__}: {exc})") from None
-        meta = json.loads(str(arrays["meta"])) if "meta" in arrays else {}
+        try:
+            meta = json.loads(str(arrays["meta"])) if "meta" in arrays else {}
+            period, dt = int(arrays["policy_period"]), float(arrays["dt"])
+        except (ValueError, TypeError) as exc:
+            raise PolicyError(f"{path} has an unreadable policy_period, dt or meta ({exc})") from None
         return cls([arrays[k] for k in ("w0", "b0", "w1", "b1", "w2", "b2")], arrays["obs_scale"],
-                   arrays["action_low"], arrays["action_high"], int(arrays["policy_period"]), float(arrays["dt"]), meta)
+                   arrays["action_low"], arrays["action_high"], period, dt, meta)
 
 
 def _check_policy(p: GainPolicy) -> None:

@@ -138,9 +138,9 @@ class TrackingEnv(gym.Env):
     def _observe(self, first: bool, k0: int, k1: int, running: np.ndarray) -> None:
         """Eq. 25 at sample k1 into self._obs, with the kernel DIISMC evaluates with."""
         sc, st = self.scenario, self._state
-        tuning_observations_into(first, k0, k1, sc.dt, st.x, self._traces.eta, self._traces.nu, self._sensor,
-                                 sc.trajectory.params, running, self.obs_scale, self._e_prev, self._e_dot_prev,
-                                 self._obs)
+        tuning_observations_into(first, k0, k1, sc.dt, self.h, st.x, self._traces.eta, self._traces.nu,
+                                 self._sensor, sc.trajectory.params, running, self.obs_scale, self._e_prev,
+                                 self._e_dot_prev, self._obs)
 
     def _errors(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         eta_d, eta_d_dot, eta_d_ddot = self._ref

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from auvctl.evaluation import json_number
 from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
 
 CHECKPOINTS = Path("runs") / "checkpoints"
@@ -42,12 +43,17 @@ class Evaluator:
 
     def __init__(self, cfg: Any) -> None:
         from auvctl.compose import compose_config
+        from auvctl.errors import ConfigError
         from auvctl.sim import Scenario
 
         self.cfg = cfg
         ecfg = compose_config("eval", [f"experiment={cfg.trainer.eval_experiment}", "controller=iismc"])
         self.scenario = Scenario.from_config(ecfg)
         self.seeds = list(range(cfg.trainer.eval_seeds))
+        if abs(self.scenario.dt - cfg.sim.dt) > 1e-12:  # before training, not at the first evaluation
+            raise ConfigError("sim.dt", cfg.sim.dt, f"must equal the evaluation scenario's "
+                              f"({cfg.trainer.eval_experiment}: {self.scenario.dt} s): the policy runs at the dt it "
+                              "was trained at")
 
     def policy(self, actor: Any, meta: dict[str, Any] | None = None):
         from auvctl.control.diismc import GainPolicy
@@ -59,8 +65,10 @@ class Evaluator:
         from auvctl.evaluation import evaluate
 
         sc = self.scenario
-        controller = DIISMC(self.policy(actor), sc.plant.model, sc.dt, disturbance=sc.disturbance,
-                            compensation=self.cfg.compensation)
+        law = self.cfg.controller  # the law the agent was trained with, but its six parameters
+        controller = DIISMC(self.policy(actor), sc.plant.model, sc.dt, boundary_layer=law.boundary_layer,
+                            switching=law.switching, width=law.width, compensation=law.compensation,
+                            disturbance=sc.disturbance)
         ev = evaluate(sc, controller, self.seeds, "diismc")
         summary = ev.summary()
         return {"eval.pose_rms": summary["pose_rms"], "eval.mean_std_12": summary["mean_std_12"],
@@ -109,6 +117,14 @@ def _find_checkpoint(run_id: str) -> Path:
     except PolicyError as exc:
         raise ConfigError("--resume", run_id, f"has no checkpoint to resume from ({exc})") from None
     return fetched
+
+
+def check_training(cfg: Any) -> None:
+    """What a train job would refuse only later: an evaluation scenario at another dt, a
+    --resume run that is not a training run of this store (ConfigError)."""
+    Evaluator(cfg)
+    if cfg.resume:
+        stored_config(cfg.resume)
 
 
 RESUME_OVERRIDES = ("trainer.episodes=", "resume=", "mlflow.")  # what --resume may change
@@ -202,13 +218,14 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
                     extra = f"  eval pose RMS {last_eval['eval.pose_rms']:.4f}" if last_eval else ""
                     bar.console.print(f"episode {ep + 1}/{episodes}  {status}{extra}", soft_wrap=True)
         wall = time.perf_counter() - t0
-        summary = {
+        summary = {  # JSON-ready: NaN (an episode without updates) becomes null
             "run_id": run.run_id, "trainer": cfg.trainer.name, "episodes": episodes, "seed": cfg.seed,
             "env_steps": trainer.state.global_step, "wall_time_s": wall,
             "steps_per_s": (trainer.state.global_step - steps0) / max(wall, 1e-9),
             "final_return": trainer.state.history[-1].episode_return if trainer.state.history else None,
             "eval_experiment": cfg.trainer.eval_experiment, "eval_seeds": cfg.trainer.eval_seeds, **last_eval,
         }
+        summary = {k: json_number(v) if isinstance(v, float) else v for k, v in summary.items()}
         policy = evaluator.policy(trainer.agent.actor, {"source": f"runs:/{run.run_id}/policy", **summary})
         folder = CHECKPOINTS / run.run_id / "policy"
         policy.save(folder)

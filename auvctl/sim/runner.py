@@ -191,9 +191,9 @@ def _run_tuned_chunk(
     sensor, process = _draw_noise(scenario, seeds, noise_buffers)
     gains = np.repeat(controller.gains[None], n, axis=0)
     obs, e_prev, e_dot_prev = np.empty((n, 36)), np.empty((n, 6)), np.empty((n, 6))
-    helix = scenario.trajectory.params
+    helix, dt, h = scenario.trajectory.params, scenario.dt, period * scenario.dt
     k0 = 0
-    tuning_observations_into(True, 0, 0, scenario.dt, state.x, traces.eta, traces.nu, sensor, helix,
+    tuning_observations_into(True, 0, 0, dt, h, state.x, traces.eta, traces.nu, sensor, helix,
                              state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
     schedule = np.zeros((n, scenario.n_steps + 1, len(ACTION_ROWS))) if record else None
     while k0 <= scenario.n_steps:
@@ -209,7 +209,7 @@ def _run_tuned_chunk(
         )
         if k1 > scenario.n_steps or not np.any(state.outcome == RUNNING):
             break
-        tuning_observations_into(False, k0, k1, scenario.dt, state.x, traces.eta, traces.nu, sensor, helix,
+        tuning_observations_into(False, k0, k1, dt, h, state.x, traces.eta, traces.nu, sensor, helix,
                                  state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
         k0 = k1
     result = _collect(scenario, state, traces, record)
