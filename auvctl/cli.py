@@ -219,6 +219,10 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         try:
             result = run_job(command, cfg, overrides)
         except Exception as exc:  # noqa: BLE001 - a failing job is reported, the sweep goes on
+            from auvctl import tracking
+
+            if tracking.interrupted:  # an interrupt that surfaced as another exception: stop
+                raise KeyboardInterrupt from exc
             if debug:
                 traceback.print_exc()
             result = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}", "controllers": {}}
@@ -252,9 +256,14 @@ def _progress(result: dict[str, Any]) -> None:
 def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
             debug: bool) -> None:
     """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130."""
+    from auvctl import tracking
     from auvctl.tracking import tracking_process
 
-    previous_term = signal.signal(signal.SIGTERM, _terminate)  # kill: end the runs like Ctrl-C does
+    tracking.interrupted = False
+    # Ctrl-C and kill both end the runs as KILLED, even when the KeyboardInterrupt surfaces as
+    # another exception (OmegaConf, interrupted mid-composition, raises AttributeError).
+    previous_int = signal.signal(signal.SIGINT, _interrupt) if _default_sigint() else None
+    previous_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         overrides, flags = merge_options(args, options)
         jobs = expand_sweeps(overrides, multirun)
@@ -276,6 +285,9 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     except Exception as exc:  # noqa: BLE001 - reported in one line unless --debug
         from auvctl.tracking import TrackingError
 
+        if tracking.interrupted:  # what an interrupt turned into
+            typer.echo("interrupted: runs ended as KILLED", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
         if isinstance(exc, TrackingError):
             _fail(str(exc), debug, exc)
         if debug:
@@ -284,6 +296,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         raise typer.Exit(1) from None
     finally:
         signal.signal(signal.SIGTERM, previous_term)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
     report = {
         "command": command,
         "status": _overall(results),
@@ -302,8 +316,16 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         raise typer.Exit(1)
 
 
-def _terminate(signum: int, frame: Any) -> None:
+def _interrupt(signum: int, frame: Any) -> None:
+    from auvctl import tracking
+
+    tracking.interrupted = True
     raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _default_sigint() -> bool:
+    """Python's own Ctrl-C handler is in place (not SIG_IGN: a background job keeps ignoring it)."""
+    return signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def _overall(results: list[dict[str, Any]]) -> str:

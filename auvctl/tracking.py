@@ -106,11 +106,14 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+interrupted = False  # set by the CLI's SIGINT/SIGTERM handler: whatever fails next is the interrupt
+
+
 def outcome(exc_type: type[BaseException] | None, exc: BaseException | None) -> tuple[str | None, str]:
     """How a ``with`` block left a run: (None, ''), ('killed', 'interrupted') or ('failed', reason)."""
     if exc_type is None:
         return None, ""
-    if issubclass(exc_type, KeyboardInterrupt):
+    if issubclass(exc_type, KeyboardInterrupt) or interrupted:
         return "killed", "interrupted"
     return "failed", f"{exc_type.__name__}: {exc}"
 

@@ -265,3 +265,20 @@ def test_diverged_compare_parent_is_failed(cli, workdir):
     report = parse(cli("compare", "--seeds", "1", "experiment=unknown_disturbance", "--json"))
     assert report["status"] == "diverged"
     assert client(workdir).get_run(report["runs"][0]["run_id"]).info.status == "FAILED"
+
+
+def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(cli, workdir, monkeypatch):
+    """Ctrl-C inside OmegaConf can come out as an AttributeError: the run still ends KILLED, exit 130."""
+    import auvctl.jobs
+    from auvctl import tracking
+
+    def interrupted_mid_write(run, container):
+        tracking.interrupted = True  # what the CLI's SIGINT handler records
+        raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
+
+    monkeypatch.setattr(auvctl.jobs, "_log_config", interrupted_mid_write)
+    before = {r.info.run_id for r in all_runs(workdir)}
+    result = cli("simulate", SHORT)
+    assert result.exit_code == 130 and "interrupted" in result.stderr
+    (run,) = [r for r in all_runs(workdir) if r.info.run_id not in before]
+    assert (run.info.status, run.data.tags["reason"]) == ("KILLED", "interrupted")
