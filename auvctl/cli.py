@@ -298,6 +298,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         signal.signal(signal.SIGTERM, previous_term)
         if previous_int is not None:
             signal.signal(signal.SIGINT, previous_int)
+        tracking.interrupted = False  # every run of this command has ended by now
     report = {
         "command": command,
         "status": _overall(results),

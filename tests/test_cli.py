@@ -273,7 +273,7 @@ def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(c
     from auvctl import tracking
 
     def interrupted_mid_write(run, container):
-        tracking.interrupted = True  # what the CLI's SIGINT handler records
+        monkeypatch.setattr(tracking, "interrupted", True)  # what the CLI's SIGINT handler records
         raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
 
     monkeypatch.setattr(auvctl.jobs, "_log_config", interrupted_mid_write)
