@@ -25,8 +25,9 @@ from auvctl import tracking
 from auvctl.tracking import TrackingError, outcome
 
 
-class _Terminated(Exception):
-    """SIGTERM reached the tracking process: end the runs, then leave."""
+class _Terminated(BaseException):
+    """SIGTERM reached the tracking process: end the runs, then leave (no ``except Exception``
+    on the way catches it)."""
 
 
 def _on_sigterm(signum: int, frame: Any) -> None:
@@ -65,8 +66,6 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
                 if failure is not None:
                     raise failure
                 answer = (True, _dispatch(tracking, runs, op, args))
-            except _Terminated:
-                raise
             except Exception as exc:  # noqa: BLE001 - every error goes back to the caller
                 answer = (False, _portable(exc))
             conn.send(answer)  # OSError (the parent died meanwhile) leaves through the finally
