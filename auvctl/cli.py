@@ -170,18 +170,20 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
+    from auvctl.tracking import configured_store
 
     configs = []
     for job in jobs:
         try:
             cfg = compose_config(command, job)
             scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
-            for controller in _controller_configs(command, cfg):
-                build_controller(controller, scenario)  # its own model; a DIISMC policy file that loads
-            if command == "train":
-                from auvctl.rl.session import check_training
+            with configured_store(cfg.mlflow.tracking_uri):  # where runs:/ policies and runs are
+                for controller in _controller_configs(command, cfg):
+                    build_controller(controller, scenario)  # its own model; a DIISMC policy that loads
+                if command == "train":
+                    from auvctl.rl.session import check_training
 
-                check_training(cfg)  # the evaluation scenario matches; a resumed run exists
+                    check_training(cfg)  # the evaluation scenario matches; a resumed run exists
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc)
             if message is None:

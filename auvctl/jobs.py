@@ -21,7 +21,7 @@ from auvctl.control.tracking_error import CHANNELS
 from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
 from auvctl.schema import validate
 from auvctl.sim import Scenario
-from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
+from auvctl.tracking import PARENT_ENV, configured_store, flatten, open_experiment, open_run, tracking_uri
 
 if TYPE_CHECKING:
     from auvctl.tracking import Run  # or its RemoteRun twin: the same methods
@@ -223,6 +223,7 @@ JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
 def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """Run ``command`` on a composed config; exceptions propagate after the runs are ended."""
     t0 = time.perf_counter()
-    result = JOBS[command](command, cfg_node, overrides)
+    with configured_store(cfg_node.mlflow.tracking_uri):  # runs:/ URIs resolve in the job's store
+        result = JOBS[command](command, cfg_node, overrides)
     result["wall_time_s"] = time.perf_counter() - t0
     return result

@@ -259,12 +259,27 @@ def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_
     return Run(experiment_id, name, tags, parent_run_id, resume_run_id)
 
 
+_configured_store: str | None = None  # the running command's mlflow.tracking_uri
+
+
+@contextmanager
+def configured_store(uri: str | None) -> Iterator[None]:
+    """Resolve ``runs:/`` URIs in this block against ``uri`` (a config's mlflow.tracking_uri)."""
+    global _configured_store
+    previous, _configured_store = _configured_store, uri
+    try:
+        yield
+    finally:
+        _configured_store = previous
+
+
 def download_artifacts(uri: str) -> Path:
-    """A ``runs:/<run_id>/<path>`` artifact as a local path (from $MLFLOW_TRACKING_URI or the
-    local store); :class:`~auvctl.control.diismc.PolicyError` when it cannot be fetched."""
+    """A ``runs:/<run_id>/<path>`` artifact as a local path, from the command's store (see
+    :func:`configured_store` and :func:`tracking_uri`); PolicyError when it cannot be fetched."""
+    store = tracking_uri(_configured_store)
     if _process is not None:
-        return Path(_process.call("download_artifacts", uri, tracking_uri(None)))
-    return Path(fetch_artifacts(uri, tracking_uri(None)))
+        return Path(_process.call("download_artifacts", uri, store))
+    return Path(fetch_artifacts(uri, store))
 
 
 def fetch_artifacts(uri: str, store: str) -> str:

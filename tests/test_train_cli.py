@@ -58,9 +58,12 @@ def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(workdir):
     assert [m.step for m in c.get_metric_history(run["run_id"], "eval.pose_rms")] == [3]
     artifacts = {a.path for folder in ("checkpoints", "policy") for a in c.list_artifacts(run["run_id"], folder)}
     assert artifacts == {"checkpoints/checkpoint.pt", "policy/policy.npz", "policy/policy.json"}
-    # the policy runs as controller=diismc straight from the run's artifact
+    # the policy runs as controller=diismc straight from the run's artifact, resolved in the
+    # store the config names (here from another folder)
+    elsewhere = workdir / "elsewhere"
+    elsewhere.mkdir(exist_ok=True)
     ev = auvctl("eval", "--controller", "diismc", f"policy={run['policy']}", "--seeds", "2", "sim.duration=2",
-                "--json", cwd=workdir)
+                f"mlflow.tracking_uri=sqlite:///{workdir}/runs/mlflow.db", "--json", cwd=elsewhere)
     assert ev.returncode == 0, ev.stderr
     assert json.loads(ev.stdout)["runs"][0]["status"] == "completed"
 
