@@ -265,6 +265,7 @@ class DIISMC(IISMC):
                          **kwargs)
         self.policy = policy
         self.period = policy.policy_period
+        self.reset()
 
     def reset(self) -> None:
         super().reset()
@@ -274,8 +275,6 @@ class DIISMC(IISMC):
         self._window: list[np.ndarray] = []
 
     def command(self, t: float, eta: np.ndarray, nu: np.ndarray, ref) -> np.ndarray:
-        if not hasattr(self, "_step"):
-            self.reset()
         e, e_dot = _errors_of(eta, nu, ref)
         if self._step % self.period == 0:
             obs = self._observation(e, e_dot)
