@@ -416,12 +416,13 @@ def _log_sweep_summary(parent: Any, results: list[dict[str, Any]]) -> None:
 MULTIRUN = typer.Option(False, "--multirun", "-m", help="Run every combination of the sweep overrides.")
 JSON = typer.Option(False, "--json", help="Print one JSON object (status, reason, run ids, statistics).")
 DEBUG = typer.Option(False, "--debug", help="Show full tracebacks.")
+CONTROLLER = typer.Option(None, "--controller", help="controller=<name>: smc | iismc | diismc")
 
 
 @app.command(context_settings=RUN_SETTINGS)
 def simulate(
     ctx: typer.Context,
-    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc | diismc"),
+    controller: str = CONTROLLER,
     seed: int = typer.Option(None, "--seed", help="seed=<n>: the noise seed"),
     multirun: bool = MULTIRUN,
     as_json: bool = JSON,
@@ -434,7 +435,7 @@ def simulate(
 @app.command("eval", context_settings=RUN_SETTINGS)
 def evaluate(
     ctx: typer.Context,
-    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc | diismc"),
+    controller: str = CONTROLLER,
     seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>: evaluate over seeds 0 ... n-1"),
     multirun: bool = MULTIRUN,
     as_json: bool = JSON,
