@@ -17,6 +17,8 @@ import sys
 import time
 import traceback
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +54,7 @@ HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--reso
                "-i": True}
 INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
 # Set by auvctl, which reads the jobs' results from these folders.
+FIGURE_COMMANDS = ("simulate", "eval", "compare")  # the commands that draw figures
 RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
 
 
@@ -240,10 +243,42 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
     saved = sys.argv
     sys.argv = [f"auvctl {command}", *argv]
     try:
-        task()
+        with _mode_from_flag():
+            task()
     finally:
         sys.argv = saved
         GlobalHydra.instance().clear()
+
+
+@contextmanager
+def _figure_server(command: str) -> Iterator[None]:
+    """A figure server for the commands that draw (imported after the tracking process forked:
+    auvctl.figures pulls in numpy)."""
+    if command not in FIGURE_COMMANDS:
+        yield
+        return
+    from auvctl.figures import figure_server
+
+    with figure_server():
+        yield
+
+
+@contextmanager
+def _mode_from_flag() -> Iterator[None]:
+    """Let the -m flag alone decide run or multirun, as it does here (hydra.mode is a reserved key).
+
+    hydra.main composes the whole config once only to read hydra.mode (Hydra.get_mode), then
+    again to run: ~0.35 s of the ~1 s a command spends composing. Its answer None means "take
+    the flag", which is what auvctl's configs, never setting hydra.mode, would give anyway.
+    """
+    from hydra._internal.hydra import Hydra
+
+    original = Hydra.get_mode
+    Hydra.get_mode = lambda self, config_name, overrides: None
+    try:
+        yield
+    finally:
+        Hydra.get_mode = original
 
 
 def _progress(result: dict[str, Any]) -> None:
@@ -273,8 +308,10 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             check_jobs(command, jobs)
             _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection: no run
             return
-        # MLflow loads in a forked process while this one composes and simulates (~3 s saved).
-        with tracking_process():
+        # MLflow and matplotlib load in forked processes while this one composes and simulates.
+        # pandas (and numpy) first: the three processes all need it; imported once, shared.
+        import pandas  # noqa: F401
+        with tracking_process(), _figure_server(command):
             configs = check_jobs(command, jobs)
             results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug, len(jobs))
         global _ran

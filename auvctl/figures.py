@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from auvctl.control.tracking_error import CHANNELS
 
@@ -182,11 +184,129 @@ SHARES = (("tracking_errors", "trajectory_3d", "velocity_tracking"),
           ("pose_tracking", "thruster_commands", "gain_schedule"))
 
 
-class BackgroundFigures:
-    """Render the figures in a forked process while the caller logs everything else.
+def _render_shares(episodes: dict[str, Episode], folder: Path) -> bool:
+    """Render SHARES in forked children, one each; True when every child succeeded."""
+    import multiprocessing
 
-    Rendering five figures takes ~2 s here; split over two children it overlaps with the
-    MLflow logging. Without ``fork`` (or if the child fails) it renders in-process.
+    ctx = multiprocessing.get_context("fork")
+    children = [ctx.Process(target=_save_quietly, args=(episodes, folder, names), daemon=True) for names in SHARES]
+    for child in children:
+        child.start()
+    for child in children:
+        child.join()
+    return all(child.exitcode == 0 for child in children)
+
+
+def _serve_figures(conn: Any, parents_end: Any) -> None:
+    """The figure server's loop: import matplotlib, then render each request until EOF."""
+    import signal
+
+    from auvctl.tracking import forget_tracking_process
+
+    parents_end.close()  # EOF reaches this process when the CLI ends or dies
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    forget_tracking_process()
+    try:
+        _pyplot()  # the point of this process: every renderer it forks has matplotlib loaded
+    except Exception:  # noqa: BLE001, S110 - a renderer meets the error again and fails its request
+        pass
+    while True:
+        try:
+            episodes, folder = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            ok = _render_shares(episodes, folder)
+        except Exception:  # noqa: BLE001 - the CLI renders in-process instead
+            ok = False
+        try:
+            conn.send(ok)
+        except OSError:
+            return
+
+
+class FigureServer:
+    """A process forked at launch that imports matplotlib (~0.6 s) while the CLI composes and
+    simulates, then forks the renderers of each request: they start drawing at once, and the
+    import is paid once instead of once per renderer."""
+
+    def __init__(self) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        # not a daemon: daemonic processes may not start the renderers
+        self._process = ctx.Process(target=_serve_figures, args=(child, self._conn), name="auvctl-figures")
+        self._process.start()
+        child.close()
+
+    def request(self, episodes: dict[str, Episode], folder: Path) -> bool:
+        """Send a request; False (and the server given up) when it cannot be reached."""
+        try:
+            self._conn.send((episodes, folder))
+            return True
+        except (OSError, ValueError):
+            self.close()
+            return False
+
+    def wait(self, timeout: float) -> bool:
+        """The request's outcome; False (and the server unusable) on a timeout or a dead server."""
+        try:
+            if self._conn.poll(timeout):
+                return bool(self._conn.recv())
+        except (EOFError, OSError):
+            pass
+        self.close()
+        return False
+
+    def detach(self) -> None:
+        self._conn.close()
+
+    def close(self) -> None:
+        global _server
+        if _server is self:
+            _server = None
+        self._conn.close()
+        if self._process.is_alive():
+            self._process.kill()
+        self._process.join(timeout=10)
+
+
+_server: FigureServer | None = None
+
+
+@contextmanager
+def figure_server() -> Iterator[None]:
+    """Render this block's figures through a :class:`FigureServer` forked now (if fork exists)."""
+    global _server
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        yield
+        return
+    previous, _server = _server, FigureServer()
+    try:
+        yield
+    finally:
+        server, _server = _server, previous
+        if server is not None:
+            server.close()
+
+
+def forget_figure_server() -> None:
+    """In a forked child: drop this copy of the server's pipe (see forget_tracking_process)."""
+    global _server
+    if _server is not None:
+        _server.detach()
+        _server = None
+
+
+class BackgroundFigures:
+    """Render the figures in forked processes while the caller logs everything else.
+
+    Rendering six figures takes ~1.5 s here; split over two children it overlaps with the
+    MLflow logging. The children come from the :class:`FigureServer` when there is one, else
+    straight from this process; without ``fork`` (or if a child fails) it renders in-process.
     """
 
     def __init__(self, episodes: dict[str, Episode]) -> None:
@@ -195,8 +315,9 @@ class BackgroundFigures:
 
         self.episodes = episodes
         self.folder = Path(tempfile.mkdtemp(prefix="auvctl-figures-"))
+        self.server = _server if _server is not None and _server.request(episodes, self.folder) else None
         self.processes = []
-        if "fork" in multiprocessing.get_all_start_methods():
+        if self.server is None and "fork" in multiprocessing.get_all_start_methods():
             ctx = multiprocessing.get_context("fork")
             self.processes = [ctx.Process(target=_save_quietly, args=(episodes, self.folder, names), daemon=True)
                               for names in SHARES]
@@ -205,6 +326,10 @@ class BackgroundFigures:
 
     def files(self, timeout: float = 120.0) -> list[Path]:
         """Wait for the figures; the PNG files, rendered here if a child did not deliver."""
+        if self.server is not None:
+            if self.server.wait(timeout):
+                return sorted(self.folder.glob("*.png"))
+            return save_all(self.episodes, self.folder)
         for process in self.processes:
             process.join(timeout)
             if process.is_alive():
@@ -217,4 +342,3 @@ class BackgroundFigures:
         import shutil
 
         shutil.rmtree(self.folder, ignore_errors=True)
-

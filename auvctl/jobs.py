@@ -11,6 +11,7 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -65,17 +66,43 @@ def _metrics(ev: Evaluation, with_spread: bool) -> dict[str, float]:
     return {k: float(v) for k, v in out.items()}
 
 
-def _log_evaluation(run: Run, ev: Evaluation, cfg: Any, with_spread: bool) -> None:
-    run.log_metrics(_metrics(ev, with_spread))
+@dataclass
+class RunRecord:
+    """What a run logs, computed before the run opens: the CLI prepares it while MLflow is
+    still loading in the tracking process, which then only has to write it."""
+
+    params: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, float] = field(default_factory=dict)
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    texts: dict[str, str] = field(default_factory=dict)
+    tags: dict[str, str] = field(default_factory=dict)
+    failure: str | None = None  # the run ends FAILED with this reason
+
+    def write(self, run: Run) -> None:
+        if self.params:
+            run.log_params(self.params)
+        if self.metrics:
+            run.log_metrics(self.metrics)
+        for path, frame in self.tables.items():
+            run.log_table(frame, path)
+        for path, text in self.texts.items():
+            run.log_text(text, path)
+        if self.tags:
+            run.set_tags(self.tags)
+        if self.failure is not None:
+            run.fail(self.failure)
+
+
+def _evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool) -> RunRecord:
     table = ev.mean()
     if with_spread:
         table = pd.concat({"mean": table, "spread": ev.spread()}, axis=1)
-    run.log_table(table, "tables/statistics")
+    texts = {}
     if cfg.mlflow.log_timeseries and len(ev.episode.t):
-        run.log_text(_timeseries(ev), f"timeseries/seed{ev.seeds[0]}.csv")
-    run.set_tags({"status": ev.status, "reason": ev.reason, "seeds": str(ev.seeds)})
-    if ev.status != "completed":
-        run.fail(ev.reason)
+        texts[f"timeseries/seed{ev.seeds[0]}.csv"] = _timeseries(ev)
+    return RunRecord(metrics=_metrics(ev, with_spread), tables={"tables/statistics": table}, texts=texts,
+                     tags={"status": ev.status, "reason": ev.reason, "seeds": str(ev.seeds)},
+                     failure=ev.reason if ev.status != "completed" else None)
 
 
 @contextmanager
@@ -102,23 +129,25 @@ def _attempt(fn: Callable[[], Any]) -> tuple[Any, Exception | None]:
         return None, exc
 
 
-def _controller_result(ev: Evaluation, run_id: str, with_spread: bool) -> dict[str, Any]:
-    return {"run_id": run_id, "status": ev.status, "reason": ev.reason, "seeds": ev.seeds,
+def _controller_result(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
+    """The job result's entry for one controller (its run_id added once the run exists)."""
+    return {"run_id": None, "status": ev.status, "reason": ev.reason, "seeds": ev.seeds,
             "channels": channel_stats(ev, with_spread), "summary": {k: json_number(v) for k, v in ev.summary().items()}}
 
 
 def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str], parent: str | None) -> Any:
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    return open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent)
+    # staged: a job's results arrive at its end anyway; written in one go there (see Run)
+    return open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent,
+                    staged=True)
 
 
-def _log_config(run: Run, container: dict[str, Any]) -> None:
+def _config_record(container: dict[str, Any]) -> RunRecord:
     """Every resolved config value as a param (flattened keys) and the config as YAML."""
     from omegaconf import OmegaConf
 
-    run.log_params(flatten(container))
-    run.log_text(OmegaConf.to_yaml(container), "config.yaml")
+    return RunRecord(params=flatten(container), texts={"config.yaml": OmegaConf.to_yaml(container)})
 
 
 def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
@@ -128,19 +157,52 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     controller = build_controller(cfg.controller, scenario)
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
     name = cfg.controller.name
+    with_spread = command == "eval"
     # Simulate first, then render the figures in the background while MLflow is loaded and
     # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
     ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
-    with _figures(cfg, {name: ev.episode} if ev else {}) as log_figures, \
-            _open(command, cfg, f"{command}-{name}", overrides, {"controller": name},
-                  os.environ.get(PARENT_ENV)) as run:
-        _log_config(run, container)
-        if error is not None:
-            raise error
-        _log_evaluation(run, ev, cfg, with_spread=command == "eval")
-        log_figures(run)
-    return {"run_id": run.run_id, "status": ev.status, "reason": ev.reason,
-            "controllers": {name: _controller_result(ev, run.run_id, command == "eval")}}
+    with _figures(cfg, {name: ev.episode} if ev else {}) as log_figures:
+        if error is None:  # while MLflow loads in the tracking process
+            record, error = _attempt(lambda: _evaluation_record(ev, cfg, with_spread))
+        with _open(command, cfg, f"{command}-{name}", overrides, {"controller": name},
+                   os.environ.get(PARENT_ENV)) as run:
+            _config_record(container).write(run)
+            if error is not None:
+                raise error
+            record.write(run)
+            log_figures(run)
+    result = _controller_result(ev, with_spread)
+    result["run_id"] = run.run_id
+    return {"run_id": run.run_id, "status": ev.status, "reason": ev.reason, "controllers": {name: result}}
+
+
+def _comparison_record(comparison: Comparison) -> tuple[RunRecord, dict[str, Any]]:
+    """The parent run's tables and metrics, and the job result's comparison entries."""
+    table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
+    pairs = comparison.pairs()
+    paper_headline = comparison.paper_headline()
+    record = RunRecord(tables={"tables/table4": table, "tables/improvement": improvements,
+                               "tables/summary": summary})
+    if len(pairs):
+        record.tables["tables/pairs"] = pairs
+        record.metrics.update({f"{pair.replace(' vs ', '_vs_')}.{key}": value for pair, row in pairs.iterrows()
+                               for key, value in row.items()})
+    record.metrics.update({f"{name}.{key}": value for name, row in summary.iterrows()
+                           for key, value in row.items() if key != "status"})
+    record.metrics["paper_headline_pct"] = paper_headline
+    diverged = [name for name, ev in comparison.evaluations.items() if ev.status != "completed"]
+    status = "diverged" if diverged else "completed"
+    reason = "; ".join(f"{name}: {comparison.evaluations[name].reason}" for name in diverged)
+    record.tags = {"status": status, "reason": reason}
+    record.failure = reason if diverged else None
+    return record, {
+        "status": status, "reason": reason, "baseline": comparison.baseline,
+        "table4": _records(table), "improvement": _records(improvements),
+        "summary": {name: {k: (v if isinstance(v, str) else json_number(v)) for k, v in row.items()}
+                    for name, row in summary.iterrows()},
+        "paper_headline_pct": paper_headline,
+        "pairs": _records(pairs),
+    }
 
 
 def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
@@ -148,53 +210,36 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     cfg, container = _config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
     seeds = cfg.eval.seed_list()
-    results: dict[str, Any] = {}
     evaluations, error = _attempt(lambda: {
         name: evaluate(scenario, build_controller(ctrl_cfg, scenario), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
-    with _figures(cfg, episodes) as log_figures, \
-            _open(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
-                  os.environ.get(PARENT_ENV)) as parent:
-        _log_config(parent, container)
-        if error is not None:
-            raise error
+
+    def prepare() -> tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]:
+        children = {}
         for name, ev in evaluations.items():
-            with open_run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
-                     parent.run_id) as child:
-                child.log_params(flatten({"controller": container["controllers"][name]}))
-                _log_evaluation(child, ev, cfg, with_spread=True)
-            results[name] = _controller_result(ev, child.run_id, True)
-        comparison = Comparison(evaluations, cfg.baseline)
-        table, improvements, summary = comparison.table(), comparison.improvements(), comparison.summary()
-        parent.log_table(table, "tables/table4")
-        parent.log_table(improvements, "tables/improvement")
-        parent.log_table(summary, "tables/summary")
-        pairs = comparison.pairs()
-        if len(pairs):
-            parent.log_table(pairs, "tables/pairs")
-            parent.log_metrics({f"{pair.replace(' vs ', '_vs_')}.{key}": value for pair, row in pairs.iterrows()
-                                for key, value in row.items()})
-        parent.log_metrics({f"{name}.{key}": value for name, row in summary.iterrows()
-                            for key, value in row.items() if key != "status"})
-        paper_headline = comparison.paper_headline()
-        parent.log_metrics({"paper_headline_pct": paper_headline})
-        log_figures(parent)
-        diverged = [name for name, ev in evaluations.items() if ev.status != "completed"]
-        status = "diverged" if diverged else "completed"
-        reason = "; ".join(f"{name}: {evaluations[name].reason}" for name in diverged)
-        parent.set_tags({"status": status, "reason": reason})
-        if diverged:
-            parent.fail(reason)
-    return {
-        "run_id": parent.run_id, "status": status, "reason": reason, "baseline": cfg.baseline,
-        "controllers": results,
-        "table4": _records(table), "improvement": _records(improvements),
-        "summary": {name: {k: (v if isinstance(v, str) else json_number(v)) for k, v in row.items()}
-                    for name, row in summary.iterrows()},
-        "paper_headline_pct": paper_headline,
-        "pairs": _records(pairs),
-    }
+            children[name] = _evaluation_record(ev, cfg, with_spread=True)
+            children[name].params = flatten({"controller": container["controllers"][name]})
+        return (children, *_comparison_record(Comparison(evaluations, cfg.baseline)))
+
+    with _figures(cfg, episodes) as log_figures:
+        if error is None:  # while MLflow loads in the tracking process
+            prepared, error = _attempt(prepare)
+        with _open(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
+                   os.environ.get(PARENT_ENV)) as parent:
+            _config_record(container).write(parent)
+            if error is not None:
+                raise error
+            children, parent_record, result = prepared
+            result["controllers"] = {}
+            for name, record in children.items():
+                with open_run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
+                              parent.run_id, staged=True) as child:
+                    record.write(child)
+                result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
+            parent_record.write(parent)
+            log_figures(parent)
+    return {"run_id": parent.run_id, **result}
 
 
 def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:

@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import fcntl
 import functools
+import json
 import os
+import shutil
 import subprocess
+import tempfile
 import urllib.error
 import urllib.request
 from collections.abc import Iterator, Mapping
@@ -120,19 +123,30 @@ def outcome(exc_type: type[BaseException] | None, exc: BaseException | None) -> 
 
 class Run:
     """An MLflow run that is never left RUNNING: ``with Run(...) as run:`` ends it as FINISHED,
-    FAILED (an exception or a diverged result) or KILLED (Ctrl-C)."""
+    FAILED (an exception or a diverged result) or KILLED (Ctrl-C).
+
+    A ``staged`` run gathers what it logs (tags, params, metrics, and its files in a local
+    folder) and writes it all when it ends: one batched call and one artifact upload instead
+    of ~20 round trips to the store (each sqlite commit costs 5-40 ms). For the short runs of
+    simulate, eval and compare, whose results all arrive at the end anyway; a training run
+    logs as it goes (unstaged), so the UI follows it live.
+    """
 
     def __init__(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
-                 resume_run_id: str | None = None):
+                 resume_run_id: str | None = None, staged: bool = False):
         """A new run, or with ``resume_run_id`` that existing run, set RUNNING again."""
         import mlflow
 
         self._mlflow = mlflow
         self._client = mlflow.MlflowClient()
+        self._staged = _Staged() if staged else None
+        self._tables: list[dict[str, str]] = []  # the loggedArtifacts tag's entries (staged runs)
         if resume_run_id:
             self._client.update_run(resume_run_id, status="RUNNING")
-            self.info = self._client.get_run(resume_run_id).info
+            resumed = self._client.get_run(resume_run_id)
+            self.info = resumed.info
             self.run_id = self.info.run_id
+            self._tables = json.loads(resumed.data.tags.get(LOGGED_ARTIFACTS_TAG, "[]"))
             self.set_tags({"resumed": "true"})
         else:
             all_tags = {"auvctl.version": auvctl.__version__, "git_commit": git_commit(), **tags}
@@ -150,14 +164,35 @@ class Run:
         return False
 
     def end(self, ended: str | None, reason: str = "") -> None:
-        """Terminate the run: ``ended`` None is FINISHED (FAILED after :meth:`fail`), 'killed'
-        KILLED, 'failed' FAILED, with the reason as a tag."""
+        """Write what is staged and terminate the run: ``ended`` None is FINISHED (FAILED after
+        :meth:`fail`), 'killed' KILLED, 'failed' FAILED, with the reason as a tag."""
         try:
             if ended is not None:
                 self.status = "KILLED" if ended == "killed" else "FAILED"
                 self.set_tags({"status": ended, "reason": reason[:5000]})
+            self.flush()
         finally:  # whatever happened above, the run ends
             self._client.set_terminated(self.run_id, status=self.status)
+
+    def flush(self) -> None:
+        """Write what a staged run has gathered so far (nothing to do for an unstaged one)."""
+        staged = self._staged
+        if staged is None:
+            return
+        from mlflow.entities import RunTag
+
+        try:
+            if staged.tables:  # what mlflow.log_table records, so the UI and mlflow.load_table find them
+                self._tables += [t for t in staged.tables if t not in self._tables]
+                staged.tags[LOGGED_ARTIFACTS_TAG] = json.dumps(self._tables)
+            self._client.log_batch(self.run_id, metrics=staged.metrics,
+                                   params=[_param(k, v) for k, v in staged.params.items()],
+                                   tags=[RunTag(k, v) for k, v in staged.tags.items()])
+            if staged.folder is not None and any(staged.folder.iterdir()):
+                self._client.log_artifacts(self.run_id, str(staged.folder))
+        finally:
+            staged.close()
+            self._staged = _Staged()
 
     def fail(self, reason: str) -> None:
         """End as FAILED (a diverged episode), with the reason as a tag."""
@@ -167,14 +202,16 @@ class Run:
     def set_tags(self, tags: Mapping[str, Any]) -> None:
         from mlflow.entities import RunTag
 
+        if self._staged is not None:
+            self._staged.tags.update((k, str(v)) for k, v in tags.items())
+            return
         self._client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
 
     def log_params(self, params: Mapping[str, Any]) -> None:
-        from mlflow.entities import Param
-
-        items = [Param(k, str(v)[:6000]) for k, v in params.items()]
-        for i in range(0, len(items), 100):  # MLflow's batch limit for params
-            self._client.log_batch(self.run_id, params=items[i:i + 100])
+        if self._staged is not None:
+            self._staged.params.update(params)
+            return
+        self._client.log_batch(self.run_id, params=[_param(k, v) for k, v in params.items()])
 
     def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
         """One batched call (NaN and None are left out: MLflow's UI cannot plot them)."""
@@ -186,10 +223,15 @@ class Run:
         now = int(time.time() * 1000)
         items = [Metric(k, float(v), now, int(step)) for k, v in metrics.items()
                  if v is not None and math.isfinite(v)]
-        for i in range(0, len(items), 1000):
-            self._client.log_batch(self.run_id, metrics=items[i:i + 1000])
+        if self._staged is not None:
+            self._staged.metrics.extend(items)
+            return
+        self._client.log_batch(self.run_id, metrics=items)  # MLflow splits it into its batch limits
 
     def log_text(self, text: str, path: str) -> None:
+        if self._staged is not None:
+            self._staged.path(path).write_text(text)
+            return
         self._client.log_text(self.run_id, text, path)
 
     def log_table(self, frame, path: str) -> None:
@@ -198,12 +240,52 @@ class Run:
         if hasattr(flat.columns, "levels"):
             flat.columns = [".".join(str(c) for c in col) for col in flat.columns]
         flat = flat.reset_index()
-        self._client.log_table(self.run_id, data=flat, artifact_file=f"{path}.json")
+        if self._staged is not None:
+            # the file mlflow.log_table writes (orient split, no index); flush() adds its tag
+            flat.to_json(self._staged.path(f"{path}.json"), orient="split", index=False, date_format="iso")
+            self._staged.tables.append({"path": f"{path}.json", "type": "table"})
+        else:
+            self._client.log_table(self.run_id, data=flat, artifact_file=f"{path}.json")
         self.log_text(flat.to_csv(index=False, float_format="%.6g"), f"{path}.csv")
 
     def log_files(self, paths: list[Path], folder: str) -> None:
         for path in paths:
-            self._client.log_artifact(self.run_id, str(path), folder)
+            if self._staged is not None:
+                shutil.copyfile(path, self._staged.path(f"{folder}/{Path(path).name}"))
+            else:
+                self._client.log_artifact(self.run_id, str(path), folder)
+
+
+LOGGED_ARTIFACTS_TAG = "mlflow.loggedArtifacts"  # mlflow.utils.mlflow_tags.MLFLOW_LOGGED_ARTIFACTS
+
+
+def _param(key: str, value: Any) -> Any:
+    from mlflow.entities import Param
+
+    return Param(key, str(value)[:6000])  # MLflow's limit on a param's value
+
+
+class _Staged:
+    """What a staged :class:`Run` has logged but not yet written."""
+
+    def __init__(self) -> None:
+        self.tags: dict[str, str] = {}
+        self.params: dict[str, Any] = {}
+        self.metrics: list[Any] = []
+        self.tables: list[dict[str, str]] = []
+        self.folder: Path | None = None
+
+    def path(self, artifact: str) -> Path:
+        """A local file for the artifact ``artifact`` (its folders created)."""
+        if self.folder is None:
+            self.folder = Path(tempfile.mkdtemp(prefix="auvctl-run-"))
+        target = self.folder / artifact
+        target.parent.mkdir(parents=True, exist_ok=True)
+        return target
+
+    def close(self) -> None:
+        if self.folder is not None:
+            shutil.rmtree(self.folder, ignore_errors=True)
 
 
 # --- where the MLflow calls are made --------------------------------------------------------
@@ -250,13 +332,13 @@ def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
 
 
 def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
-             resume_run_id: str | None = None) -> Any:
+             resume_run_id: str | None = None, staged: bool = False) -> Any:
     """A :class:`Run`, or its :class:`~auvctl.tracking_process.RemoteRun` twin in the tracking process."""
     if _process is not None:
         from auvctl.tracking_process import RemoteRun
 
-        return RemoteRun(_process, experiment_id, name, tags, parent_run_id, resume_run_id)
-    return Run(experiment_id, name, tags, parent_run_id, resume_run_id)
+        return RemoteRun(_process, experiment_id, name, tags, parent_run_id, resume_run_id, staged)
+    return Run(experiment_id, name, tags, parent_run_id, resume_run_id, staged)
 
 
 _configured_store: str | None = None  # the running command's mlflow.tracking_uri

@@ -180,12 +180,13 @@ class _Info:
 class RemoteRun:
     """:class:`auvctl.tracking.Run`, its MLflow calls made by the tracking process."""
 
-    FORWARDED = ("set_tags", "log_params", "log_metrics", "log_text", "log_table", "log_files", "fail")
+    FORWARDED = ("set_tags", "log_params", "log_metrics", "log_text", "log_table", "log_files", "fail", "flush")
 
     def __init__(self, worker: TrackingProcess, experiment_id: str, name: str, tags: Mapping[str, str],
-                 parent_run_id: str | None = None, resume_run_id: str | None = None):
+                 parent_run_id: str | None = None, resume_run_id: str | None = None, staged: bool = False):
         self._worker = worker
-        self.run_id, experiment = worker.call("open", experiment_id, name, dict(tags), parent_run_id, resume_run_id)
+        self.run_id, experiment = worker.call("open", experiment_id, name, dict(tags), parent_run_id, resume_run_id,
+                                              staged)
         self.info = _Info(self.run_id, experiment)
         self.status = "FINISHED"
 
@@ -220,3 +221,6 @@ class RemoteRun:
     def fail(self, reason: str) -> None:
         self.status = "FAILED"
         self._forward("fail", reason)
+
+    def flush(self) -> None:
+        self._forward("flush")

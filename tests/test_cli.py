@@ -272,13 +272,30 @@ def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(c
     import auvctl.jobs
     from auvctl import tracking
 
-    def interrupted_mid_write(run, container):
+    def interrupted_mid_write(record, run):
         monkeypatch.setattr(tracking, "interrupted", True)  # what the CLI's SIGINT handler records
         raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
 
-    monkeypatch.setattr(auvctl.jobs, "_log_config", interrupted_mid_write)
+    monkeypatch.setattr(auvctl.jobs.RunRecord, "write", interrupted_mid_write)
     before = {r.info.run_id for r in all_runs(workdir)}
     result = cli("simulate", SHORT)
     assert result.exit_code == 130 and "interrupted" in result.stderr
     (run,) = [r for r in all_runs(workdir) if r.info.run_id not in before]
     assert (run.info.status, run.data.tags["reason"]) == ("KILLED", "interrupted")
+
+
+def test_hydra_still_has_the_mode_lookup_the_cli_skips():
+    """The CLI replaces Hydra.get_mode (a whole composition just to read hydra.mode) while
+    hydra.main runs; if Hydra renames or reshapes it, this fails instead of the CLI going slow."""
+    import inspect
+
+    from hydra._internal.hydra import Hydra
+
+    from auvctl import cli
+
+    assert list(inspect.signature(Hydra.get_mode).parameters) == ["self", "config_name", "overrides"]
+    original = Hydra.get_mode
+    with cli._mode_from_flag():
+        assert Hydra.get_mode(None, "compare", []) is None
+    assert Hydra.get_mode is original
+    assert "hydra.mode" in cli.RESERVED_KEYS  # so the -m flag alone decides the mode

@@ -69,6 +69,35 @@ def test_remote_run_logs_what_a_local_run_logs(store, tmp_path):
     assert _snapshot(store, remote.run_id)["status"] == "FINISHED"
 
 
+@pytest.mark.parametrize("remote", [False, True])
+def test_a_staged_run_logs_what_an_unstaged_run_logs(store, tmp_path, remote):
+    """Staged: everything gathered and written at the end; the same params, metrics, tags,
+    artifacts, and tables that mlflow's own load_table finds."""
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.Run(experiment, "direct", {"command": "test"}) as direct:
+        _log_everything(direct, tmp_path)
+    with tracking.tracking_process() if remote else nullcontext():
+        with tracking.open_run(experiment, "staged", {"command": "test"}, staged=True) as staged:
+            _log_everything(staged, tmp_path)
+            assert client(store).get_run(staged.run_id).data.params == {}  # nothing written yet
+    assert _snapshot(store, staged.run_id) == _snapshot(store, direct.run_id)
+    table = client(store).load_table(experiment, "tables/t.json", run_ids=[staged.run_id])
+    assert table.to_dict("list") == {"channel": ["x", "y"], "std": [0.1, 0.2]}
+
+
+def test_a_staged_run_that_dies_is_written_and_ended_killed(store, tmp_path):
+    """Ctrl-C before the end: what was staged is still written, the run ends KILLED."""
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with pytest.raises(KeyboardInterrupt), tracking.Run(experiment, "staged", {}, staged=True) as run:
+        run.log_metrics({"x.std": 0.5})
+        run.log_text("partial", "notes/partial.txt")
+        raise KeyboardInterrupt
+    logged = client(store).get_run(run.run_id)
+    assert (logged.info.status, logged.data.tags["reason"]) == ("KILLED", "interrupted")
+    assert logged.data.metrics == {"x.std": 0.5}
+    assert [a.path for a in client(store).list_artifacts(run.run_id, "notes")] == ["notes/partial.txt"]
+
+
 @pytest.mark.parametrize("ending", ["exception", "fail", "interrupt"])
 def test_remote_run_ends_as_a_local_one(store, tmp_path, ending):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
