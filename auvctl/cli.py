@@ -386,9 +386,10 @@ def _fail(message: str, debug: bool, exc: BaseException) -> None:
 def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
             debug: bool, n_jobs: int = 1) -> tuple[list[dict[str, Any]], str | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results."""
-    from auvctl.tracking import PARENT_ENV, check_reachable, open_experiment, open_run, tracking_uri
+    from auvctl.tracking import PARENT_ENV, check_reachable, expect_experiment, open_experiment, open_run, tracking_uri
 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
+    expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
     check_reachable(uri)  # before any simulation; mlflow itself loads later, in the job
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
     run_dir = RUNS_DIR / "outputs" / command / stamp

@@ -324,6 +324,13 @@ def forget_tracking_process() -> None:
         _process = None
 
 
+def expect_experiment(uri: str, experiment: str, artifact_root: str) -> None:
+    """Have the tracking process open the store now, while the CLI still composes and
+    simulates; :func:`open_experiment` with the same arguments collects the answer."""
+    if _process is not None:
+        _process.send_ahead("prepare_store", uri, experiment, artifact_root)
+
+
 def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
     """:func:`prepare_store`, in the tracking process when there is one."""
     if _process is not None:

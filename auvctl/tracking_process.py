@@ -5,7 +5,8 @@ config and simulating a comparison. A thread cannot overlap them (the imports ho
 so a run command forks this process first thing: it imports MLflow while the parent works,
 then makes the MLflow calls the parent sends it over a pipe (:class:`RemoteRun` mirrors
 :class:`auvctl.tracking.Run`). Calls are synchronous, so an error surfaces at the call that
-caused it, with its own type.
+caused it, with its own type; the one exception is opening the store, sent ahead as soon as
+the config is known (:meth:`TrackingProcess.send_ahead`) and collected when a run needs it.
 
 Nothing is left RUNNING: the process ignores SIGINT/SIGTERM (the parent ends the runs, as
 KILLED, when it is interrupted), and when the pipe closes without a goodbye (the parent was
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing
 import signal
+from collections import deque
 from collections.abc import Mapping
 from contextlib import contextmanager
 from multiprocessing.connection import Connection
@@ -121,24 +123,55 @@ class TrackingProcess:
         self._process.start()
         child.close()
         self.used = False
-        self._unread = 0
+        # what the answers still in the pipe belong to, in order: a call sent ahead (its key),
+        # or a call Ctrl-C interrupted while it waited (a token nobody waits for any more)
+        self._outstanding: deque[Any] = deque()
+        self._ahead: dict[tuple, tuple[bool, Any]] = {}  # answers of calls sent ahead, by key
+        self._ahead_ops: set[str] = set()
+
+    def _send(self, op: str, args: tuple, key: Any) -> None:
+        with _signals_held():  # a message cut in half by Ctrl-C would desynchronise the pipe
+            self._conn.send((op, args))
+            self._outstanding.append(key)
+
+    def send_ahead(self, op: str, *args: Any) -> None:
+        """Start a call now (its arguments hashable); a later ``call`` with the same arguments
+        collects its answer."""
+        self.used = True
+        self._ahead_ops.add(op)
+        try:
+            self._send(op, args, (op, args))
+        except OSError:
+            pass  # the later call meets the dead process and says so
 
     def call(self, op: str, *args: Any) -> Any:
         self.used = True
         try:
-            while self._unread:  # answers to calls that Ctrl-C interrupted: not this call's
-                self._conn.recv()
-                self._unread -= 1
-            with _signals_held():  # a message cut in half by Ctrl-C would desynchronise the pipe
-                self._conn.send((op, args))
-                self._unread += 1
-            ok, value = self._conn.recv()
-            self._unread -= 1
+            key: Any = (op, args) if op in self._ahead_ops else None
+            if key is not None and key in self._ahead:
+                answer = self._ahead.pop(key)
+            else:
+                if key is None or key not in self._outstanding:  # not sent ahead: send it now
+                    key = object()
+                    self._send(op, args, key)
+                answer = self._receive(key)
         except (EOFError, OSError) as exc:
             raise TrackingError(f"the tracking process ended unexpectedly ({exc})") from None
+        ok, value = answer
         if not ok:
             raise value
         return value
+
+    def _receive(self, wanted: Any) -> tuple[bool, Any]:
+        """Read answers up to ``wanted``'s: those of calls sent ahead are kept, stale ones dropped."""
+        while True:
+            key = self._outstanding[0]
+            received = self._conn.recv()
+            self._outstanding.popleft()
+            if key is wanted or (isinstance(key, tuple) and key == wanted):
+                return received
+            if isinstance(key, tuple):
+                self._ahead[key] = received
 
     def detach(self) -> None:
         """In a forked child: close its copy of the pipe without talking to the process."""

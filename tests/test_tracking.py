@@ -131,9 +131,27 @@ def test_a_call_interrupted_before_its_answer_does_not_shift_the_answers(store, 
     with tracking.tracking_process():
         worker = tracking._process
         with tracking.open_run(experiment, "interrupted", {}) as run:
-            worker._conn.send(("run", (run.run_id, "log_metrics", ({"lost": 1.0},))))
-            worker._unread += 1  # as if Ctrl-C struck while waiting for that answer
+            worker._send("run", (run.run_id, "log_metrics", ({"lost": 1.0},)), object())  # as if Ctrl-C
+            # struck while waiting for that answer: nobody waits for it any more
             assert worker.call("prepare_store", store, "test", str(tmp_path / "artifacts")) == experiment
+    assert client(store).get_run(run.run_id).info.status == "FINISHED"
+
+
+def test_a_call_sent_ahead_is_collected_by_the_same_call_later(store, tmp_path):
+    artifacts = str(tmp_path / "artifacts")
+    experiment = tracking.prepare_store(store, "test", artifacts)
+    with tracking.tracking_process():
+        worker = tracking._process
+        tracking.expect_experiment(store, "test", artifacts)
+        with tracking.open_run(experiment, "meanwhile", {}) as run:  # its answer comes after the one sent ahead
+            run.log_metrics({"x": 1.0})
+        assert worker._ahead  # read on the way, kept for its caller
+        assert tracking.open_experiment(store, "test", artifacts) == experiment
+        assert not worker._ahead and not worker._outstanding
+        nobody = "http://127.0.0.1:9"  # an error sent ahead comes back to its caller, with its type
+        tracking.expect_experiment(nobody, "test", artifacts)
+        with pytest.raises(tracking.TrackingError, match="unreachable"):
+            tracking.open_experiment(nobody, "test", artifacts)
     assert client(store).get_run(run.run_id).info.status == "FINISHED"
 
 
