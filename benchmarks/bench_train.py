@@ -10,7 +10,7 @@ recorded with the shipped policy (``auvctl train`` end to end), and this run's r
 200,000 steps.
 
     pip install -e ".[bench]"     # stable-baselines3: a benchmark-only extra
-    python benchmarks/bench_train.py [--steps 3000] [--warmup 500]
+    python benchmarks/bench_train.py [--steps 3000] [--warmup 500] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -77,17 +77,26 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=3000, help="timed env steps (after the warm-up)")
     parser.add_argument("--warmup", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=3, help="alternating pairs (ours, SB3); medians reported")
     args = parser.parse_args()
+    import statistics
+
     import torch
 
     torch.set_num_threads(1)
-    ours_rate = ours(args.steps, args.warmup)
-    sb3_rate = stable_baselines3(args.steps, args.warmup)
+    ours_runs, sb3_runs = [], []
+    for _ in range(args.repeats):  # alternating, so the machine's drift hits both alike
+        ours_runs.append(ours(args.steps, args.warmup))
+        sb3_runs.append(stable_baselines3(args.steps, args.warmup))
+    ours_rate, sb3_rate = statistics.median(ours_runs), statistics.median(sb3_runs)
     print(json.dumps({
         "timed_steps": args.steps,
         "auvctl_ddpg_steps_per_s": round(ours_rate, 1),
+        "auvctl_ddpg_runs": [round(r, 1) for r in ours_runs],
         "baseline_sb3_ddpg_steps_per_s": round(sb3_rate, 1),
+        "baseline_sb3_ddpg_runs": [round(r, 1) for r in sb3_runs],
         "speedup": round(ours_rate / sb3_rate, 2),
+        "speedup_per_pair": [round(a / b, 2) for a, b in zip(ours_runs, sb3_runs, strict=True)],
         "paper_scale_estimate_s": round(200_000 / ours_rate, 1),
         **shipped_run(),
         "targets": {"speedup": 2.0},

@@ -105,3 +105,46 @@ def test_same_seed_same_result():
     a, b = train_bandit(3, 50), train_bandit(3, 50)
     for pa, pb in zip(a.actor.parameters(), b.actor.parameters(), strict=True):
         torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+
+
+def test_act_is_the_actors_forward_pass_after_updates_and_loads():
+    """act() runs the actor in numpy on views of its weights: they must follow every in-place
+    change (optimiser steps, load_state_dict)."""
+    agent = Agent(TrainerConfig(), seed=1)
+    obs = np.random.default_rng(0).normal(size=(5, 36)).astype(np.float32)
+
+    def torch_forward():
+        with torch.no_grad():
+            return agent.actor(torch.from_numpy(obs)).numpy()
+
+    np.testing.assert_allclose(agent.act(obs), torch_forward(), rtol=1e-5, atol=1e-6)
+    batch = tuple(torch.from_numpy(a) for a in (obs, np.zeros((5, 6), np.float32), np.ones(5, np.float32), obs,
+                                                 np.zeros(5, np.float32)))
+    for _ in range(3):
+        agent.update(batch)
+    np.testing.assert_allclose(agent.act(obs), torch_forward(), rtol=1e-5, atol=1e-6)
+    agent.actor.load_state_dict(Agent(TrainerConfig(), seed=2).actor.state_dict())
+    np.testing.assert_allclose(agent.act(obs), torch_forward(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(agent.act(obs[0]), torch_forward()[0], rtol=1e-5, atol=1e-6)
+
+
+def test_adam_step_is_the_optimisers_own_step():
+    """adam_step (the functional call on the optimiser's state) gives Adam.step's result exactly."""
+    from auvctl.rl.ddpg import adam_step
+
+    torch.manual_seed(0)
+    made = [torch.nn.Parameter(torch.randn(4, 3)), torch.nn.Parameter(torch.randn(4))]
+    twins = [torch.nn.Parameter(p.detach().clone()) for p in made]
+    ours = torch.optim.Adam(made, lr=1e-2, fused=True)
+    theirs = torch.optim.Adam(twins, lr=1e-2, fused=True)
+    for k in range(5):
+        grads = [torch.randn_like(p) * (k + 1) for p in made]
+        for p, q, g in zip(made, twins, grads, strict=True):
+            p.grad, q.grad = g.clone(), g.clone()
+        adam_step(ours, made)
+        theirs.step()
+    for p, q in zip(made, twins, strict=True):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)
+    for p, q in zip(made, twins, strict=True):
+        for key in ("exp_avg", "exp_avg_sq", "step"):
+            torch.testing.assert_close(ours.state[p][key], theirs.state[q][key], rtol=0, atol=0)

@@ -19,9 +19,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F  # noqa: N812 - torch's own convention
+from torch.optim.adam import adam
 
 if TYPE_CHECKING:
     from auvctl.schema import TrainerConfig
+
+
+# The forward passes call F.linear on parameter tuples taken once: the same arithmetic as
+# nn.Sequential / nn.Linear, without ~5 us of module dispatch per layer (an update makes 15
+# layer calls). The parameters stay the modules' own (optimisers, state_dict, load_state_dict
+# all update them in place), so the tuples never go stale.
 
 
 class Actor(nn.Module):
@@ -29,9 +37,13 @@ class Actor(nn.Module):
         super().__init__()
         self.net = nn.Sequential(nn.Linear(obs_dim, hidden[0]), nn.ReLU(), nn.Linear(hidden[0], hidden[1]), nn.ReLU(),
                                  nn.Linear(hidden[1], act_dim), nn.Tanh())
+        self.weights = tuple(self.net.parameters())  # w0, b0, w1, b1, w2, b2
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs)
+        w0, b0, w1, b1, w2, b2 = self.weights
+        h = torch.relu(F.linear(obs, w0, b0))
+        h = torch.relu(F.linear(h, w1, b1))
+        return torch.tanh(F.linear(h, w2, b2))
 
 
 class Critic(nn.Module):
@@ -42,11 +54,13 @@ class Critic(nn.Module):
         self.state = nn.Linear(obs_dim, hidden[0])
         self.joint = nn.Linear(hidden[0] + act_dim, hidden[1])
         self.out = nn.Linear(hidden[1], 1)
+        self.weights = (*self.state.parameters(), *self.joint.parameters(), *self.out.parameters())
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        h = torch.relu(self.state(obs))
-        h = torch.relu(self.joint(torch.cat([h, act], dim=-1)))
-        return self.out(h).squeeze(-1)
+        w0, b0, w1, b1, w2, b2 = self.weights
+        h = torch.relu(F.linear(obs, w0, b0))
+        h = torch.relu(F.linear(torch.cat([h, act], dim=-1), w1, b1))
+        return F.linear(h, w2, b2).squeeze(-1)
 
 
 class ReplayBuffer:
@@ -99,14 +113,21 @@ class Agent:
         self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=settings.lr_critic, fused=True)
         self.updates = 0
         # parameter lists built once: walking the modules costs ~0.2 ms per update here
+        self._actor_params = list(self.actor.parameters())
+        self._critics_params = list(self.critics.parameters())
         self._critic_params = list(self.critics[0].parameters())
         self._polyak = [(list(targ.parameters()), list(online.parameters()))
                         for targ, online in ((self.actor_targ, self.actor), (self.critics_targ, self.critics))]
+        # numpy views of the actor's weights (shared memory: every in-place update shows)
+        self._actor_arrays = [p.detach().numpy() for p in self.actor.weights]
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic policy, in [-1, 1]."""
-        return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        """The deterministic policy, in [-1, 1], for one observation or a batch: the actor's
+        forward pass in numpy on its own weights (one row: ~5x cheaper than torch's dispatch)."""
+        w0, b0, w1, b1, w2, b2 = self._actor_arrays
+        h = np.maximum(np.asarray(obs, dtype=np.float32) @ w0.T + b0, 0.0)
+        h = np.maximum(h @ w1.T + b1, 0.0)
+        return np.tanh(h @ w2.T + b2)
 
     @torch.no_grad()
     def td_target(self, rew: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor) -> torch.Tensor:
@@ -116,27 +137,31 @@ class Agent:
             noise = (torch.randn_like(next_act) * self.s.target_noise).clamp(-self.s.target_noise_clip,
                                                                            self.s.target_noise_clip)
             next_act = (next_act + noise).clamp(-1.0, 1.0)
-        q_next = torch.stack([q(next_obs, next_act) for q in self.critics_targ]).min(dim=0).values
+        q_next = self.critics_targ[0](next_obs, next_act)
+        for q in self.critics_targ[1:]:
+            q_next = torch.minimum(q_next, q(next_obs, next_act))
         return rew + self.s.gamma * (1.0 - terminated) * q_next
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
         obs, act, rew, next_obs, terminated = batch
         y = self.td_target(rew, next_obs, terminated)
-        critic_loss = sum(((q(obs, act) - y) ** 2).mean() for q in self.critics)
-        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss = F.mse_loss(self.critics[0](obs, act), y)
+        for q in self.critics[1:]:
+            critic_loss = critic_loss + F.mse_loss(q(obs, act), y)
+        _clear_grads(self._critics_params)
         critic_loss.backward()
-        self.critic_opt.step()
+        adam_step(self.critic_opt, self._critics_params)
         self.updates += 1
         losses = {"critic_loss": float(critic_loss.detach())}
         if self.updates % self.s.policy_delay == 0:
             for p in self._critic_params:  # the actor step needs dQ/da, not the critic's weight gradients
                 p.requires_grad_(False)
             actor_loss = -self.critics[0](obs, self.actor(obs)).mean()
-            self.actor_opt.zero_grad(set_to_none=True)
+            _clear_grads(self._actor_params)
             actor_loss.backward()
             for p in self._critic_params:
                 p.requires_grad_(True)
-            self.actor_opt.step()
+            adam_step(self.actor_opt, self._actor_params)
             self.soft_update()
             losses["actor_loss"] = float(actor_loss.detach())
         return losses
@@ -146,3 +171,27 @@ class Agent:
         """theta_targ <- (1 - tau) theta_targ + tau theta, for the actor and every critic."""
         for targ, online in self._polyak:
             torch._foreach_lerp_(targ, online, self.s.tau)
+
+
+def _clear_grads(params: list[torch.Tensor]) -> None:
+    """Optimizer.zero_grad(set_to_none=True) without its profiler scope (~40 us per call here)."""
+    for p in params:
+        p.grad = None
+
+
+def adam_step(opt: torch.optim.Adam, params: list[torch.Tensor]) -> None:
+    """``opt.step()`` for a one-group Adam whose ``params`` all have gradients, made through
+    ``torch.optim.adam.adam`` (the functional form Adam.step itself calls) on the optimiser's
+    own state: the same update, bit for bit (tested), without ~40 us of step() bookkeeping
+    (hooks, profiler scope, regrouping) per call. The first step, which creates the state,
+    and any unusual setting go through ``opt.step()``."""
+    group = opt.param_groups[0]
+    if len(opt.state) < len(params) or group["amsgrad"] or group["capturable"] or len(opt.param_groups) != 1:
+        opt.step()
+        return
+    state = [opt.state[p] for p in params]
+    beta1, beta2 = group["betas"]
+    adam(params, [p.grad for p in params], [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state], [],
+         [s["step"] for s in state], foreach=group["foreach"], fused=group["fused"],
+         decoupled_weight_decay=group["decoupled_weight_decay"], amsgrad=False, beta1=beta1, beta2=beta2,
+         lr=group["lr"], weight_decay=group["weight_decay"], eps=group["eps"], maximize=group["maximize"])
