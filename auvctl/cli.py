@@ -408,6 +408,7 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
         try:
             _hydra_run(command, [*argv, "--multirun"], debug)
         finally:
+            _stop_parallel_workers()
             if previous is None:
                 os.environ.pop(PARENT_ENV, None)
             else:
@@ -415,6 +416,18 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
         results = _collect_results(sweep_dir, n_jobs)
         _log_sweep_summary(parent, results)
     return results, parent.run_id
+
+
+def _stop_parallel_workers() -> None:
+    """End joblib's reusable worker processes (hydra/launcher=joblib) with the multirun.
+
+    Left alone they idle for 300 s after auvctl has exited (its os._exit skips joblib's atexit
+    shutdown), holding auvctl's stdout open: `auvctl ... -m --json | jq` would wait for them.
+    """
+    module = sys.modules.get("joblib.externals.loky.reusable_executor")
+    executor = getattr(module, "_executor", None)  # the one joblib keeps; None when none runs
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
 
 
 def _collect_results(folder: Path, n_jobs: int, single: bool = False) -> list[dict[str, Any]]:

@@ -261,6 +261,24 @@ def test_joblib_launcher_runs_jobs_in_parallel_processes(cli, workdir):
         assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == report["parent_run_id"]
 
 
+def test_four_parallel_jobs_on_a_brand_new_store_and_the_pipe_closes_with_auvctl(tmp_path):
+    """hydra/launcher=joblib, 4 jobs, no store yet: 4 of 4 child runs. auvctl's stdout is a
+    pipe here: it must reach EOF when auvctl exits, not when joblib's idle workers (which
+    inherit it) time out 300 s later."""
+    t0 = time.monotonic()
+    done = run_cli("simulate", "-m", "controller.lam=2,4,6,8", SHORT, "hydra/launcher=joblib",
+                   "hydra.launcher.n_jobs=2", "--json", cwd=tmp_path, timeout=280)
+    assert done.returncode == 0, done.stderr
+    assert time.monotonic() - t0 < 150
+    report = json.loads(done.stdout)
+    assert [r["status"] for r in report["runs"]] == ["completed"] * 4
+    store = client(tmp_path)
+    children = store.search_runs([store.get_run(report["parent_run_id"]).info.experiment_id],
+                                 f"tags.mlflow.parentRunId = '{report['parent_run_id']}'")
+    assert sorted(r.info.run_id for r in children) == sorted(report["run_ids"])
+    assert all(r.info.status == "FINISHED" for r in children)
+
+
 def test_diverged_compare_parent_is_failed(cli, workdir):
     report = parse(cli("compare", "--seeds", "1", "experiment=unknown_disturbance", "--json"))
     assert report["status"] == "diverged"
