@@ -24,6 +24,8 @@ from typing import Any
 
 import typer
 
+from auvctl.sweep import OBJECTIVES, SWEEP_COMMANDS, Objective
+
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 RUN_SETTINGS = {"allow_extra_args": True, "ignore_unknown_options": True}
@@ -230,7 +232,8 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
                 raise KeyboardInterrupt from exc
             if debug:
                 traceback.print_exc()
-            result = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}", "controllers": {}}
+            result = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}", "controllers": {},
+                      "run_id": getattr(exc, "run_id", None)}
         result["job"] = hc.job.num if hc.mode.name == "MULTIRUN" else 0
         result["overrides"] = overrides
         result["output_dir"] = str(out)
@@ -291,7 +294,7 @@ def _progress(result: dict[str, Any]) -> None:
 
 
 def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
-            debug: bool) -> None:
+            debug: bool, objective: Objective | None = None) -> None:
     """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130."""
     from auvctl import tracking
     from auvctl.tracking import tracking_process
@@ -313,7 +316,10 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         import pandas  # noqa: F401
         with tracking_process(), _figure_server(command):
             configs = check_jobs(command, jobs)
-            results, parent_id = _launch(command, overrides, flags, multirun, configs[0], debug, len(jobs))
+            objective = objective or Objective()
+            _check_objective(command, objective, configs)
+            results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug,
+                                                  len(jobs), objective)
         global _ran
         _ran = True
     except BadInput as exc:
@@ -346,6 +352,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         "run_ids": [r.get("run_id") for r in results],
         "runs": results,
     }
+    if summary is not None:
+        report["sweep"] = summary
     if as_json:
         typer.echo(json.dumps(report, indent=1, allow_nan=False))
     else:
@@ -383,9 +391,10 @@ def _fail(message: str, debug: bool, exc: BaseException) -> None:
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
-def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
-            debug: bool, n_jobs: int = 1) -> tuple[list[dict[str, Any]], str | None]:
-    """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results."""
+def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any, debug: bool,
+            n_jobs: int, objective: Objective) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
+    """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
+    (and for a multirun its summary, the jobs ranked by ``objective``)."""
     from auvctl.tracking import PARENT_ENV, check_reachable, expect_experiment, open_experiment, open_run, tracking_uri
 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
@@ -398,7 +407,7 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
             "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
         _hydra_run(command, argv, debug)
-        return _collect_results(run_dir, 1, single=True), None
+        return _collect_results(run_dir, 1, single=True), None, None
     # A multirun creates the store and its parent run once, before any job can touch them.
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     previous = os.environ.get(PARENT_ENV)
@@ -414,8 +423,8 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
             else:
                 os.environ[PARENT_ENV] = previous
         results = _collect_results(sweep_dir, n_jobs)
-        _log_sweep_summary(parent, results)
-    return results, parent.run_id
+        summary = _log_sweep_summary(parent, results, objective)
+    return results, parent.run_id, summary
 
 
 def _stop_parallel_workers() -> None:
@@ -443,13 +452,17 @@ def _collect_results(folder: Path, n_jobs: int, single: bool = False) -> list[di
     return results
 
 
-def _log_sweep_summary(parent: Any, results: list[dict[str, Any]]) -> None:
+def _log_sweep_summary(parent: Any, results: list[dict[str, Any]], objective: Objective) -> dict[str, Any]:
+    """The jobs table and the best job on the multirun's parent; returns the summary."""
     import pandas as pd
 
+    from auvctl.sweep import summarise
+
+    summary = summarise(results, objective)
     rows = []
-    for r in results:
+    for r, job in zip(results, summary["jobs"], strict=True):
         row = {"job": r["job"], "overrides": " ".join(r["overrides"]), "status": r["status"],
-               "run_id": r.get("run_id")}
+               "run_id": r.get("run_id"), f"objective.{objective.statistic}": job["objective"]}
         for name, c in r.get("controllers", {}).items():
             for key, value in c.get("summary", {}).items():
                 row[f"{name}.{key}"] = value
@@ -457,9 +470,28 @@ def _log_sweep_summary(parent: Any, results: list[dict[str, Any]]) -> None:
     if rows:
         parent.log_table(pd.DataFrame(rows).set_index("job"), "tables/jobs")
     failed = [r for r in results if r["status"] == "failed"]
-    parent.set_tags({"status": _overall(results), "jobs": str(len(results))})
+    tags = {"status": _overall(results), "jobs": str(len(results)),
+            "objective": f"{objective.direction} {objective.statistic}"}
+    if summary["best_job"] is not None:
+        tags.update({"best_job": str(summary["best_job"]), "best_run_id": str(summary["best_run_id"]),
+                     "best_overrides": " ".join(summary["best_overrides"]) or "(defaults)"})
+        parent.log_metrics({f"best.{objective.statistic}": summary["best_value"]})
+    parent.set_tags(tags)
     if failed:
         parent.fail("; ".join(f"job {r['job']}: {r['reason']}" for r in failed))
+    return summary
+
+
+def _check_objective(command: str, objective: Objective, configs: list[Any]) -> None:
+    """A compare sweep's --of names a controller every job compares."""
+    if objective.controller is None:
+        return
+    if command != "compare":
+        raise BadInput(f"--of={objective.controller}: names a controller of a compare (--command compare)")
+    for cfg in configs:
+        if objective.controller not in cfg.controllers:
+            raise BadInput(f"--of={objective.controller}: not among the compared controllers "
+                           f"({', '.join(cfg.controllers)})")
 
 
 # --- verbs -------------------------------------------------------------------------------
@@ -506,6 +538,31 @@ def compare(
 ) -> None:
     """SMC, IISMC and DIISMC under identical conditions, in Table 4's layout beside the paper's [OVERRIDES]."""
     execute("compare", ctx.args, {"eval.seeds": seeds}, multirun, as_json, debug)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def sweep(
+    ctx: typer.Context,
+    command: str = typer.Option("eval", "--command", help="what each job runs: simulate | eval | compare"),
+    objective: str = typer.Option("mean_std_12", "--objective",
+                                  help="the statistic that ranks the jobs: " + " | ".join(OBJECTIVES)),
+    maximize: bool = typer.Option(False, "--maximize", help="the best job has the largest objective"),
+    of: str = typer.Option(None, "--of", help="compare: whose statistic ranks the jobs (default: the last listed)"),
+    jobs: int = typer.Option(None, "--jobs", min=1,
+                             help="N jobs at once in worker processes: hydra/launcher=joblib hydra.launcher.n_jobs=N"),
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """A multirun of simulate, eval or compare over the sweep overrides (controller.lam=1,5,10): an
+    MLflow parent with a child per job, the jobs ranked by the objective, the best one named [OVERRIDES]."""
+    if command not in SWEEP_COMMANDS:
+        _fail(f"--command={command!r}: must be one of {', '.join(SWEEP_COMMANDS)}", debug, BadInput(command))
+    try:
+        ranking = Objective(objective, maximize, of)
+    except ValueError as exc:
+        _fail(str(exc), debug, exc)
+    options = {"hydra/launcher": "joblib", "hydra.launcher.n_jobs": jobs} if jobs else {}
+    execute(command, ctx.args, options, True, as_json, debug, ranking)
 
 
 @app.command(context_settings=RUN_SETTINGS)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -135,12 +135,21 @@ def _controller_result(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
             "channels": channel_stats(ev, with_spread), "summary": {k: json_number(v) for k, v in ev.summary().items()}}
 
 
-def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str], parent: str | None) -> Any:
+@contextmanager
+def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str],
+          parent: str | None) -> Iterator[Any]:
+    """The job's run; an exception leaving it carries the run's id (``run_id``) to the report."""
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     # staged: a job's results arrive at its end anyway; written in one go there (see Run)
-    return open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent,
-                    staged=True)
+    with open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent,
+                  staged=True) as run:
+        try:
+            yield run
+        except Exception as exc:
+            with suppress(AttributeError):  # (an exception type with __slots__ keeps its own)
+                exc.run_id = run.run_id  # the FAILED run a sweep's summary points at
+            raise
 
 
 def _config_record(container: dict[str, Any]) -> RunRecord:

@@ -105,6 +105,22 @@ def _training(run: dict[str, Any]) -> Table:
     return table
 
 
+def _sweep(summary: dict[str, Any]) -> Table:
+    """The jobs of a multirun ranked by its objective, the best one marked."""
+    table = Table(title=f"Jobs ({summary['direction']} {summary['objective']})")
+    for column in ("job", "swept overrides", "status", summary["objective"], "run"):
+        table.add_column(column, justify="right" if column in ("job", summary["objective"]) else "left")
+    for job in summary["jobs"]:
+        best = job["job"] == summary["best_job"]
+        value = "-" if job["objective"] is None else _fmt(job["objective"])
+        if job["controller"] and job["objective"] is not None:
+            value = f"{value} ({job['controller']})"
+        table.add_row(str(job["job"]), " ".join(job["varied"]) or "(defaults)",
+                      job["status"] + (" [bold green]best[/bold green]" if best else ""), value,
+                      str(job["run_id"] or "-"))
+    return table
+
+
 def print_report(report: dict[str, Any], console: Console | None = None) -> None:
     if console is None:
         console = Console()
@@ -132,6 +148,8 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
         if run.get("reason"):
             console.print(f"[yellow]{run['status']}[/yellow]: {run['reason']}")
         console.print(f"MLflow run {run.get('run_id')}; outputs in {run.get('output_dir')}")
+    if report.get("sweep"):
+        console.print(_sweep(report["sweep"]))
     if report.get("parent_run_id"):
         console.print(f"multirun parent run {report['parent_run_id']}")
     console.print("See the runs, tables and figures with: auvctl ui  (http://127.0.0.1:5000)")

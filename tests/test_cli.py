@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -48,8 +49,9 @@ def all_runs(workdir: Path):
     return [] if exp is None else c.search_runs([exp.experiment_id], max_results=10_000)
 
 
-def parse(result) -> dict:
-    assert result.exit_code == 0, result.output
+def parse(result, check: bool = True) -> dict:
+    if check:
+        assert result.exit_code == 0, result.output
     return json.loads(result.stdout)
 
 
@@ -317,3 +319,78 @@ def test_hydra_still_has_the_mode_lookup_the_cli_skips():
         assert Hydra.get_mode(None, "compare", []) is None
     assert Hydra.get_mode is original
     assert "hydra.mode" in cli.RESERVED_KEYS  # so the -m flag alone decides the mode
+
+
+# --- sweep -------------------------------------------------------------------------------
+
+
+def test_sweep_ranks_the_jobs_and_names_the_best(cli, workdir):
+    report = parse(cli("sweep", "controller=iismc", "controller.lam=2,10", "eval.seeds=2", SHORT, "--json"))
+    sweep = report["sweep"]
+    assert (sweep["objective"], sweep["direction"]) == ("mean_std_12", "minimize")
+    values = [r["controllers"]["iismc"]["summary"]["mean_std_12"] for r in report["runs"]]
+    best = int(np.argmin(values))
+    assert [j["objective"] for j in sweep["jobs"]] == pytest.approx(values)
+    assert (sweep["best_job"], sweep["best_run_id"]) == (best, report["runs"][best]["run_id"])
+    assert [j["varied"] for j in sweep["jobs"]] == [["controller.lam=2"], ["controller.lam=10"]]
+    parent = client(workdir).get_run(report["parent_run_id"])
+    assert parent.data.tags["best_run_id"] == report["runs"][best]["run_id"]
+    assert parent.data.tags["best_overrides"].split()[1] == f"controller.lam={(2, 10)[best]}"
+    assert parent.data.metrics["best.mean_std_12"] == pytest.approx(min(values))
+    table = client(workdir).load_table(parent.info.experiment_id, "tables/jobs.json", run_ids=[parent.info.run_id])
+    assert list(table["objective.mean_std_12"]) == pytest.approx(values)
+    for r in report["runs"]:
+        assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == parent.info.run_id
+
+
+def test_sweep_of_compares_by_a_named_controller_and_can_maximize(cli):
+    report = parse(cli("sweep", "--command", "compare", "--of", "smc", "--objective", "chattering", "--maximize",
+                       "controllers.smc.lam=2,10", "eval.seeds=1", SHORT, "--json"))
+    values = [r["controllers"]["smc"]["summary"]["chattering"] for r in report["runs"]]
+    assert report["sweep"]["best_job"] == int(np.argmax(values))
+    assert all(j["controller"] == "smc" for j in report["sweep"]["jobs"])
+
+
+def test_sweep_jobs_option_runs_in_parallel_workers(cli, workdir):
+    report = parse(cli("sweep", "--command", "simulate", "--jobs", "2", "controller.lam=3,6", SHORT, "--json"))
+    assert [r["status"] for r in report["runs"]] == ["completed", "completed"]
+    launched = client(workdir).get_run(report["parent_run_id"]).data.tags["overrides"].split()
+    assert {"hydra/launcher=joblib", "hydra.launcher.n_jobs=2"} <= set(launched)
+    for r in report["runs"]:
+        assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == report["parent_run_id"]
+
+
+def test_a_job_that_raises_is_failed_and_the_sweep_goes_on(cli, workdir, monkeypatch):
+    import auvctl.jobs
+
+    real = auvctl.jobs.evaluate
+
+    def evaluate(scenario, controller, seeds, name):
+        if controller.gains[0, 0] == 7.0:  # the job with controller.lam=7
+            raise FloatingPointError("the plant blew up")
+        return real(scenario, controller, seeds, name)
+
+    monkeypatch.setattr(auvctl.jobs, "evaluate", evaluate)
+    result = cli("sweep", "--command", "simulate", "controller=smc", "controller.lam=7,3", SHORT, "--json")
+    assert result.exit_code == 1
+    report = parse(result, check=False)
+    assert [r["status"] for r in report["runs"]] == ["failed", "completed"]
+    assert "the plant blew up" in report["runs"][0]["reason"]
+    assert report["sweep"]["best_job"] == 1
+    failed = client(workdir).get_run(report["runs"][0]["run_id"])
+    assert failed.info.status == "FAILED" and "the plant blew up" in failed.data.tags["reason"]
+    parent = client(workdir).get_run(report["parent_run_id"])
+    assert parent.info.status == "FAILED" and "job 0" in parent.data.tags["reason"]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--objective", "speed"], "--objective='speed': must be one of mean_std_12"),
+    (["--command", "train"], "--command='train': must be one of simulate, eval, compare"),
+    (["--command", "simulate", "--of", "smc"], "--of=smc: names a controller of a compare"),
+    (["--command", "compare", "--of", "pid"], "--of=pid: not among the compared controllers"),
+])
+def test_sweep_bad_input_exits_2_and_leaves_no_run(cli, workdir, args, message):
+    before = {r.info.run_id for r in all_runs(workdir)}
+    result = cli("sweep", *args, SHORT)
+    assert result.exit_code == 2 and message in result.stderr
+    assert {r.info.run_id for r in all_runs(workdir)} == before

@@ -1,0 +1,72 @@
+"""What a sweep ranks its jobs by, and its summary: one row per job, the best one named.
+
+Every multirun (``auvctl sweep``, or a run command with ``-m``) logs this summary on its
+parent run: the table ``tables/jobs`` (each job's overrides, status, run id, headline
+statistics and objective) and the best job as tags (``best_job``, ``best_run_id``,
+``best_overrides``) and the metric ``best.<statistic>``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+# Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep can rank by.
+OBJECTIVES = ("mean_std_12", "pose_rms", "effort", "effort_net", "chattering")
+SWEEP_COMMANDS = ("simulate", "eval", "compare")
+
+
+@dataclass(frozen=True)
+class Objective:
+    """Rank jobs by ``statistic`` of one controller: the job's own for simulate and eval, the
+    controller named ``controller`` in a compare job (default: the last one it lists, the
+    proposed controller by auvctl's convention: smc, iismc, diismc)."""
+
+    statistic: str = "mean_std_12"
+    maximize: bool = False
+    controller: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.statistic not in OBJECTIVES:
+            raise ValueError(f"--objective={self.statistic!r}: must be one of {', '.join(OBJECTIVES)}")
+
+    @property
+    def direction(self) -> str:
+        return "maximize" if self.maximize else "minimize"
+
+    def controller_of(self, result: dict[str, Any]) -> str | None:
+        names = list(result.get("controllers", {}))
+        if not names:
+            return None
+        return self.controller if self.controller is not None else names[-1]
+
+    def value(self, result: dict[str, Any]) -> float | None:
+        """The job's objective; None for a job that failed or diverged (it cannot be best)."""
+        if result.get("status") != "completed":
+            return None
+        name = self.controller_of(result)
+        entry = result.get("controllers", {}).get(name)
+        value = None if entry is None else entry.get("summary", {}).get(self.statistic)
+        return float(value) if value is not None and math.isfinite(value) else None
+
+
+def summarise(results: list[dict[str, Any]], objective: Objective) -> dict[str, Any]:
+    """The sweep's summary: every job with its objective, and the best job (None if none completed)."""
+    everywhere = set.intersection(*(set(r.get("overrides", [])) for r in results)) if len(results) > 1 else set()
+    jobs = []
+    for r in results:
+        overrides = list(r.get("overrides", []))
+        jobs.append({"job": r["job"], "overrides": overrides, "status": r["status"], "run_id": r.get("run_id"),
+                     "varied": [o for o in overrides if o not in everywhere],  # what tells the jobs apart
+                     "controller": objective.controller_of(r), "objective": objective.value(r)})
+    ranked = [j for j in jobs if j["objective"] is not None]
+    best = None
+    if ranked:
+        pick = max if objective.maximize else min
+        best = pick(ranked, key=lambda j: j["objective"])
+    return {"objective": objective.statistic, "direction": objective.direction, "jobs": jobs,
+            "best_job": None if best is None else best["job"],
+            "best_run_id": None if best is None else best["run_id"],
+            "best_overrides": None if best is None else best["overrides"],
+            "best_value": None if best is None else best["objective"]}
