@@ -318,6 +318,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             configs = check_jobs(command, jobs)
             objective = objective or Objective()
             _check_objective(command, objective, configs)
+            if multirun:
+                _check_launcher(overrides, configs[0])
             results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug,
                                                   len(jobs), objective)
         global _ran
@@ -410,18 +412,15 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
         return _collect_results(run_dir, 1, single=True), None, None
     # A multirun creates the store and its parent run once, before any job can touch them.
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    previous = os.environ.get(PARENT_ENV)
     with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
                                                      "multirun": "true"}) as parent:
-        os.environ[PARENT_ENV] = parent.run_id
+        # Hydra sets it in each job's process, wherever the launcher runs it (a joblib worker,
+        # a SLURM node, a Ray worker), for that job only: the jobs' runs become its children.
+        parent_env = f"+hydra.job.env_set.{PARENT_ENV}={parent.run_id}"
         try:
-            _hydra_run(command, [*argv, "--multirun"], debug)
+            _hydra_run(command, [*argv, parent_env, "--multirun"], debug)
         finally:
             _stop_parallel_workers()
-            if previous is None:
-                os.environ.pop(PARENT_ENV, None)
-            else:
-                os.environ[PARENT_ENV] = previous
         results = _collect_results(sweep_dir, n_jobs)
         summary = _log_sweep_summary(parent, results, objective)
     return results, parent.run_id, summary
@@ -480,6 +479,31 @@ def _log_sweep_summary(parent: Any, results: list[dict[str, Any]], objective: Ob
     if failed:
         parent.fail("; ".join(f"job {r['job']}: {r['reason']}" for r in failed))
     return summary
+
+
+# Launcher presets in conf/hydra/launcher that run jobs on other machines: (plugin, extra).
+REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
+                    "ray_cluster": ("hydra_plugins.hydra_ray_launcher", "ray")}
+
+
+def _check_launcher(overrides: list[str], cfg: Any) -> None:
+    """A cluster launcher needs its plugin, and a tracking server every node reaches."""
+    import importlib.util
+
+    from auvctl.tracking import tracking_uri
+
+    chosen = [o.partition("=")[2] for o in overrides if o.lstrip("+").startswith("hydra/launcher=")]
+    name = chosen[-1] if chosen else None
+    if name not in REMOTE_LAUNCHERS:
+        return
+    module, extra = REMOTE_LAUNCHERS[name]
+    if importlib.util.find_spec(module) is None:
+        raise BadInput(f"hydra/launcher={name}: its Hydra plugin is not installed: pip install \"auvctl[{extra}]\"")
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    if not uri.startswith(("http://", "https://")):
+        raise BadInput(f"hydra/launcher={name}: jobs on other machines need a tracking server they all reach, "
+                       f"not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000 "
+                       "(sqlite on a shared file system is unsafe)")
 
 
 def _check_objective(command: str, objective: Objective, configs: list[Any]) -> None:

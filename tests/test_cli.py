@@ -394,3 +394,16 @@ def test_sweep_bad_input_exits_2_and_leaves_no_run(cli, workdir, args, message):
     result = cli("sweep", *args, SHORT)
     assert result.exit_code == 2 and message in result.stderr
     assert {r.info.run_id for r in all_runs(workdir)} == before
+
+
+def test_a_cluster_launcher_needs_its_plugin_and_a_tracking_server(cli, workdir, monkeypatch):
+    import auvctl.cli
+
+    before = {r.info.run_id for r in all_runs(workdir)}
+    monkeypatch.setitem(auvctl.cli.REMOTE_LAUNCHERS, "slurm", ("no_such_plugin_module", "slurm"))
+    result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
+    assert result.exit_code == 2 and 'pip install "auvctl[slurm]"' in result.stderr
+    monkeypatch.setitem(auvctl.cli.REMOTE_LAUNCHERS, "slurm", ("json", "slurm"))  # as if installed
+    result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
+    assert result.exit_code == 2 and "need a tracking server" in result.stderr and "sqlite" in result.stderr
+    assert {r.info.run_id for r in all_runs(workdir)} == before

@@ -143,3 +143,42 @@ def test_several_bad_fields_are_all_reported_without_crashing():
 
     keys = [key for key, _, _ in violations(InertiaConfig(ixx=float("inf")))]
     assert keys == ["ixx"]
+
+
+LAUNCHER_TARGETS = {
+    "joblib": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
+    "slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
+    "ray_cluster": "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher",
+}
+
+
+@pytest.mark.parametrize("launcher", sorted(LAUNCHER_TARGETS))
+def test_launcher_presets_compose(launcher):
+    """hydra/launcher=joblib (the plugin's own), slurm and ray_cluster (auvctl's presets, whose
+    plugins are optional extras: composing needs none of them)."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    from auvctl.schema import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_module(config_module="auvctl.conf", version_base=None):
+        cfg = compose("eval", [f"hydra/launcher={launcher}"], return_hydra_config=True)
+    GlobalHydra.instance().clear()
+    assert cfg.hydra.launcher._target_ == LAUNCHER_TARGETS[launcher]
+    if launcher == "slurm":
+        assert cfg.hydra.launcher.timeout_min > 0 and "submitit_folder" in cfg.hydra.launcher
+    if launcher == "ray_cluster":
+        assert cfg.hydra.launcher.ray.remote.num_cpus == 1
+
+
+def test_the_slurm_preset_has_the_plugins_fields():
+    """With the plugin installed, the preset sets exactly the fields of its SlurmQueueConf."""
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    plugin = pytest.importorskip("hydra_plugins.hydra_submitit_launcher.config")
+    preset = OmegaConf.load(resources.files("auvctl.conf").joinpath("hydra/launcher/slurm.yaml"))
+    assert set(preset) == {f.name for f in dataclasses.fields(plugin.SlurmQueueConf)}

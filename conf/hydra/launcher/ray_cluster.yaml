@@ -1,0 +1,15 @@
+# Ray: `pip install "auvctl[ray]"`, then e.g.
+#   auvctl sweep hydra/launcher=ray_cluster hydra.launcher.ray.init.address=auto \
+#       mlflow.tracking_uri=http://HOST:5000 controller.lam=1,5,10
+# address null starts a Ray instance on this machine; "auto" joins the cluster this machine
+# belongs to (`ray start --head` / `ray start --address=...`). Runs go to the tracking server,
+# which every worker must reach (`mlflow server`; auvctl refuses a sqlite store here).
+# The workers need auvctl installed and the sweep folder (runs/multirun) on a file system
+# this machine sees: each job writes its result.json there.
+# The fields are those of hydra-ray-launcher's RayLauncherConf (1.2).
+_target_: hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher
+ray:
+  init:
+    address: null
+  remote:
+    num_cpus: 1            # one core per job (numba and torch run single-threaded here)
