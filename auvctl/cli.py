@@ -98,6 +98,18 @@ def merge_options(args: list[str], options: dict[str, Any]) -> tuple[list[str], 
     return overrides, flags
 
 
+LOCAL_CONFIGS = RUNS_DIR / "conf"  # configs auvctl writes (auvctl tune's controller=tuned_<study>)
+
+
+def with_local_configs(overrides: list[str]) -> list[str]:
+    """Put runs/conf on Hydra's search path when it exists, so `controller=tuned_<study>` (the
+    gains `auvctl tune` found) is an option like the package's own; unless the user sets
+    hydra.searchpath themselves."""
+    if not LOCAL_CONFIGS.is_dir() or any(o.lstrip("+~").startswith("hydra.searchpath") for o in overrides):
+        return overrides
+    return [*overrides, f"hydra.searchpath=['file://{LOCAL_CONFIGS.resolve()}']"]
+
+
 def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
     """Every job's overrides: the cartesian product of the sweep values (Hydra's basic sweeper order)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -306,6 +318,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     previous_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         overrides, flags = merge_options(args, options)
+        overrides = with_local_configs(overrides)
         jobs = expand_sweeps(overrides, multirun)
         if any(f in INSPECTION_FLAGS for f in flags):
             check_jobs(command, jobs)
@@ -590,6 +603,21 @@ def sweep(
 
 
 @app.command(context_settings=RUN_SETTINGS)
+def tune(
+    ctx: typer.Context,
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
+    trials: int = typer.Option(None, "--trials", help="n_trials=<n>: trials this command adds to the study"),
+    study: str = typer.Option(None, "--study", help="tune.study=<name>: the study to create or resume"),
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """Optuna searches the controller's gains (Table 3's ranges) on the evaluation scenario; each
+    trial a child run, the best gains written as controller=tuned_<study> (conf/tune.yaml) [OVERRIDES]."""
+    execute("tune", ctx.args, {"controller": controller, "n_trials": trials, "tune.study": study}, False, as_json,
+            debug)
+
+
+@app.command(context_settings=RUN_SETTINGS)
 def train(
     ctx: typer.Context,
     resume: str = typer.Option(None, "--resume", help="Continue training run RUN_ID from its last checkpoint."),
@@ -624,6 +652,7 @@ def config_show(
     """Print the composed, resolved config [OVERRIDES]."""
     try:
         overrides, _ = merge_options(ctx.args, {})
+        overrides = with_local_configs(overrides)
         if command not in ("simulate", "eval", "compare", "train"):
             raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare, train")
         from omegaconf import OmegaConf

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from auvctl.tracking import Run  # or its RemoteRun twin: the same methods
 
 
-def _config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
+def config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
     """(schema object, resolved plain dict) of a composed DictConfig, every value rule checked."""
     from omegaconf import OmegaConf
 
@@ -93,7 +93,7 @@ class RunRecord:
             run.fail(self.failure)
 
 
-def _evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool) -> RunRecord:
+def evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool) -> RunRecord:
     table = ev.mean()
     if with_spread:
         table = pd.concat({"mean": table, "spread": ev.spread()}, axis=1)
@@ -136,7 +136,7 @@ def _controller_result(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
 
 
 @contextmanager
-def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str],
+def open_job_run(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str],
           parent: str | None) -> Iterator[Any]:
     """The job's run; an exception leaving it carries the run's id (``run_id``) to the report."""
     uri = tracking_uri(cfg.mlflow.tracking_uri)
@@ -152,7 +152,7 @@ def _open(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[st
             raise
 
 
-def _config_record(container: dict[str, Any]) -> RunRecord:
+def config_record(container: dict[str, Any]) -> RunRecord:
     """Every resolved config value as a param (flattened keys) and the config as YAML."""
     from omegaconf import OmegaConf
 
@@ -161,7 +161,7 @@ def _config_record(container: dict[str, Any]) -> RunRecord:
 
 def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`simulate` (one seed) or `eval` (eval.seeds): one controller, one MLflow run."""
-    cfg, container = _config_objects(cfg_node)
+    cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
     controller = build_controller(cfg.controller, scenario)
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
@@ -172,10 +172,10 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
     with _figures(cfg, {name: ev.episode} if ev else {}) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
-            record, error = _attempt(lambda: _evaluation_record(ev, cfg, with_spread))
-        with _open(command, cfg, f"{command}-{name}", overrides, {"controller": name},
+            record, error = _attempt(lambda: evaluation_record(ev, cfg, with_spread))
+        with open_job_run(command, cfg, f"{command}-{name}", overrides, {"controller": name},
                    os.environ.get(PARENT_ENV)) as run:
-            _config_record(container).write(run)
+            config_record(container).write(run)
             if error is not None:
                 raise error
             record.write(run)
@@ -216,7 +216,7 @@ def _comparison_record(comparison: Comparison) -> tuple[RunRecord, dict[str, Any
 
 def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`compare`: one run with a child per controller; the figures draw all on the same axes."""
-    cfg, container = _config_objects(cfg_node)
+    cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
     seeds = cfg.eval.seed_list()
     evaluations, error = _attempt(lambda: {
@@ -227,16 +227,16 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     def prepare() -> tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]:
         children = {}
         for name, ev in evaluations.items():
-            children[name] = _evaluation_record(ev, cfg, with_spread=True)
+            children[name] = evaluation_record(ev, cfg, with_spread=True)
             children[name].params = flatten({"controller": container["controllers"][name]})
         return (children, *_comparison_record(Comparison(evaluations, cfg.baseline)))
 
     with _figures(cfg, episodes) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             prepared, error = _attempt(prepare)
-        with _open(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
+        with open_job_run(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
                    os.environ.get(PARENT_ENV)) as parent:
-            _config_record(container).write(parent)
+            config_record(container).write(parent)
             if error is not None:
                 raise error
             children, parent_record, result = prepared
@@ -259,6 +259,13 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
             for idx, row in flat.iterrows()}
 
 
+def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """`tune`: see :mod:`auvctl.tuning` (optuna loads only here)."""
+    from auvctl.tuning import tune_job as run_tuning
+
+    return run_tuning(command, cfg_node, overrides)
+
+
 def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`train`: see :mod:`auvctl.rl.session` (torch loads only here)."""
     from auvctl.rl.session import train_job as run_training
@@ -271,6 +278,7 @@ JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
     "eval": single_controller_job,
     "compare": compare_job,
     "train": train_job,
+    "tune": tune_job,
 }
 
 

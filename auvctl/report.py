@@ -12,6 +12,13 @@ from auvctl.control.tracking_error import CHANNELS
 STATS = ("std", "min", "max", "rmse", "iae", "max_abs")
 
 
+def stderr_console() -> Console:
+    """Progress goes to stderr; a log file (not a terminal) gets lines 160 columns wide, so a
+    progress line's fields stay whole."""
+    console = Console(stderr=True)
+    return console if console.is_terminal else Console(stderr=True, width=160)
+
+
 def _fmt(value: Any, digits: int = 4) -> str:
     if value is None:
         return "-"
@@ -105,6 +112,21 @@ def _training(run: dict[str, Any]) -> Table:
     return table
 
 
+def _tuning(tune: dict[str, Any], shown: int = 10) -> Table:
+    """The study's best trials (all of them in tables/trials of the run)."""
+    done = [t for t in tune["trials"] if t["value"] is not None]
+    done.sort(key=lambda t: t["value"], reverse=tune["direction"] == "maximize")
+    names = list(tune["search"])
+    table = Table(title=f"Study {tune['study']}: {tune['trials_now']} trials ({tune['pruned']} pruned, "
+                        f"{tune['trials_now'] - tune['trials_before']} new), best {shown} by {tune['direction']} "
+                        f"{tune['objective']}")
+    for column in ("trial", tune["objective"], *names):
+        table.add_column(column, justify="right")
+    for t in done[:shown]:
+        table.add_row(str(t["trial"]), _fmt(t["value"]), *(_fmt(t.get(n)) for n in names))
+    return table
+
+
 def _sweep(summary: dict[str, Any]) -> Table:
     """The jobs of a multirun ranked by its objective, the best one marked."""
     table = Table(title=f"Jobs ({summary['direction']} {summary['objective']})")
@@ -132,7 +154,12 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
         if run["status"] == "failed":
             console.print(f"[red]failed[/red]: {run['reason']}")
             continue
-        if report["command"] == "train":
+        if report["command"] == "tune":
+            console.print(_tuning(run["tune"]))
+            if run["tune"].get("use"):
+                console.print(f"best gains written to {run['tune']['controller_yaml']}; use them with "
+                              f"[bold]{run['tune']['use']}[/bold] (e.g. auvctl eval {run['tune']['use']})")
+        elif report["command"] == "train":
             console.print(_training(run))
             console.print(f"policy: {run['policy']}  (auvctl eval --controller diismc policy={run['policy']})")
         elif report["command"] == "compare":

@@ -9,7 +9,9 @@ Defaults reproduce the paper (Table 2 vehicle, Table 3 gains, Sec. 4 simulation)
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -478,6 +480,66 @@ class TrainConfig(ScenarioConfig):
     resume: str | None = None  # a training run's id: continue it from its last checkpoint
 
 
+class Direction(enum.Enum):
+    minimize = "minimize"
+    maximize = "maximize"
+
+
+# Table 3's DIISMC ranges: what `auvctl tune` searches by default (the controller's own keys only).
+TABLE3_RANGES = {"lam1": [1.0, 10.0], "mu": [0.0, 5.0], "xi": [0.01, 0.05], "lam": [1.0, 10.0],
+                 "beta": [0.01, 0.1], "a": [0.01, 0.5]}
+
+
+@dataclass
+class TuneSettings:
+    """Optuna's search of a controller's gains (`auvctl tune`); one trial = one evaluation over
+    ``eval.seeds``, each searched gain shared by the six DOFs (as the DIISMC policy sets them)."""
+
+    objective: str = "mean_std_12"  # a statistic of the evaluation (auvctl.sweep.OBJECTIVES)
+    direction: Direction = Direction.minimize
+    study: str | None = None  # the Optuna study's name; null: tune-<controller>-<objective>
+    storage: str = "sqlite:///runs/optuna.db"  # where the study lives: the same command resumes it
+    sampler_seed: int = 0  # TPE's seed: the same study, seed and trials give the same search
+    search: dict[str, list[float]] = field(default_factory=lambda: {k: list(v) for k, v in TABLE3_RANGES.items()})
+    output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
+
+    def check(self) -> Iterator[Violation]:
+        from auvctl.sweep import OBJECTIVES
+
+        if self.objective not in OBJECTIVES:
+            yield "objective", self.objective, f"must be one of {', '.join(OBJECTIVES)}"
+        if self.sampler_seed < 0:
+            yield "sampler_seed", self.sampler_seed, "must be >= 0"
+        if not self.search:
+            yield "search", self.search, "must name at least one gain"
+        for name, bounds in self.search.items():
+            if name not in TABLE3_RANGES:
+                yield f"search.{name}", bounds, f"not a tunable gain ({', '.join(TABLE3_RANGES)})"
+            elif (len(bounds) != 2 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
+                  or not bounds[0] < bounds[1]):
+                yield f"search.{name}", bounds, "must be [low, high] with low < high"
+        if self.study is not None and not re.fullmatch(r"[A-Za-z0-9_.-]+", self.study):
+            yield "study", self.study, "must be letters, digits, '_', '.' or '-' (it names a file)"
+
+
+@dataclass
+class TuneConfig(EvalConfig):
+    """Root config of `auvctl tune`: the evaluation scenario, a controller, Optuna's search."""
+
+    n_trials: int = 50  # trials added to the study by this command
+    tune: TuneSettings = field(default_factory=TuneSettings)
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        if self.n_trials < 1:
+            yield "n_trials", self.n_trials, "must be >= 1"
+        name = getattr(self.controller, "name", None)
+        if name == "diismc":
+            yield "controller", name, "diismc's gains come from its policy: tune smc or iismc"
+        elif not any(hasattr(self.controller, k) for k in self.tune.search):
+            yield "tune.search", list(self.tune.search), f"names none of {name}'s gains"
+
+
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig, "diismc": DIISMCConfig}
 
 
@@ -513,6 +575,7 @@ def register_configs() -> None:
     cs.store(group="schema/mlflow", name="mlflow", node=MLflowConfig)
     cs.store(group="schema/eval", name="eval", node=EvalSettings)
     cs.store(group="schema", name="train", node=TrainConfig)
+    cs.store(group="schema", name="tune", node=TuneConfig)
     cs.store(group="schema/env", name="env", node=EnvConfig)
     cs.store(group="schema/trainer", name="trainer", node=TrainerConfig)
     cs.store(group="schema/vehicle", name="vehicle", node=VehicleConfig)

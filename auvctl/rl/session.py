@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from auvctl.evaluation import json_number
+from auvctl.report import stderr_console
 from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
 
 CHECKPOINTS = Path("runs") / "checkpoints"
@@ -87,15 +88,7 @@ def _progress():
 
     return Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[status]}"),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), transient=False,
-                    console=_stderr_console())
-
-
-def _stderr_console():
-    from rich.console import Console
-
-    console = Console(stderr=True)
-    # a log file is not 80 columns wide: keep the bar's fields whole
-    return console if console.is_terminal else Console(stderr=True, width=160)
+                    console=stderr_console())
 
 
 def _checkpoint_path(run_id: str) -> Path:

@@ -1,0 +1,178 @@
+"""`auvctl tune`: Optuna searches a controller's gains, every trial an MLflow child run.
+
+One trial sets the searched gains (``tune.search``, Table 3's DIISMC ranges by default; each
+gain shared by the six DOFs, as the DIISMC policy sets them) on the composed controller and
+evaluates it on the evaluation scenario over ``eval.seeds`` seeds, all seeds in one batched
+call of the engine. The trial's value is ``tune.objective`` of that evaluation. A trial whose
+evaluation diverges on any seed is pruned (Optuna's PRUNED; its run FAILED with the reason),
+so the sampler learns to avoid the region without a made-up value.
+
+The study lives in ``tune.storage`` (``sqlite:///runs/optuna.db``) under ``tune.study``: the
+same command again adds ``n_trials`` more to it. At the end the best trial's gains are written
+as a controller config, ``<tune.output_dir>/tuned_<study>.yaml``, which any command takes as
+``controller=tuned_<study>`` (the CLI puts ``runs/conf`` on Hydra's search path).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from auvctl.control import build_controller
+from auvctl.evaluation import evaluate, json_number
+from auvctl.jobs import config_objects, config_record, evaluation_record, open_job_run
+from auvctl.schema import validate
+from auvctl.sim import Scenario
+from auvctl.tracking import PARENT_ENV, open_run
+
+TUNED_PREFIX = "tuned_"
+
+
+def study_name(cfg: Any) -> str:
+    return cfg.tune.study or f"tune-{cfg.controller.name}-{cfg.tune.objective}"
+
+
+def search_space(cfg: Any) -> dict[str, tuple[float, float]]:
+    """The searched gains the controller has (SMC has no mu, beta, a), with their bounds."""
+    return {name: (float(lo), float(hi)) for name, (lo, hi) in cfg.tune.search.items()
+            if hasattr(cfg.controller, name)}
+
+
+def _storage(url: str) -> Any:
+    """Optuna's RDB storage; a local sqlite file's folder is created first."""
+    import optuna
+
+    if url.startswith("sqlite:///"):
+        Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+    return optuna.storages.RDBStorage(url)
+
+
+def _progress_line(trial: Any, n: int, total: int, study: Any, objective: str) -> str:
+    value = "pruned" if trial.value is None else f"{objective} {trial.value:.5g}"
+    try:
+        best = f"best {study.best_value:.5g} (trial {study.best_trial.number})"
+    except ValueError:  # no completed trial yet
+        best = "no completed trial yet"
+    return f"trial {n}/{total} (#{trial.number}): {value}; {best}"
+
+
+def write_controller_yaml(cfg: Any, params: dict[str, float], folder: Path, name: str, note: str) -> Path:
+    """The package's YAML of the controller with the tuned gains: ``controller=<name>``."""
+    from omegaconf import OmegaConf
+
+    base = OmegaConf.load(resources.files("auvctl.conf").joinpath(f"controller/{cfg.controller.name}.yaml"))
+    for key, value in params.items():
+        base[key] = float(value)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.yaml"
+    tmp = path.with_suffix(".yaml.tmp")  # written whole, then moved: never half a file
+    tmp.write_text(f"# {note}\n" + OmegaConf.to_yaml(base))
+    os.replace(tmp, path)
+    return path
+
+
+def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    import optuna
+
+    cfg, container = config_objects(cfg_node)
+    scenario = Scenario.from_config(cfg)
+    space = search_space(cfg)
+    seeds = cfg.eval.seed_list()
+    objective, direction = cfg.tune.objective, cfg.tune.direction.value
+    name = study_name(cfg)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # our own line per trial instead
+    study = optuna.create_study(study_name=name, storage=_storage(cfg.tune.storage), load_if_exists=True,
+                                direction=direction)
+    before = len(study.trials)
+    # Seeded by the study's size too: a resumed study goes on sampling where it was, instead
+    # of replaying its first (random start-up) trials; the same study and seed still repeat.
+    study.sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before)
+    if study.direction.name.lower() != direction:
+        from auvctl.errors import ConfigError
+
+        raise ConfigError("tune.direction", direction, f"must match the stored study {name!r} "
+                          f"({study.direction.name.lower()}); choose another tune.study")
+    tags = {"controller": cfg.controller.name, "study": name, "objective": f"{direction} {objective}"}
+    from auvctl.report import stderr_console
+
+    console = stderr_console()
+    parent_id = os.environ.get(PARENT_ENV)
+    with open_job_run(command, cfg, f"tune-{cfg.controller.name}", overrides, tags, parent_id) as parent:
+        config_record(container).write(parent)
+
+        def trial_value(trial: optuna.Trial) -> float:
+            params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
+            controller_cfg = dataclasses.replace(cfg.controller, **params)
+            validate(controller_cfg, "controller.")
+            ev = evaluate(scenario, build_controller(controller_cfg, scenario), seeds, cfg.controller.name)
+            record = evaluation_record(ev, cfg, with_spread=True)
+            record.texts = {}  # no time series per trial: the parent's study table has them all
+            record.params = {f"controller.{k}": v for k, v in params.items()}
+            record.tags.update({"trial": str(trial.number), "study": name})
+            value = ev.summary()[objective]
+            pruned = ev.status != "completed" or not math.isfinite(value)
+            if pruned:
+                record.failure = f"pruned: {ev.reason or f'{objective} is {value}'}"
+            with open_run(parent.info.experiment_id, f"trial-{trial.number}",
+                          {"command": command, "controller": cfg.controller.name}, parent.run_id,
+                          staged=True) as child:
+                record.write(child)
+            trial.set_user_attr("run_id", child.run_id)
+            if pruned:
+                raise optuna.TrialPruned(record.failure)
+            return value
+
+        done = 0
+
+        def report(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+            nonlocal done
+            done += 1
+            console.print(_progress_line(trial, done, cfg.n_trials, study, objective), soft_wrap=True)
+
+        study.optimize(trial_value, n_trials=cfg.n_trials, callbacks=[report], catch=())
+        trials = _trials_table(study, space)
+        parent.log_table(trials, "tables/trials")
+        completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+        result: dict[str, Any] = {"study": name, "storage": cfg.tune.storage, "objective": objective,
+                                  "direction": direction, "search": {k: list(v) for k, v in space.items()},
+                                  "trials_before": before, "trials_now": len(study.trials),
+                                  "pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in study.trials),
+                                  "trials": _records(trials)}
+        if completed:
+            best = study.best_trial
+            tuned = f"{TUNED_PREFIX}{name}".replace("-", "_").replace(".", "_")
+            note = (f"auvctl tune: study {name}, trial {best.number} of {len(study.trials)}, "
+                    f"{objective} {best.value:.6g} ({direction}) over {len(seeds)} seeds")
+            path = write_controller_yaml(cfg, best.params, Path(cfg.tune.output_dir), tuned, note)
+            parent.log_files([path], "controller")
+            parent.log_metrics({f"best.{objective}": best.value})
+            parent.set_tags({"best_trial": str(best.number), "best_run_id": str(best.user_attrs.get("run_id")),
+                             "best_params": " ".join(f"{k}={v:.6g}" for k, v in best.params.items())})
+            result.update({"best_trial": best.number, "best_value": json_number(best.value),
+                           "best_params": best.params, "best_run_id": best.user_attrs.get("run_id"),
+                           "controller_yaml": str(path.resolve()), "use": f"controller={tuned}"})
+        parent.set_tags({"status": "completed" if completed else "diverged"})
+        if not completed:
+            parent.fail(f"every trial of study {name} diverged")
+    return {"run_id": parent.run_id, "status": "completed" if completed else "diverged",
+            "reason": "" if completed else f"every trial of study {name} diverged", "controllers": {},
+            "tune": result}
+
+
+def _trials_table(study: Any, space: dict[str, tuple[float, float]]) -> pd.DataFrame:
+    rows = []
+    for t in study.trials:
+        rows.append({"trial": t.number, "state": t.state.name.lower(), "value": t.value,
+                     **{k: t.params.get(k) for k in space}, "run_id": t.user_attrs.get("run_id")})
+    return pd.DataFrame(rows).set_index("trial")
+
+
+def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:
+    return [{"trial": int(idx), **{k: (json_number(v) if isinstance(v, float) else v) for k, v in row.items()}}
+            for idx, row in frame.iterrows()]

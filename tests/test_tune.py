@@ -1,0 +1,110 @@
+"""`auvctl tune`: Optuna over a controller's gains, every trial a child run, a resumable study,
+the best gains as a ready controller config; diverging trials pruned."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from auvctl.cli import app
+
+FAST = ["eval.seeds=2", "sim.duration=4"]
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("tune")
+
+
+@pytest.fixture()
+def cli(workdir, monkeypatch):
+    monkeypatch.chdir(workdir)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    runner = CliRunner()
+
+    def run(*args: str):
+        return runner.invoke(app, list(args), catch_exceptions=False)
+
+    return run
+
+
+def client(workdir: Path):
+    import mlflow
+
+    return mlflow.MlflowClient(f"sqlite:///{workdir}/runs/mlflow.db")
+
+
+def tuned(result) -> dict:
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)["runs"][0]
+
+
+def test_five_trials_are_five_child_runs_and_the_best_gains_a_controller(cli, workdir):
+    run = tuned(cli("tune", "--trials", "5", "--study", "five", *FAST, "--json"))
+    tune = run["tune"]
+    assert (tune["trials_before"], tune["trials_now"], tune["pruned"]) == (0, 5, 0)
+    values = [t["value"] for t in tune["trials"]]
+    assert tune["best_value"] == pytest.approx(min(values))
+    assert set(tune["best_params"]) == {"lam1", "mu", "xi", "lam", "beta", "a"}
+    for name, value in tune["best_params"].items():
+        low, high = tune["search"][name]
+        assert low <= value <= high
+    store = client(workdir)
+    parent = store.get_run(run["run_id"])
+    children = store.search_runs([parent.info.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
+    assert len(children) == 5 and all(c.info.status == "FINISHED" for c in children)
+    best_child = store.get_run(tune["best_run_id"])
+    assert best_child.data.metrics["mean_std_12"] == pytest.approx(tune["best_value"])
+    assert float(best_child.data.params["controller.lam"]) == pytest.approx(tune["best_params"]["lam"])
+    assert parent.data.tags["best_trial"] == str(tune["best_trial"])
+    # the written controller reproduces the best trial, as an option of the controller group
+    written = yaml.safe_load(Path(tune["controller_yaml"]).read_text())
+    assert written["lam1"] == pytest.approx(tune["best_params"]["lam1"]) and written["name"] == "iismc"
+    assert tune["use"] == "controller=tuned_five"
+    again = json.loads(cli("eval", tune["use"], *FAST, "--json").stdout)["runs"][0]
+    assert again["controllers"]["iismc"]["summary"]["mean_std_12"] == pytest.approx(tune["best_value"], rel=1e-12)
+
+
+def test_the_same_study_resumes_with_new_trials(cli):
+    first = tuned(cli("tune", "--trials", "2", "--study", "resumed", *FAST, "--json"))["tune"]
+    second = tuned(cli("tune", "--trials", "2", "--study", "resumed", *FAST, "--json"))["tune"]
+    assert (second["trials_before"], second["trials_now"]) == (2, 4)
+    gains = [tuple(t[name] for name in second["search"]) for t in second["trials"]]
+    assert len(set(gains)) == 4  # resumed sampling does not replay the first trials
+    assert [t["trial"] for t in second["trials"][:2]] == [t["trial"] for t in first["trials"]]
+
+
+def test_diverging_trials_are_pruned_and_their_runs_failed(cli, workdir):
+    """With tau_d unknown (compensation none) the paper's gains lose the vehicle: pruned."""
+    result = cli("tune", "--trials", "2", "--study", "pruned", "experiment=unknown_disturbance",
+                 "eval.seeds=1", "--json")
+    run = json.loads(result.stdout)["runs"][0]
+    assert run["status"] == "diverged" and run["tune"]["pruned"] == 2
+    assert all(t["state"] == "pruned" for t in run["tune"]["trials"])
+    store = client(workdir)
+    for t in run["tune"]["trials"]:
+        child = store.get_run(t["run_id"])
+        assert child.info.status == "FAILED" and child.data.tags["reason"].startswith("pruned:")
+    assert store.get_run(run["run_id"]).info.status == "FAILED"
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["controller=diismc"], "diismc's gains come from its policy"),
+    (["n_trials=0"], "n_trials=0: must be >= 1"),
+    (["tune.objective=speed"], "tune.objective='speed': must be one of"),
+    (["tune.search.lam=[5,1]"], "tune.search.lam=[5.0, 1.0]: must be [low, high] with low < high"),
+    (["tune.direction=up"], "tune.direction"),
+    (["tune.study=../x"], "tune.study='../x': must be letters"),
+])
+def test_bad_tuning_input_exits_2(cli, args, message):
+    result = cli("tune", *args)
+    assert result.exit_code == 2 and message in result.stderr
+
+
+def test_smc_searches_only_its_own_gains(cli):
+    tune = tuned(cli("tune", "--controller", "smc", "--trials", "1", "--study", "smc-gains", *FAST, "--json"))["tune"]
+    assert set(tune["search"]) == {"lam1", "xi", "lam"}
