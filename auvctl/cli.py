@@ -646,15 +646,15 @@ def train(
 def config_show(
     ctx: typer.Context,
     command: str = typer.Option("simulate", "--command",
-                                help="whose primary config: simulate | eval | compare | train"),
+                                help="whose primary config: simulate | eval | compare | train | tune"),
     debug: bool = DEBUG,
 ) -> None:
     """Print the composed, resolved config [OVERRIDES]."""
     try:
         overrides, _ = merge_options(ctx.args, {})
         overrides = with_local_configs(overrides)
-        if command not in ("simulate", "eval", "compare", "train"):
-            raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare, train")
+        if command not in ("simulate", "eval", "compare", "train", "tune"):
+            raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare, train, tune")
         from omegaconf import OmegaConf
 
         check_jobs(command, [overrides])
