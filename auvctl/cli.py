@@ -306,7 +306,7 @@ def _progress(result: dict[str, Any]) -> None:
 
 
 def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
-            debug: bool, objective: Objective | None = None) -> None:
+            debug: bool, objective: Objective | None = None, batch: bool = True) -> None:
     """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130."""
     from auvctl import tracking
     from auvctl.tracking import tracking_process
@@ -333,8 +333,11 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             _check_objective(command, objective, configs)
             if multirun:
                 _check_launcher(overrides, configs[0])
-            results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug,
-                                                  len(jobs), objective)
+            if multirun and batch and not flags and not _launcher_chosen(overrides) and _batchable(command, configs):
+                results, parent_id, summary = _launch_batched(command, overrides, jobs, configs, objective)
+            else:
+                results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug,
+                                                      len(jobs), objective)
         global _ran
         _ran = True
     except BadInput as exc:
@@ -449,6 +452,38 @@ def _stop_parallel_workers() -> None:
     executor = getattr(module, "_executor", None)  # the one joblib keeps; None when none runs
     if executor is not None:
         executor.shutdown(wait=True, kill_workers=True)
+
+
+def _batchable(command: str, configs: list[Any]) -> bool:
+    from auvctl.jobs import batchable  # (jobs pulls in the engine: not before the forks)
+
+    return batchable(command, configs)
+
+
+def _launcher_chosen(overrides: list[str]) -> bool:
+    return any(o.lstrip("+").startswith("hydra/launcher=") for o in overrides)
+
+
+def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], configs: list[Any],
+                    objective: Objective) -> tuple[list[dict[str, Any]], str, dict[str, Any]]:
+    """A multirun whose jobs differ only in controller gains, as one batched evaluation (see
+    :func:`auvctl.jobs.batchable`): the same parent, children and summary as Hydra's multirun,
+    without a process or a composition per job."""
+    from auvctl.jobs import batched_eval_jobs
+    from auvctl.tracking import check_reachable, open_experiment, open_run, tracking_uri
+
+    cfg = configs[0]
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    check_reachable(uri)
+    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    shown = [[o for o in job if not o.startswith("hydra.")] for job in jobs]  # as Hydra shows a job's overrides
+    with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+                                                     "multirun": "true", "batched": "true"}) as parent:
+        results = batched_eval_jobs(command, configs, shown, parent)
+        for result in results:
+            _progress(result)
+        summary = _log_sweep_summary(parent, results, objective)
+    return results, parent.run_id, summary
 
 
 def _collect_results(folder: Path, n_jobs: int, single: bool = False) -> list[dict[str, Any]]:
@@ -587,6 +622,9 @@ def sweep(
     of: str = typer.Option(None, "--of", help="compare: whose statistic ranks the jobs (default: the last listed)"),
     jobs: int = typer.Option(None, "--jobs", min=1,
                              help="N jobs at once in worker processes: hydra/launcher=joblib hydra.launcher.n_jobs=N"),
+    batch: bool = typer.Option(True, "--batch/--no-batch",
+                               help="eval jobs differing only in gains: one batched evaluation (default) "
+                                    "or a Hydra job each"),
     as_json: bool = JSON,
     debug: bool = DEBUG,
 ) -> None:
@@ -599,7 +637,7 @@ def sweep(
     except ValueError as exc:
         _fail(str(exc), debug, exc)
     options = {"hydra/launcher": "joblib", "hydra.launcher.n_jobs": jobs} if jobs else {}
-    execute(command, ctx.args, options, True, as_json, debug, ranking)
+    execute(command, ctx.args, options, True, as_json, debug, ranking, batch)
 
 
 @app.command(context_settings=RUN_SETTINGS)

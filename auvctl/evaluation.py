@@ -103,6 +103,38 @@ def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name:
     return Evaluation(name, list(seeds), batch, episode, wall, steps)
 
 
+def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds: list[int],
+                       name: str) -> list[Evaluation]:
+    """Controllers of one fixed-gain law that differ only in their gains, each over ``seeds``:
+    one batched call of the engine for all of them (members = controllers x seeds), then a
+    recorded episode of each one's first seed. Equal, member for member, to evaluating each
+    on its own (tested)."""
+    from auvctl.control import SlidingModeController
+    from auvctl.control.diismc import DIISMC
+
+    first = controllers[0] if controllers else None
+    if not isinstance(first, SlidingModeController) or isinstance(first, DIISMC) or any(
+            type(c) is not type(first) or (c.switching, c.compensation) != (first.switching, first.compensation)
+            for c in controllers):
+        raise ValueError("evaluate_gain_sets takes fixed-gain controllers of one law (same type, switching, "
+                         "compensation) that differ only in their gains")
+    t0 = time.perf_counter()
+    n = len(seeds)
+    gains = np.concatenate([np.repeat(c.gains[None], n, axis=0) for c in controllers])
+    batch = run_batch(scenario, controllers[0], seeds=np.tile(np.asarray(seeds), len(controllers)), gains=gains)
+    share = (time.perf_counter() - t0) / len(controllers)
+    out = []
+    for j, controller in enumerate(controllers):
+        t1 = time.perf_counter()
+        part = slice(j * n, (j + 1) * n)
+        own = BatchResult(status=batch.status[part], reason=batch.reason[part], n_samples=batch.n_samples[part],
+                          dt=batch.dt, error_stats=batch.error_stats[part], control_stats=batch.control_stats[part])
+        episode = run_episode(scenario, controller, seed=seeds[0])
+        steps = int(np.sum(np.maximum(own.n_samples - 1, 0))) + max(len(episode.t) - 1, 0)
+        out.append(Evaluation(name, list(seeds), own, episode, share + time.perf_counter() - t1, steps))
+    return out
+
+
 @dataclass(frozen=True)
 class Comparison:
     """Several controllers evaluated on the same scenario and seeds."""

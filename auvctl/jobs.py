@@ -259,6 +259,66 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
             for idx, row in flat.iterrows()}
 
 
+# The controller fields that only set numbers of the gain array: jobs differing in nothing else
+# are members of one batched evaluation.
+GAIN_FIELDS = ("lam1", "mu", "xi", "lam", "beta", "a", "boundary_layer", "width")
+
+
+def batchable(command: str, configs: list[Any]) -> bool:
+    """Eval jobs of one fixed-gain law whose configs differ only in controller gains."""
+    import dataclasses
+
+    from auvctl.schema import IISMCConfig, SMCConfig
+
+    if command != "eval" or len(configs) < 2 or not all(isinstance(c.controller, (SMCConfig, IISMCConfig))
+                                                          for c in configs):
+        return False
+
+    def rest(cfg: Any) -> dict[str, Any]:
+        tree = dataclasses.asdict(cfg)
+        for key in GAIN_FIELDS:
+            tree["controller"].pop(key, None)
+        return tree
+
+    first = rest(configs[0])
+    return all(rest(cfg) == first for cfg in configs[1:])
+
+
+def batched_eval_jobs(command: str, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
+    """The jobs of a :func:`batchable` multirun: one batched evaluation of every job's gains over
+    the seeds (:func:`~auvctl.evaluation.evaluate_gain_sets`), then a child run per job with its
+    config, statistics and tables (no time series or figures: `auvctl eval` with a job's
+    overrides draws them)."""
+    from omegaconf import OmegaConf
+
+    from auvctl.evaluation import evaluate_gain_sets
+
+    first = configs[0]
+    scenario = Scenario.from_config(first)
+    name = first.controller.name
+    evaluations, error = _attempt(lambda: evaluate_gain_sets(
+        scenario, [build_controller(cfg.controller, scenario) for cfg in configs], first.eval.seed_list(), name))
+    results = []
+    for job, (cfg, overrides) in enumerate(zip(configs, job_overrides, strict=True)):
+        container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True)
+        tags = {"command": command, "controller": name, "overrides": " ".join(overrides), "batched": "true"}
+        with open_run(parent.info.experiment_id, f"{command}-{name}", tags, parent.run_id, staged=True) as run:
+            config_record(container).write(run)
+            if error is not None:
+                RunRecord(tags={"status": "failed"}, failure=f"{type(error).__name__}: {error}").write(run)
+                results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "status": "failed",
+                                "reason": f"{type(error).__name__}: {error}", "controllers": {}})
+                continue
+            ev = evaluations[job]
+            record = evaluation_record(ev, cfg, with_spread=True)
+            record.texts = {}
+            record.write(run)
+        results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "status": ev.status,
+                        "reason": ev.reason, "output_dir": None,
+                        "controllers": {name: {**_controller_result(ev, True), "run_id": run.run_id}}})
+    return results
+
+
 def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`tune`: see :mod:`auvctl.tuning` (optuna loads only here)."""
     from auvctl.tuning import tune_job as run_tuning

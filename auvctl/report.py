@@ -174,7 +174,8 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
                 console.print(_statistics_table(name, result))
         if run.get("reason"):
             console.print(f"[yellow]{run['status']}[/yellow]: {run['reason']}")
-        console.print(f"MLflow run {run.get('run_id')}; outputs in {run.get('output_dir')}")
+        where = f"; outputs in {run['output_dir']}" if run.get("output_dir") else ""
+        console.print(f"MLflow run {run.get('run_id')}{where}")
     if report.get("sweep"):
         console.print(_sweep(report["sweep"]))
     if report.get("parent_run_id"):

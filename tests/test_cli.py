@@ -407,3 +407,31 @@ def test_a_cluster_launcher_needs_its_plugin_and_a_tracking_server(cli, workdir,
     result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
     assert result.exit_code == 2 and "need a tracking server" in result.stderr and "sqlite" in result.stderr
     assert {r.info.run_id for r in all_runs(workdir)} == before
+
+
+def test_eval_jobs_that_differ_only_in_gains_run_as_one_batch(cli, workdir):
+    """The batched sweep: one engine call for every job's members, the same numbers as a Hydra
+    job each (--no-batch), the same parent, children and summary."""
+    sweep = ["sweep", "controller=iismc", "controller.lam=2,10", "controller.xi=0.01,0.03", "eval.seeds=2", SHORT,
+             "--json"]
+    batched = parse(cli(*sweep))
+    one_each = parse(cli(*sweep, "--no-batch"))
+    assert [r["overrides"] for r in batched["runs"]] == [r["overrides"] for r in one_each["runs"]]
+    for a, b in zip(batched["runs"], one_each["runs"], strict=True):
+        assert a["output_dir"] is None and b["output_dir"]  # no Hydra job folder: no Hydra job
+        sa, sb = a["controllers"]["iismc"]["summary"], b["controllers"]["iismc"]["summary"]
+        assert sa["mean_std_12"] == pytest.approx(sb["mean_std_12"], rel=1e-12)
+        for channel, stats in a["controllers"]["iismc"]["channels"].items():
+            for stat, value in stats.items():
+                assert value == pytest.approx(b["controllers"]["iismc"]["channels"][channel][stat], rel=1e-12)
+        child = client(workdir).get_run(a["run_id"])
+        assert child.data.tags["batched"] == "true"
+        assert child.data.tags["mlflow.parentRunId"] == batched["parent_run_id"]
+        assert float(child.data.params["controller.lam"]) == float(a["overrides"][1].split("=")[1])
+    assert batched["sweep"]["best_job"] == one_each["sweep"]["best_job"]
+
+
+def test_jobs_differing_in_more_than_gains_are_hydra_jobs(cli):
+    report = parse(cli("sweep", "controller=iismc", "controller.switching=sign,tanh", "eval.seeds=1", SHORT,
+                       "--json"))
+    assert all(r["output_dir"] for r in report["runs"])

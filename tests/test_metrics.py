@@ -56,3 +56,21 @@ def test_absolute_figures(episode):
     m = episode.metrics()
     assert pose_rms(m) == pytest.approx(np.sqrt(np.mean(m["rmse"].iloc[:6] ** 2)))
     assert mean_std(m) == pytest.approx(m["std"].mean())
+
+
+def test_gain_sets_in_one_batch_equal_each_evaluated_alone():
+    from auvctl.compose import compose_config
+    from auvctl.control import build_controller
+    from auvctl.evaluation import evaluate, evaluate_gain_sets
+    from auvctl.sim import Scenario
+
+    cfgs = [compose_config("eval", ["controller=iismc", "sim.duration=2", f"controller.lam={lam}"]) for lam in (3, 9)]
+    scenario = Scenario.from_config(cfgs[0])
+    controllers = [build_controller(c.controller, scenario) for c in cfgs]
+    together = evaluate_gain_sets(scenario, controllers, [4, 5], "iismc")
+    for controller, ev in zip(controllers, together, strict=True):
+        alone = evaluate(scenario, controller, [4, 5], "iismc")
+        np.testing.assert_array_equal(ev.batch.error_stats, alone.batch.error_stats)
+        np.testing.assert_array_equal(ev.batch.control_stats, alone.batch.control_stats)
+        np.testing.assert_array_equal(ev.episode.eta, alone.episode.eta)
+    assert together[0].summary()["mean_std_12"] != together[1].summary()["mean_std_12"]
