@@ -103,12 +103,12 @@ def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name:
     return Evaluation(name, list(seeds), batch, episode, wall, steps)
 
 
-def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds: list[int],
+def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds: list[list[int]],
                        name: str) -> list[Evaluation]:
-    """Controllers of one fixed-gain law that differ only in their gains, each over ``seeds``:
-    one batched call of the engine for all of them (members = controllers x seeds), then a
-    recorded episode of each one's first seed. Equal, member for member, to evaluating each
-    on its own (tested)."""
+    """Controllers of one fixed-gain law that differ only in their gains, controller j over
+    ``seeds[j]``: one batched call of the engine for all of them (one member per controller and
+    seed), then a recorded episode of each one's first seed. Equal, member for member, to
+    evaluating each on its own (tested)."""
     from auvctl.control import SlidingModeController
     from auvctl.control.diismc import DIISMC
 
@@ -118,20 +118,22 @@ def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds:
             for c in controllers):
         raise ValueError("evaluate_gain_sets takes fixed-gain controllers of one law (same type, switching, "
                          "compensation) that differ only in their gains")
+    if len(seeds) != len(controllers) or not all(seeds):
+        raise ValueError("evaluate_gain_sets needs a non-empty seed list per controller")
     t0 = time.perf_counter()
-    n = len(seeds)
-    gains = np.concatenate([np.repeat(c.gains[None], n, axis=0) for c in controllers])
-    batch = run_batch(scenario, controllers[0], seeds=np.tile(np.asarray(seeds), len(controllers)), gains=gains)
+    gains = np.concatenate([np.repeat(c.gains[None], len(s), axis=0) for c, s in zip(controllers, seeds, strict=True)])
+    batch = run_batch(scenario, first, seeds=np.concatenate([np.asarray(s) for s in seeds]), gains=gains)
     share = (time.perf_counter() - t0) / len(controllers)
-    out = []
-    for j, controller in enumerate(controllers):
+    out, start = [], 0
+    for controller, own_seeds in zip(controllers, seeds, strict=True):
         t1 = time.perf_counter()
-        part = slice(j * n, (j + 1) * n)
+        part = slice(start, start + len(own_seeds))
+        start += len(own_seeds)
         own = BatchResult(status=batch.status[part], reason=batch.reason[part], n_samples=batch.n_samples[part],
                           dt=batch.dt, error_stats=batch.error_stats[part], control_stats=batch.control_stats[part])
-        episode = run_episode(scenario, controller, seed=seeds[0])
+        episode = run_episode(scenario, controller, seed=own_seeds[0])
         steps = int(np.sum(np.maximum(own.n_samples - 1, 0))) + max(len(episode.t) - 1, 0)
-        out.append(Evaluation(name, list(seeds), own, episode, share + time.perf_counter() - t1, steps))
+        out.append(Evaluation(name, list(own_seeds), own, episode, share + time.perf_counter() - t1, steps))
     return out
 
 

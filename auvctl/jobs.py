@@ -259,13 +259,13 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
             for idx, row in flat.iterrows()}
 
 
-# The controller fields that only set numbers of the gain array: jobs differing in nothing else
-# are members of one batched evaluation.
+# The controller fields that only set numbers of the gain array: eval jobs differing in
+# nothing else (and in their seeds) are members of one batched evaluation.
 GAIN_FIELDS = ("lam1", "mu", "xi", "lam", "beta", "a", "boundary_layer", "width")
 
 
 def batchable(command: str, configs: list[Any]) -> bool:
-    """Eval jobs of one fixed-gain law whose configs differ only in controller gains."""
+    """Eval jobs of one fixed-gain law whose configs differ only in controller gains and seeds."""
     import dataclasses
 
     from auvctl.schema import IISMCConfig, SMCConfig
@@ -278,6 +278,8 @@ def batchable(command: str, configs: list[Any]) -> bool:
         tree = dataclasses.asdict(cfg)
         for key in GAIN_FIELDS:
             tree["controller"].pop(key, None)
+        tree.pop("seed")  # (not read by eval)
+        tree["eval"].pop("seeds")
         return tree
 
     first = rest(configs[0])
@@ -286,7 +288,7 @@ def batchable(command: str, configs: list[Any]) -> bool:
 
 def batched_eval_jobs(command: str, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
     """The jobs of a :func:`batchable` multirun: one batched evaluation of every job's gains over
-    the seeds (:func:`~auvctl.evaluation.evaluate_gain_sets`), then a child run per job with its
+    its seeds (:func:`~auvctl.evaluation.evaluate_gain_sets`), then a child run per job with its
     config, statistics and tables (no time series or figures: `auvctl eval` with a job's
     overrides draws them)."""
     from omegaconf import OmegaConf
@@ -297,7 +299,8 @@ def batched_eval_jobs(command: str, configs: list[Any], job_overrides: list[list
     scenario = Scenario.from_config(first)
     name = first.controller.name
     evaluations, error = _attempt(lambda: evaluate_gain_sets(
-        scenario, [build_controller(cfg.controller, scenario) for cfg in configs], first.eval.seed_list(), name))
+        scenario, [build_controller(cfg.controller, scenario) for cfg in configs],
+        [cfg.eval.seed_list() for cfg in configs], name))
     results = []
     for job, (cfg, overrides) in enumerate(zip(configs, job_overrides, strict=True)):
         container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True)

@@ -435,3 +435,9 @@ def test_jobs_differing_in_more_than_gains_are_hydra_jobs(cli):
     report = parse(cli("sweep", "controller=iismc", "controller.switching=sign,tanh", "eval.seeds=1", SHORT,
                        "--json"))
     assert all(r["output_dir"] for r in report["runs"])
+
+
+def test_a_seed_sweep_is_one_batch_too(cli):
+    report = parse(cli("sweep", "controller=smc", "eval.seeds=[0],[1,2]", SHORT, "--json"))
+    assert [r["output_dir"] for r in report["runs"]] == [None, None]
+    assert [r["controllers"]["smc"]["seeds"] for r in report["runs"]] == [[0], [1, 2]]

@@ -67,9 +67,11 @@ def test_gain_sets_in_one_batch_equal_each_evaluated_alone():
     cfgs = [compose_config("eval", ["controller=iismc", "sim.duration=2", f"controller.lam={lam}"]) for lam in (3, 9)]
     scenario = Scenario.from_config(cfgs[0])
     controllers = [build_controller(c.controller, scenario) for c in cfgs]
-    together = evaluate_gain_sets(scenario, controllers, [4, 5], "iismc")
-    for controller, ev in zip(controllers, together, strict=True):
-        alone = evaluate(scenario, controller, [4, 5], "iismc")
+    seeds = [[4, 5], [6]]
+    together = evaluate_gain_sets(scenario, controllers, seeds, "iismc")
+    for controller, own, ev in zip(controllers, seeds, together, strict=True):
+        alone = evaluate(scenario, controller, own, "iismc")
+        assert ev.seeds == own
         np.testing.assert_array_equal(ev.batch.error_stats, alone.batch.error_stats)
         np.testing.assert_array_equal(ev.batch.control_stats, alone.batch.control_stats)
         np.testing.assert_array_equal(ev.episode.eta, alone.episode.eta)
