@@ -1,6 +1,8 @@
-"""Shared fixtures: the paper's vehicle and short scenarios."""
+"""Shared fixtures: the paper's vehicle, short scenarios, and the command line on a local store."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,3 +18,26 @@ def auv() -> AUV:
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory, request) -> Path:
+    """One folder (and so one local store) per test module: creating a sqlite store costs seconds."""
+    return tmp_path_factory.mktemp(request.module.__name__.rpartition(".")[2])
+
+
+@pytest.fixture()
+def cli(workdir, monkeypatch):
+    """``cli("eval", "--json", ...)``: the Typer app in this process, in ``workdir``, on its local store."""
+    from typer.testing import CliRunner
+
+    from auvctl.cli import app
+
+    monkeypatch.chdir(workdir)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    runner = CliRunner()
+
+    def invoke(*args: str):
+        return runner.invoke(app, list(args), catch_exceptions=False)
+
+    return invoke

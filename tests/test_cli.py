@@ -12,29 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
-
-from auvctl.cli import app
 
 SHORT = "sim.duration=1"
-
-
-@pytest.fixture(scope="module")
-def workdir(tmp_path_factory) -> Path:
-    """One folder (and so one local store) for the module: creating a sqlite store costs seconds."""
-    return tmp_path_factory.mktemp("cli")
-
-
-@pytest.fixture()
-def cli(workdir, monkeypatch):
-    monkeypatch.chdir(workdir)
-    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
-    runner = CliRunner()
-
-    def invoke(*args: str):
-        return runner.invoke(app, list(args), catch_exceptions=False)
-
-    return invoke
 
 
 def client(workdir: Path):

@@ -11,17 +11,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 # Short episodes, a small buffer and batch: seconds, not minutes; the logic is the same.
 TINY = ["sim.duration=0.3", "trainer.warmup_steps=20", "trainer.batch_size=16", "trainer.buffer_size=2000",
         "trainer.checkpoint_every=2", "trainer.eval_every=4", "trainer.eval_seeds=1", "mlflow.log_figures=false"]
 ONE_EVAL = "trainer.eval_every=1000"  # only the final one
-
-
-@pytest.fixture(scope="module")
-def workdir(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("train")
 
 
 def auvctl(*args: str, cwd: Path) -> subprocess.CompletedProcess:

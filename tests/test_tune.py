@@ -8,28 +8,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-from typer.testing import CliRunner
-
-from auvctl.cli import app
 
 FAST = ["eval.seeds=2", "sim.duration=4"]
-
-
-@pytest.fixture(scope="module")
-def workdir(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("tune")
-
-
-@pytest.fixture()
-def cli(workdir, monkeypatch):
-    monkeypatch.chdir(workdir)
-    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
-    runner = CliRunner()
-
-    def run(*args: str):
-        return runner.invoke(app, list(args), catch_exceptions=False)
-
-    return run
 
 
 def client(workdir: Path):
