@@ -469,7 +469,7 @@ def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], c
     """A multirun whose jobs differ only in controller gains, as one batched evaluation (see
     :func:`auvctl.jobs.batchable`): the same parent, children and summary as Hydra's multirun,
     without a process or a composition per job."""
-    from auvctl.jobs import batched_eval_jobs
+    from auvctl.jobs import batched_jobs
     from auvctl.tracking import check_reachable, open_experiment, open_run, tracking_uri
 
     cfg = configs[0]
@@ -479,7 +479,7 @@ def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], c
     shown = [[o for o in job if not o.startswith("hydra.")] for job in jobs]  # as Hydra shows a job's overrides
     with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
                                                      "multirun": "true", "batched": "true"}) as parent:
-        results = batched_eval_jobs(command, configs, shown, parent)
+        results = batched_jobs(command, configs, shown, parent)
         for result in results:
             _progress(result)
         summary = _log_sweep_summary(parent, results, objective)

@@ -214,6 +214,30 @@ def _comparison_record(comparison: Comparison) -> tuple[RunRecord, dict[str, Any
     }
 
 
+def _compare_records(cfg: Any, container: dict[str, Any],
+                     evaluations: dict[str, Evaluation]) -> tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]:
+    """What a compare logs: a record per controller's child run, the parent's, and the result."""
+    children = {}
+    for name, ev in evaluations.items():
+        children[name] = evaluation_record(ev, cfg, with_spread=True)
+        children[name].params = flatten({"controller": container["controllers"][name]})
+    return (children, *_comparison_record(Comparison(evaluations, cfg.baseline)))
+
+
+def _log_compare(parent: Run, command: str, evaluations: dict[str, Evaluation],
+                 prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]) -> dict[str, Any]:
+    """Write a compare's child runs (one per controller) and its parent's record."""
+    children, parent_record, result = prepared
+    result["controllers"] = {}
+    for name, record in children.items():
+        with open_run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
+                      parent.run_id, staged=True) as child:
+            record.write(child)
+        result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
+    parent_record.write(parent)
+    return result
+
+
 def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`compare`: one run with a child per controller; the figures draw all on the same axes."""
     cfg, container = config_objects(cfg_node)
@@ -223,30 +247,15 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
         name: evaluate(scenario, build_controller(ctrl_cfg, scenario), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
-
-    def prepare() -> tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]:
-        children = {}
-        for name, ev in evaluations.items():
-            children[name] = evaluation_record(ev, cfg, with_spread=True)
-            children[name].params = flatten({"controller": container["controllers"][name]})
-        return (children, *_comparison_record(Comparison(evaluations, cfg.baseline)))
-
     with _figures(cfg, episodes) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
-            prepared, error = _attempt(prepare)
+            prepared, error = _attempt(lambda: _compare_records(cfg, container, evaluations))
         with open_job_run(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
-                   os.environ.get(PARENT_ENV)) as parent:
+                          os.environ.get(PARENT_ENV)) as parent:
             config_record(container).write(parent)
             if error is not None:
                 raise error
-            children, parent_record, result = prepared
-            result["controllers"] = {}
-            for name, record in children.items():
-                with open_run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
-                              parent.run_id, staged=True) as child:
-                    record.write(child)
-                result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
-            parent_record.write(parent)
+            result = _log_compare(parent, command, evaluations, prepared)
             log_figures(parent)
     return {"run_id": parent.run_id, **result}
 
@@ -264,21 +273,33 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
 GAIN_FIELDS = ("lam1", "mu", "xi", "lam", "beta", "a", "boundary_layer", "width")
 
 
-def batchable(command: str, configs: list[Any]) -> bool:
-    """Eval jobs of one fixed-gain law whose configs differ only in controller gains and seeds."""
-    import dataclasses
-
+def _fixed_gain(controller_cfg: Any) -> bool:
     from auvctl.schema import IISMCConfig, SMCConfig
 
-    if command != "eval" or len(configs) < 2 or not all(isinstance(c.controller, (SMCConfig, IISMCConfig))
-                                                          for c in configs):
+    return isinstance(controller_cfg, (SMCConfig, IISMCConfig))
+
+
+def batchable(command: str, configs: list[Any]) -> bool:
+    """Eval or compare jobs whose configs differ only in numbers: the gains of fixed-gain
+    controllers (SMC, IISMC) and the seeds. A DIISMC, whose gains come from its policy, must
+    be the same in every job."""
+    import dataclasses
+
+    if command not in ("eval", "compare") or len(configs) < 2:
+        return False
+    controllers = [c.controller for c in configs] if command == "eval" else [
+        ctrl for c in configs for ctrl in c.controllers.values()]
+    if command == "eval" and not all(_fixed_gain(c) for c in controllers):
         return False
 
     def rest(cfg: Any) -> dict[str, Any]:
         tree = dataclasses.asdict(cfg)
-        for key in GAIN_FIELDS:
-            tree["controller"].pop(key, None)
-        tree.pop("seed")  # (not read by eval)
+        nodes = {"controller": cfg.controller} if command == "eval" else cfg.controllers
+        for name, node in nodes.items():
+            if _fixed_gain(node):
+                for key in GAIN_FIELDS:
+                    (tree["controller"] if command == "eval" else tree["controllers"][name]).pop(key, None)
+        tree.pop("seed")  # (not read by eval or compare)
         tree["eval"].pop("seeds")
         return tree
 
@@ -286,39 +307,69 @@ def batchable(command: str, configs: list[Any]) -> bool:
     return all(rest(cfg) == first for cfg in configs[1:])
 
 
-def batched_eval_jobs(command: str, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
-    """The jobs of a :func:`batchable` multirun: one batched evaluation of every job's gains over
-    its seeds (:func:`~auvctl.evaluation.evaluate_gain_sets`), then a child run per job with its
-    config, statistics and tables (no time series or figures: `auvctl eval` with a job's
-    overrides draws them)."""
-    from omegaconf import OmegaConf
-
+def _evaluate_jobs(scenario: Scenario, controller_cfgs: list[Any], seed_lists: list[list[int]],
+                   name: str) -> list[Evaluation]:
+    """One controller name across the jobs: a single evaluation shared when its config and seeds
+    are the same everywhere, else one batched call over the jobs' gain sets (fixed-gain laws)."""
     from auvctl.evaluation import evaluate_gain_sets
 
-    first = configs[0]
-    scenario = Scenario.from_config(first)
-    name = first.controller.name
-    evaluations, error = _attempt(lambda: evaluate_gain_sets(
-        scenario, [build_controller(cfg.controller, scenario) for cfg in configs],
-        [cfg.eval.seed_list() for cfg in configs], name))
+    if all(c == controller_cfgs[0] for c in controller_cfgs) and all(s == seed_lists[0] for s in seed_lists):
+        shared = evaluate(scenario, build_controller(controller_cfgs[0], scenario), seed_lists[0], name)
+        return [shared] * len(controller_cfgs)
+    if not _fixed_gain(controller_cfgs[0]):  # the same DIISMC over each job's own seeds
+        controller = build_controller(controller_cfgs[0], scenario)
+        return [evaluate(scenario, controller, seeds, name) for seeds in seed_lists]
+    return evaluate_gain_sets(scenario, [build_controller(c, scenario) for c in controller_cfgs], seed_lists, name)
+
+
+def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
+    """The jobs of a :func:`batchable` multirun, evaluated together (:func:`_evaluate_jobs`),
+    then logged as Hydra's jobs would be (eval: a child run per job; compare: a run per job
+    with a child per controller), without time series or figures: `auvctl eval` or `auvctl
+    compare` with a job's overrides draws them."""
+    from omegaconf import OmegaConf
+
+    scenario = Scenario.from_config(configs[0])
+    seed_lists = [cfg.eval.seed_list() for cfg in configs]
+    names = [configs[0].controller.name] if command == "eval" else list(configs[0].controllers)
+
+    def evaluate_all() -> list[dict[str, Evaluation]]:
+        per_job: list[dict[str, Evaluation]] = [{} for _ in configs]
+        for name in names:
+            nodes = [cfg.controller if command == "eval" else cfg.controllers[name] for cfg in configs]
+            for evaluations, ev in zip(per_job, _evaluate_jobs(scenario, nodes, seed_lists, name), strict=True):
+                evaluations[name] = ev
+        return per_job
+
+    per_job, error = _attempt(evaluate_all)
     results = []
     for job, (cfg, overrides) in enumerate(zip(configs, job_overrides, strict=True)):
         container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True)
-        tags = {"command": command, "controller": name, "overrides": " ".join(overrides), "batched": "true"}
-        with open_run(parent.info.experiment_id, f"{command}-{name}", tags, parent.run_id, staged=True) as run:
+        tags = {"command": command, "controller": ",".join(names), "overrides": " ".join(overrides),
+                "batched": "true"}
+        run_name = f"{command}-{names[0]}" if command == "eval" else "compare"
+        with open_run(parent.info.experiment_id, run_name, tags, parent.run_id, staged=True) as run:
             config_record(container).write(run)
             if error is not None:
-                RunRecord(tags={"status": "failed"}, failure=f"{type(error).__name__}: {error}").write(run)
+                reason = f"{type(error).__name__}: {error}"
+                RunRecord(tags={"status": "failed"}, failure=reason).write(run)
                 results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "status": "failed",
-                                "reason": f"{type(error).__name__}: {error}", "controllers": {}})
+                                "reason": reason, "controllers": {}})
                 continue
-            ev = evaluations[job]
-            record = evaluation_record(ev, cfg, with_spread=True)
-            record.texts = {}
-            record.write(run)
-        results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "status": ev.status,
-                        "reason": ev.reason, "output_dir": None,
-                        "controllers": {name: {**_controller_result(ev, True), "run_id": run.run_id}}})
+            evaluations = per_job[job]
+            if command == "eval":
+                ev = evaluations[names[0]]
+                record = evaluation_record(ev, cfg, with_spread=True)
+                record.texts = {}
+                record.write(run)
+                result = {"status": ev.status, "reason": ev.reason,
+                          "controllers": {names[0]: {**_controller_result(ev, True), "run_id": run.run_id}}}
+            else:
+                children, parent_record, summary = _compare_records(cfg, container, evaluations)
+                for record in children.values():
+                    record.texts = {}
+                result = _log_compare(run, command, evaluations, (children, parent_record, summary))
+        results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "output_dir": None, **result})
     return results
 
 

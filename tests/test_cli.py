@@ -420,3 +420,18 @@ def test_a_seed_sweep_is_one_batch_too(cli):
     report = parse(cli("sweep", "controller=smc", "eval.seeds=[0],[1,2]", SHORT, "--json"))
     assert [r["output_dir"] for r in report["runs"]] == [None, None]
     assert [r["controllers"]["smc"]["seeds"] for r in report["runs"]] == [[0], [1, 2]]
+
+
+def test_compare_jobs_differing_in_one_controllers_gains_run_as_one_batch(cli, workdir):
+    sweep = ["sweep", "--command", "compare", "controllers.smc.lam=2,10", "eval.seeds=1", SHORT, "--json"]
+    batched, one_each = parse(cli(*sweep)), parse(cli(*sweep, "--no-batch"))
+    for a, b in zip(batched["runs"], one_each["runs"], strict=True):
+        assert a["output_dir"] is None and b["output_dir"]
+        assert a["paper_headline_pct"] == pytest.approx(b["paper_headline_pct"], rel=1e-12)
+        for name in ("smc", "iismc", "diismc"):
+            assert a["controllers"][name]["summary"]["mean_std_12"] == pytest.approx(
+                b["controllers"][name]["summary"]["mean_std_12"], rel=1e-12)
+            child = client(workdir).get_run(a["controllers"][name]["run_id"])
+            assert child.data.tags["mlflow.parentRunId"] == a["run_id"]  # job run -> controller runs
+        assert client(workdir).get_run(a["run_id"]).data.tags["mlflow.parentRunId"] == batched["parent_run_id"]
+    assert batched["sweep"]["best_job"] == one_each["sweep"]["best_job"]
