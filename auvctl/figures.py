@@ -137,6 +137,59 @@ def gain_schedule(episodes: dict[str, Episode]) -> Figure:
     return fig
 
 
+def tuning_history(trials: list[dict], objective: str, direction: str, search: dict[str, list[float]]) -> Figure:
+    """An Optuna study: each trial's value and the best so far (left); each searched gain of
+    the completed trials against the value, on Table 3's axes (right)."""
+    plt = _pyplot()
+    names = list(search)
+    fig = plt.figure(figsize=(12, 4.5))
+    grid = fig.add_gridspec(2, 1 + (len(names) + 1) // 2, width_ratios=[2.2] + [1] * ((len(names) + 1) // 2),
+                            left=0.06, right=0.98, bottom=0.11, top=0.88, wspace=0.35, hspace=0.55)
+    history = fig.add_subplot(grid[:, 0])
+    done = [t for t in trials if t["value"] is not None]
+    pruned = [t for t in trials if t["value"] is None]
+    history.plot([t["trial"] for t in done], [t["value"] for t in done], "o", ms=4, label="trial")
+    best, running = [], None
+    pick = max if direction == "maximize" else min
+    for t in sorted(done, key=lambda t: t["trial"]):
+        running = t["value"] if running is None else pick(running, t["value"])
+        best.append((t["trial"], running))
+    if best:
+        history.step(*zip(*best, strict=True), where="post", color="k", lw=1.2, label="best so far")
+    for t in pruned:
+        history.axvline(t["trial"], color="tab:red", alpha=0.25, lw=1)
+    if pruned:
+        history.plot([], [], color="tab:red", alpha=0.5, label="pruned (diverged)")
+    history.set_xlabel("trial")
+    history.set_ylabel(objective)
+    history.legend(fontsize="small")
+    history.set_title(f"{direction} {objective}")
+    columns = (len(names) + 1) // 2
+    top = pick(done, key=lambda t: t["value"]) if done else None
+    for i, name in enumerate(names):
+        ax = fig.add_subplot(grid[i // columns, 1 + i % columns])
+        ax.plot([t[name] for t in done], [t["value"] for t in done], "o", ms=3)
+        if top is not None:
+            ax.plot([top[name]], [top["value"]], "*", color="tab:red", ms=10, label="best")
+        ax.set_xlim(*search[name])
+        ax.set_xlabel(name)
+        ax.tick_params(labelsize="small")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 4))
+    fig.suptitle(f"Tuning: {len(trials)} trials ({len(pruned)} pruned)")
+    return fig
+
+
+def save_figure(fig: Figure, path: Path) -> Path:
+    """Write ``fig`` as a PNG and free it."""
+    plt = _pyplot()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=100)
+    finally:
+        plt.close(fig)
+    return path
+
+
 FIGURES = {
     "trajectory_3d": trajectory_3d,
     "pose_tracking": pose_tracking,

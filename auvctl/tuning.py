@@ -138,6 +138,8 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
         study.optimize(trial_value, n_trials=cfg.n_trials, callbacks=[report], catch=())
         trials = _trials_table(study, space)
         parent.log_table(trials, "tables/trials")
+        if cfg.mlflow.log_figures:
+            _log_history(parent, _records(trials), objective, direction, space)
         completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
         result: dict[str, Any] = {"study": name, "storage": cfg.tune.storage, "objective": objective,
                                   "direction": direction, "search": {k: list(v) for k, v in space.items()},
@@ -163,6 +165,17 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
     return {"run_id": parent.run_id, "status": "completed" if completed else "diverged",
             "reason": "" if completed else f"every trial of study {name} diverged", "controllers": {},
             "tune": result}
+
+
+def _log_history(run: Any, trials: list[dict[str, Any]], objective: str, direction: str,
+                 space: dict[str, tuple[float, float]]) -> None:
+    import tempfile
+
+    from auvctl.figures import save_figure, tuning_history
+
+    with tempfile.TemporaryDirectory(prefix="auvctl-tune-") as folder:
+        fig = tuning_history(trials, objective, direction, {k: list(v) for k, v in space.items()})
+        run.log_files([save_figure(fig, Path(folder) / "tuning_history.png")], "figures")
 
 
 def _trials_table(study: Any, space: dict[str, tuple[float, float]]) -> pd.DataFrame:

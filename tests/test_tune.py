@@ -88,3 +88,9 @@ def test_bad_tuning_input_exits_2(cli, args, message):
 def test_smc_searches_only_its_own_gains(cli):
     tune = tuned(cli("tune", "--controller", "smc", "--trials", "1", "--study", "smc-gains", *FAST, "--json"))["tune"]
     assert set(tune["search"]) == {"lam1", "xi", "lam"}
+
+
+def test_the_tune_run_has_its_history_figure(cli, workdir):
+    run = tuned(cli("tune", "--trials", "2", "--study", "figure", *FAST, "--json"))
+    figures = [a.path for a in client(workdir).list_artifacts(run["run_id"], "figures")]
+    assert figures == ["figures/tuning_history.png"]
