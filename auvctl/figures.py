@@ -200,12 +200,16 @@ FIGURES = {
 }
 
 
+def _drawable(episodes: dict[str, Episode]) -> dict[str, Episode]:
+    return {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
+
+
 def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] | None = None) -> list[Path]:
     """Render every figure (or those named) to ``folder/<name>.png``; returns the files written."""
-    folder.mkdir(parents=True, exist_ok=True)
-    shown = {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
+    shown = _drawable(episodes)
     if not shown:  # diverged at t = 0: nothing to draw
         return []
+    folder.mkdir(parents=True, exist_ok=True)
     plt = _pyplot()
     paths = []
     for name in names or tuple(FIGURES):
@@ -221,15 +225,27 @@ def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] 
     return paths
 
 
+_server_end: Any = None  # in the figure server: its end of the CLI's pipe (renderers close their copy)
+_renderers: list[Any] = []  # in the figure server: the renderers of the request in hand
+
+
 def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...]) -> None:
-    """A figure child: Ctrl-C is the parent's to handle (it ends the runs), not ours."""
+    """A renderer: Ctrl-C and SIGTERM are the CLI's to handle (it ends the runs). An error is only
+    its exit status: the CLI then renders in-process and meets the error there, with a trace."""
+    import os
     import signal
 
     from auvctl.tracking import forget_tracking_process
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     forget_tracking_process()
-    save_all(episodes, folder, names)
+    if _server_end is not None:
+        _server_end.close()  # else the server would not see the CLI's end close while we draw
+    try:
+        save_all(episodes, folder, names)
+    except Exception:  # noqa: BLE001 - see the docstring
+        os._exit(1)
 
 
 # Two children of about equal work (measured: the error and thruster figures cost the most).
@@ -242,22 +258,40 @@ def _render_shares(episodes: dict[str, Episode], folder: Path) -> bool:
     import multiprocessing
 
     ctx = multiprocessing.get_context("fork")
-    children = [ctx.Process(target=_save_quietly, args=(episodes, folder, names), daemon=True) for names in SHARES]
-    for child in children:
+    _renderers[:] = [ctx.Process(target=_save_quietly, args=(episodes, folder, names), daemon=True)
+                     for names in SHARES]
+    for child in _renderers:
         child.start()
-    for child in children:
+    for child in _renderers:
         child.join()
-    return all(child.exitcode == 0 for child in children)
+    ok = all(child.exitcode == 0 for child in _renderers)
+    _renderers.clear()
+    return ok
+
+
+def _stop_server(signum: int, frame: Any) -> None:
+    """SIGTERM to the figure server (its close): the renderers go with it, then it leaves."""
+    import os
+
+    for child in list(_renderers):
+        try:
+            child.kill()
+        except Exception:  # noqa: BLE001, S110 - gone already
+            pass
+    os._exit(0)
 
 
 def _serve_figures(conn: Any, parents_end: Any) -> None:
-    """The figure server's loop: import matplotlib, then render each request until EOF."""
+    """The figure server's loop: import matplotlib, then (id, episodes, folder) in, (id, ok) out, until EOF."""
     import signal
 
     from auvctl.tracking import forget_tracking_process
 
+    global _server_end
     parents_end.close()  # EOF reaches this process when the CLI ends or dies
+    _server_end = conn
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_server)
     forget_tracking_process()
     try:
         _pyplot()  # the point of this process: every renderer it forks has matplotlib loaded
@@ -265,7 +299,7 @@ def _serve_figures(conn: Any, parents_end: Any) -> None:
         pass
     while True:
         try:
-            episodes, folder = conn.recv()
+            request_id, episodes, folder = conn.recv()
         except (EOFError, OSError):
             return
         try:
@@ -273,7 +307,7 @@ def _serve_figures(conn: Any, parents_end: Any) -> None:
         except Exception:  # noqa: BLE001 - the CLI renders in-process instead
             ok = False
         try:
-            conn.send(ok)
+            conn.send((request_id, ok))
         except OSError:
             return
 
@@ -281,7 +315,12 @@ def _serve_figures(conn: Any, parents_end: Any) -> None:
 class FigureServer:
     """A process forked at launch that imports matplotlib (~0.6 s) while the CLI composes and
     simulates, then forks the renderers of each request: they start drawing at once, and the
-    import is paid once instead of once per renderer."""
+    import is paid once instead of once per renderer.
+
+    One request at a time: a request that was never waited for (its job failed first) stops the
+    server and its renderers (:meth:`abandon`), so no late answer or late file can reach the next
+    job; its figures are then drawn as without a server.
+    """
 
     def __init__(self) -> None:
         import multiprocessing
@@ -292,37 +331,60 @@ class FigureServer:
         self._process = ctx.Process(target=_serve_figures, args=(child, self._conn), name="auvctl-figures")
         self._process.start()
         child.close()
+        self._requests = 0
+        self._pending: int | None = None
 
     def request(self, episodes: dict[str, Episode], folder: Path) -> bool:
-        """Send a request; False (and the server given up) when it cannot be reached."""
+        """Send a request; False (and the server given up) when it cannot take one."""
+        if self._pending is not None:  # an earlier request nobody waited for: see the class
+            self.close()
+            return False
+        self._requests += 1
         try:
-            self._conn.send((episodes, folder))
-            return True
+            self._conn.send((self._requests, episodes, folder))
         except (OSError, ValueError):
             self.close()
             return False
+        self._pending = self._requests
+        return True
 
     def wait(self, timeout: float) -> bool:
-        """The request's outcome; False (and the server unusable) on a timeout or a dead server."""
+        """The pending request's outcome; False (and the server stopped) on a timeout or a dead server."""
+        import time
+
+        deadline = time.monotonic() + timeout
         try:
-            if self._conn.poll(timeout):
-                return bool(self._conn.recv())
+            while self._pending is not None and self._conn.poll(max(deadline - time.monotonic(), 0.0)):
+                request_id, ok = self._conn.recv()
+                if request_id == self._pending:  # (anything else is stale: dropped)
+                    self._pending = None
+                    return bool(ok)
         except (EOFError, OSError):
             pass
         self.close()
         return False
 
+    def abandon(self) -> None:
+        """The pending request will not be waited for: stop the server before its files land."""
+        if self._pending is not None:
+            self.close()
+
     def detach(self) -> None:
         self._conn.close()
 
     def close(self) -> None:
+        """Stop the server and any renderer it runs (SIGTERM, then SIGKILL)."""
         global _server
         if _server is self:
             _server = None
+        self._pending = None
         self._conn.close()
         if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout=5)
+        if self._process.is_alive():
             self._process.kill()
-        self._process.join(timeout=10)
+        self._process.join(timeout=5)
 
 
 _server: FigureServer | None = None
@@ -368,9 +430,13 @@ class BackgroundFigures:
 
         self.episodes = episodes
         self.folder = Path(tempfile.mkdtemp(prefix="auvctl-figures-"))
-        self.server = _server if _server is not None and _server.request(episodes, self.folder) else None
+        self.server = None
         self.processes = []
-        if self.server is None and "fork" in multiprocessing.get_all_start_methods():
+        if not _drawable(episodes):  # nothing to draw: no request, no child
+            return
+        if _server is not None and _server.request(episodes, self.folder):
+            self.server = _server
+        elif "fork" in multiprocessing.get_all_start_methods():
             ctx = multiprocessing.get_context("fork")
             self.processes = [ctx.Process(target=_save_quietly, args=(episodes, self.folder, names), daemon=True)
                               for names in SHARES]
@@ -379,19 +445,31 @@ class BackgroundFigures:
 
     def files(self, timeout: float = 120.0) -> list[Path]:
         """Wait for the figures; the PNG files, rendered here if a child did not deliver."""
+        import time
+
         if self.server is not None:
-            if self.server.wait(timeout):
+            server, self.server = self.server, None
+            if server.wait(timeout):
                 return sorted(self.folder.glob("*.png"))
             return save_all(self.episodes, self.folder)
+        deadline = time.monotonic() + timeout
         for process in self.processes:
-            process.join(timeout)
+            process.join(max(deadline - time.monotonic(), 0.0))
             if process.is_alive():
                 process.kill()
+                process.join()
         if self.processes and all(p.exitcode == 0 for p in self.processes):
             return sorted(self.folder.glob("*.png"))
         return save_all(self.episodes, self.folder)
 
     def cleanup(self) -> None:
+        """Remove the files; renderers still drawing (a job that failed first) are stopped first."""
         import shutil
 
+        if self.server is not None:
+            self.server.abandon()
+        for process in self.processes:
+            if process.is_alive():
+                process.kill()
+                process.join()
         shutil.rmtree(self.folder, ignore_errors=True)

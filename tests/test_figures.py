@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -72,3 +73,79 @@ def test_episodes_diverged_at_the_start_draw_nothing(episodes):
         assert job.files() == []
     finally:
         job.cleanup()
+
+
+def test_a_request_nobody_waited_for_stops_the_server_not_the_next_job(episodes, tmp_path):
+    """A job that fails between its figure request and its wait: its renderers are stopped
+    before its folder goes, and the next job gets its own figures, not the stale answer."""
+    import glob
+    import tempfile
+
+    before = set(glob.glob(f"{tempfile.gettempdir()}/auvctl-figures-*"))
+    with figures.figure_server():
+        server = figures._server
+        failed = figures.BackgroundFigures(episodes)
+        assert failed.server is server
+        failed.cleanup()  # no files() first: the job raised
+        assert not server._process.is_alive() and figures._server is None
+        job = figures.BackgroundFigures(episodes)
+        try:
+            assert _names(job.files()) == ALL
+        finally:
+            job.cleanup()
+    time.sleep(0.5)  # a stray renderer would have recreated its folder by now
+    assert set(glob.glob(f"{tempfile.gettempdir()}/auvctl-figures-*")) == before
+
+
+def test_closing_the_server_mid_request_stops_its_renderers(episodes, monkeypatch):
+    """Renderers that would draw for a minute (forked from a server forked after this patch)
+    end with the server's close, not a minute later as orphans."""
+    monkeypatch.setattr(figures, "save_all", lambda *args: time.sleep(60))
+    with figures.figure_server():
+        server = figures._server
+        job = figures.BackgroundFigures(episodes)
+        deadline = time.monotonic() + 10
+        while len(_children_of(server._process.pid)) < len(figures.SHARES) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        renderers = _children_of(server._process.pid)
+        assert len(renderers) == len(figures.SHARES)
+        t0 = time.monotonic()
+        server.close()
+        job.cleanup()
+    while any(_alive(pid) for pid in renderers) and time.monotonic() - t0 < 5:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in renderers)
+    assert time.monotonic() - t0 < 5
+
+
+def test_nothing_to_draw_sends_no_request(episodes):
+    empty = {"smc": dataclasses.replace(next(iter(episodes.values())), t=np.zeros(1))}
+    with figures.figure_server():
+        job = figures.BackgroundFigures(empty)
+        assert job.server is None and not job.processes and figures._server._pending is None
+        assert job.files() == []
+        job.cleanup()
+
+
+def _children_of(pid: int) -> list[int]:
+    from pathlib import Path
+
+    found = []
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            fields = dict(line.split(":\t", 1) for line in status.read_text().splitlines() if ":\t" in line)
+        except OSError:
+            continue
+        if fields.get("PPid", "").strip() == str(pid):
+            found.append(int(status.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in state
