@@ -201,6 +201,10 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
                     from auvctl.rl.session import check_training
 
                     check_training(cfg)  # the evaluation scenario matches; a resumed run exists
+                if command == "tune":
+                    from auvctl.tuning import check_tuning
+
+                    check_tuning(cfg)  # a stored study of that name was made with these settings
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc)
             if message is None:

@@ -137,13 +137,13 @@ def _controller_result(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
 
 @contextmanager
 def open_job_run(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str],
-          parent: str | None) -> Iterator[Any]:
-    """The job's run; an exception leaving it carries the run's id (``run_id``) to the report."""
+                 parent: str | None, staged: bool = True) -> Iterator[Any]:
+    """The job's run; an exception leaving it carries the run's id (``run_id``) to the report.
+    Staged by default: a job's results arrive at its end anyway, written in one go there (Run)."""
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    # staged: a job's results arrive at its end anyway; written in one go there (see Run)
     with open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent,
-                  staged=True) as run:
+                  staged=staged) as run:
         try:
             yield run
         except Exception as exc:

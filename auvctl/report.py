@@ -117,8 +117,9 @@ def _tuning(tune: dict[str, Any], shown: int = 10) -> Table:
     done = [t for t in tune["trials"] if t["value"] is not None]
     done.sort(key=lambda t: t["value"], reverse=tune["direction"] == "maximize")
     names = list(tune["search"])
+    which = f"best {shown}" if len(done) > shown else "completed ones"
     table = Table(title=f"Study {tune['study']}: {tune['trials_now']} trials ({tune['pruned']} pruned, "
-                        f"{tune['trials_now'] - tune['trials_before']} new), best {shown} by {tune['direction']} "
+                        f"{tune['trials_now'] - tune['trials_before']} new), {which} by {tune['direction']} "
                         f"{tune['objective']}")
     for column in ("trial", tune["objective"], *names):
         table.add_column(column, justify="right")

@@ -497,7 +497,7 @@ class TuneSettings:
 
     objective: str = "mean_std_12"  # a statistic of the evaluation (auvctl.sweep.OBJECTIVES)
     direction: Direction = Direction.minimize
-    study: str | None = None  # the Optuna study's name; null: tune-<controller>-<objective>
+    study: str | None = None  # the Optuna study's name; null: tune_<controller>_<objective>
     storage: str = "sqlite:///runs/optuna.db"  # where the study lives: the same command resumes it
     sampler_seed: int = 0  # TPE's seed: the same study, seed and trials give the same search
     search: dict[str, list[float]] = field(default_factory=lambda: {k: list(v) for k, v in TABLE3_RANGES.items()})
@@ -518,8 +518,8 @@ class TuneSettings:
             elif (len(bounds) != 2 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
                   or not bounds[0] < bounds[1]):
                 yield f"search.{name}", bounds, "must be [low, high] with low < high"
-        if self.study is not None and not re.fullmatch(r"[A-Za-z0-9_.-]+", self.study):
-            yield "study", self.study, "must be letters, digits, '_', '.' or '-' (it names a file)"
+        if self.study is not None and not re.fullmatch(r"[A-Za-z0-9_-]+", self.study):
+            yield "study", self.study, "must be letters, digits, '_' or '-' (it names the tuned controller's file)"
 
 
 @dataclass

@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -35,13 +34,53 @@ TUNED_PREFIX = "tuned_"
 
 
 def study_name(cfg: Any) -> str:
-    return cfg.tune.study or f"tune-{cfg.controller.name}-{cfg.tune.objective}"
+    return cfg.tune.study or f"tune_{cfg.controller.name}_{cfg.tune.objective}"
+
+
+def study_identity(cfg: Any) -> dict[str, Any]:
+    """What makes a study's trials comparable: the controller, objective, search space, seeds
+    and every other value of the config (the searched gains and the tuning keys aside)."""
+    import hashlib
+    import json
+
+    space = search_space(cfg)
+    rest = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("tune", "n_trials", "mlflow")}
+    rest["controller"] = {k: v for k, v in rest["controller"].items() if k not in space}
+    digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return {"controller": cfg.controller.name, "objective": cfg.tune.objective,
+            "search": {k: list(v) for k, v in space.items()}, "seeds": cfg.eval.seed_list(), "config": digest}
 
 
 def search_space(cfg: Any) -> dict[str, tuple[float, float]]:
     """The searched gains the controller has (SMC has no mu, beta, a), with their bounds."""
     return {name: (float(lo), float(hi)) for name, (lo, hi) in cfg.tune.search.items()
             if hasattr(cfg.controller, name)}
+
+
+def check_tuning(cfg: Any) -> None:
+    """Before any run: a stored study of this name was made with this config's settings and
+    direction (ConfigError naming tune.study otherwise). Creates nothing."""
+    import optuna
+
+    from auvctl.errors import ConfigError
+
+    url, name = cfg.tune.storage, study_name(cfg)
+    if url.startswith("sqlite:///") and not Path(url.removeprefix("sqlite:///")).is_file():
+        return  # no store yet: the study is new
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        study = optuna.load_study(study_name=name, storage=url)
+    except KeyError:
+        return
+    direction = cfg.tune.direction.value
+    if study.direction.name.lower() != direction:
+        raise ConfigError("tune.direction", direction, f"must match the stored study {name!r} "
+                          f"({study.direction.name.lower()}); choose another tune.study")
+    stored, identity = study.user_attrs.get("auvctl"), study_identity(cfg)
+    if stored is not None and stored != identity:
+        changed = ", ".join(k for k in identity if stored.get(k) != identity[k])
+        raise ConfigError("tune.study", name, f"was made with another {changed}: its trials would not compare; "
+                          "choose another tune.study (or the settings it was made with)")
 
 
 def _storage(url: str) -> Any:
@@ -62,11 +101,19 @@ def _progress_line(trial: Any, n: int, total: int, study: Any, objective: str) -
     return f"trial {n}/{total} (#{trial.number}): {value}; {best}"
 
 
-def write_controller_yaml(cfg: Any, params: dict[str, float], folder: Path, name: str, note: str) -> Path:
-    """The package's YAML of the controller with the tuned gains: ``controller=<name>``."""
+def write_controller_yaml(container: dict[str, Any], params: dict[str, float], folder: Path, name: str,
+                          note: str) -> Path:
+    """The controller the trials ran (``container``: the composed config, resolved) with the
+    tuned gains, as the option ``controller=<name>``: every other setting (switching, width, a
+    model of its own, per-DOF gains not searched) as composed. Its compensation follows the
+    root key again when it was the root's, as in the package's own controller configs."""
     from omegaconf import OmegaConf
 
-    base = OmegaConf.load(resources.files("auvctl.conf").joinpath(f"controller/{cfg.controller.name}.yaml"))
+    controller = dict(container["controller"])
+    base = OmegaConf.create({"defaults": [{"/schema/controller@_here_": controller["name"]}, "_self_"]})
+    if controller.get("compensation") == container.get("compensation"):
+        controller["compensation"] = "${compensation}"
+    base.merge_with(controller)
     for key, value in params.items():
         base[key] = float(value)
     folder.mkdir(parents=True, exist_ok=True)
@@ -90,20 +137,20 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
     study = optuna.create_study(study_name=name, storage=_storage(cfg.tune.storage), load_if_exists=True,
                                 direction=direction)
     before = len(study.trials)
+    check_tuning(cfg)  # (again: the CLI checked before any run; the library may call this directly)
+    if "auvctl" not in study.user_attrs:
+        study.set_user_attr("auvctl", study_identity(cfg))
     # Seeded by the study's size too: a resumed study goes on sampling where it was, instead
     # of replaying its first (random start-up) trials; the same study and seed still repeat.
     study.sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before)
-    if study.direction.name.lower() != direction:
-        from auvctl.errors import ConfigError
-
-        raise ConfigError("tune.direction", direction, f"must match the stored study {name!r} "
-                          f"({study.direction.name.lower()}); choose another tune.study")
     tags = {"controller": cfg.controller.name, "study": name, "objective": f"{direction} {objective}"}
     from auvctl.report import stderr_console
 
     console = stderr_console()
     parent_id = os.environ.get(PARENT_ENV)
-    with open_job_run(command, cfg, f"tune-{cfg.controller.name}", overrides, tags, parent_id) as parent:
+    # not staged: a long study's parent shows its config and tags in the UI from the start
+    with open_job_run(command, cfg, f"tune-{cfg.controller.name}", overrides, tags, parent_id,
+                      staged=False) as parent:
         config_record(container).write(parent)
 
         def trial_value(trial: optuna.Trial) -> float:
@@ -148,10 +195,10 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
                                   "trials": _records(trials)}
         if completed:
             best = study.best_trial
-            tuned = f"{TUNED_PREFIX}{name}".replace("-", "_").replace(".", "_")
+            tuned = f"{TUNED_PREFIX}{name}"
             note = (f"auvctl tune: study {name}, trial {best.number} of {len(study.trials)}, "
                     f"{objective} {best.value:.6g} ({direction}) over {len(seeds)} seeds")
-            path = write_controller_yaml(cfg, best.params, Path(cfg.tune.output_dir), tuned, note)
+            path = write_controller_yaml(container, best.params, Path(cfg.tune.output_dir), tuned, note)
             parent.log_files([path], "controller")
             parent.log_metrics({f"best.{objective}": best.value})
             parent.set_tags({"best_trial": str(best.number), "best_run_id": str(best.user_attrs.get("run_id")),

@@ -21,7 +21,7 @@ n_trials: 50              # trials this command adds to the study
 tune:
   objective: mean_std_12  # mean_std_12 | pose_rms | effort | effort_net | chattering
   direction: minimize     # minimize | maximize
-  study: null             # null: tune-<controller>-<objective>; the same name resumes the study
+  study: null             # null: tune_<controller>_<objective>; the same name resumes the study
   storage: sqlite:///runs/optuna.db
   sampler_seed: 0
   search:                 # [low, high] per gain, shared by the six DOFs: Table 3's DIISMC ranges

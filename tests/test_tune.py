@@ -94,3 +94,22 @@ def test_the_tune_run_has_its_history_figure(cli, workdir):
     run = tuned(cli("tune", "--trials", "2", "--study", "figure", *FAST, "--json"))
     figures = [a.path for a in client(workdir).list_artifacts(run["run_id"], "figures")]
     assert figures == ["figures/tuning_history.png"]
+
+
+def test_the_tuned_controller_keeps_what_the_trials_ran_with(cli):
+    """Settings outside the search (switching, width, a gain narrowed to one DOF set) are those
+    of the trials: controller=tuned_<study> reproduces the best trial exactly."""
+    setup = ["controller.switching=tanh", "controller.width=0.05", "tune.search={a:[0.1,0.3]}", *FAST]
+    tune = tuned(cli("tune", "--trials", "2", "--study", "kept", *setup, "--json"))["tune"]
+    written = yaml.safe_load(Path(tune["controller_yaml"]).read_text())
+    assert (written["switching"], written["width"], written["compensation"]) == ("tanh", 0.05, "${compensation}")
+    again = json.loads(cli("eval", tune["use"], *FAST, "--json").stdout)["runs"][0]
+    assert again["controllers"]["iismc"]["summary"]["mean_std_12"] == pytest.approx(tune["best_value"], rel=1e-12)
+
+
+def test_a_study_made_with_other_settings_is_refused(cli):
+    tuned(cli("tune", "--trials", "1", "--study", "fixed", *FAST, "--json"))
+    result = cli("tune", "--trials", "1", "--study", "fixed", "eval.seeds=3", "sim.duration=4")
+    assert result.exit_code == 2 and "tune.study='fixed': was made with another seeds" in result.stderr
+    result = cli("tune", "--trials", "1", "--study", "fixed", "--controller", "smc", *FAST)
+    assert result.exit_code == 2 and "another controller" in result.stderr
