@@ -55,8 +55,8 @@ class BadInput(Exception):
 HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--resolve": False, "--info": True,
                "-i": True}
 INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
-# Set by auvctl, which reads the jobs' results from these folders.
 FIGURE_COMMANDS = ("simulate", "eval", "compare")  # the commands that draw figures
+# Set by auvctl, which reads the jobs' results from these folders.
 RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
 
 
@@ -107,7 +107,8 @@ def with_local_configs(overrides: list[str]) -> list[str]:
     hydra.searchpath themselves."""
     if not LOCAL_CONFIGS.is_dir() or any(o.lstrip("+~").startswith("hydra.searchpath") for o in overrides):
         return overrides
-    return [*overrides, f"hydra.searchpath=['file://{LOCAL_CONFIGS.resolve()}']"]
+    path = str(LOCAL_CONFIGS.resolve()).replace("\\", "\\\\").replace("'", "\\'")  # quoted for Hydra's grammar
+    return [*overrides, f"hydra.searchpath=['file://{path}']"]
 
 
 def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
@@ -335,13 +336,13 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             configs = check_jobs(command, jobs)
             objective = objective or Objective()
             _check_objective(command, objective, configs)
-            if multirun:
-                _check_launcher(overrides, configs[0])
-            if multirun and batch and not flags and not _launcher_chosen(overrides) and _batchable(command, configs):
+            launcher = _launcher(command, jobs[0]) if multirun else "basic"
+            _check_launcher(launcher, configs[0])
+            if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
                 results, parent_id, summary = _launch_batched(command, overrides, jobs, configs, objective)
             else:
-                results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug,
-                                                      len(jobs), objective)
+                results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug, jobs,
+                                                      objective)
         global _ran
         _ran = True
     except BadInput as exc:
@@ -414,7 +415,8 @@ def _fail(message: str, debug: bool, exc: BaseException) -> None:
 
 
 def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any, debug: bool,
-            n_jobs: int, objective: Objective) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
+            jobs: list[list[str]], objective: Objective
+            ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
     (and for a multirun its summary, the jobs ranked by ``objective``)."""
     from auvctl.tracking import PARENT_ENV, check_reachable, expect_experiment, open_experiment, open_run, tracking_uri
@@ -429,19 +431,20 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
             "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
         _hydra_run(command, argv, debug)
-        return _collect_results(run_dir, 1, single=True), None, None
+        return _collect_results(run_dir, None, single=True), None, None
     # A multirun creates the store and its parent run once, before any job can touch them.
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
                                                      "multirun": "true"}) as parent:
         # Hydra sets it in each job's process, wherever the launcher runs it (a joblib worker,
         # a SLURM node, a Ray worker), for that job only: the jobs' runs become its children.
-        parent_env = f"+hydra.job.env_set.{PARENT_ENV}={parent.run_id}"
+        # (quoted: an id of digits only would otherwise become a number)
+        parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
         try:
             _hydra_run(command, [*argv, parent_env, "--multirun"], debug)
         finally:
             _stop_parallel_workers()
-        results = _collect_results(sweep_dir, n_jobs)
+        results = _collect_results(sweep_dir, jobs)
         summary = _log_sweep_summary(parent, results, objective)
     return results, parent.run_id, summary
 
@@ -452,10 +455,12 @@ def _stop_parallel_workers() -> None:
     Left alone they idle for 300 s after auvctl has exited (its os._exit skips joblib's atexit
     shutdown), holding auvctl's stdout open: `auvctl ... -m --json | jq` would wait for them.
     """
+    global _used_workers
     module = sys.modules.get("joblib.externals.loky.reusable_executor")
     executor = getattr(module, "_executor", None)  # the one joblib keeps; None when none runs
     if executor is not None:
         executor.shutdown(wait=True, kill_workers=True)
+        _used_workers = True
 
 
 def _batchable(command: str, configs: list[Any]) -> bool:
@@ -464,8 +469,17 @@ def _batchable(command: str, configs: list[Any]) -> bool:
     return batchable(command, configs)
 
 
-def _launcher_chosen(overrides: list[str]) -> bool:
-    return any(o.lstrip("+").startswith("hydra/launcher=") for o in overrides)
+def _launcher(command: str, job: list[str]) -> str:
+    """The launcher a multirun's jobs get (an override or an experiment preset may pick it)."""
+    from auvctl.compose import launcher_choice
+
+    try:
+        return launcher_choice(command, job)
+    except Exception as exc:  # noqa: BLE001 - composed cleanly just before: only the hydra part can fail
+        message = config_error_message(exc)
+        if message is None:
+            raise
+        raise BadInput(message) from exc
 
 
 def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], configs: list[Any],
@@ -490,15 +504,16 @@ def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], c
     return results, parent.run_id, summary
 
 
-def _collect_results(folder: Path, n_jobs: int, single: bool = False) -> list[dict[str, Any]]:
+def _collect_results(folder: Path, jobs: list[list[str]] | None, single: bool = False) -> list[dict[str, Any]]:
     """Each job's result.json, by job number; a job that wrote none is reported as failed."""
-    paths = [folder / "result.json"] if single else [folder / str(i) / "result.json" for i in range(n_jobs)]
+    paths = [folder / "result.json"] if single else [folder / str(i) / "result.json" for i in range(len(jobs))]
     results = []
     for job, path in enumerate(paths):
         if path.is_file():
             results.append(json.loads(path.read_text()))
         else:
-            results.append({"job": job, "overrides": [], "status": "failed", "controllers": {},
+            overrides = [] if single else [o for o in jobs[job] if not o.startswith("hydra.")]  # as Hydra shows them
+            results.append({"job": job, "overrides": overrides, "status": "failed", "controllers": {},
                             "reason": f"the job wrote no result ({path})"})
     return results
 
@@ -538,14 +553,12 @@ REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
                     "ray_cluster": ("hydra_plugins.hydra_ray_launcher", "ray")}
 
 
-def _check_launcher(overrides: list[str], cfg: Any) -> None:
+def _check_launcher(name: str, cfg: Any) -> None:
     """A cluster launcher needs its plugin, and a tracking server every node reaches."""
     import importlib.util
 
     from auvctl.tracking import tracking_uri
 
-    chosen = [o.partition("=")[2] for o in overrides if o.lstrip("+").startswith("hydra/launcher=")]
-    name = chosen[-1] if chosen else None
     if name not in REMOTE_LAUNCHERS:
         return
     module, extra = REMOTE_LAUNCHERS[name]
@@ -723,13 +736,14 @@ def ui(
 
 
 _ran = False  # a run command ran to its report in this process
+_used_workers = False  # joblib's workers ran its jobs: its exit handlers remove their shared-memory folders
 
 
 def main() -> None:
     try:
         app(prog_name="auvctl")
     except SystemExit as exc:
-        if not _ran:
+        if not _ran or _used_workers:
             raise
         # After a run command everything is written, closed and terminated; skip the
         # interpreter's teardown of mlflow, pandas, numba and friends (~1 s).

@@ -29,3 +29,17 @@ def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ())
     cfg = OmegaConf.to_object(compose_raw(config_name, overrides))
     validate(cfg)
     return cfg
+
+
+def launcher_choice(config_name: str, overrides: Sequence[str] = ()) -> str:
+    """The ``hydra/launcher`` option a composition picks: from the overrides, or from a preset
+    (``experiment=...``) that overrides it (``basic`` when nothing does)."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    if GlobalHydra.instance().is_initialized():
+        GlobalHydra.instance().clear()
+    with initialize_config_module(config_module=CONFIG_MODULE, version_base=None):
+        cfg = compose(config_name=config_name, overrides=list(overrides), return_hydra_config=True)
+    return str(cfg.hydra.runtime.choices.get("hydra/launcher") or "basic")

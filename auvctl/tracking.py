@@ -8,6 +8,7 @@ store is created once, under a file lock, before any job starts.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import functools
 import json
@@ -170,7 +171,16 @@ class Run:
             if ended is not None:
                 self.status = "KILLED" if ended == "killed" else "FAILED"
                 self.set_tags({"status": ended, "reason": reason[:5000]})
-            self.flush()
+            try:
+                self.flush()
+            except Exception as exc:
+                # what it gathered did not reach the store: the run must not look FINISHED
+                if self.status == "FINISHED":
+                    self.status = "FAILED"
+                with contextlib.suppress(Exception):
+                    self._client.set_tag(self.run_id, "reason", f"writing the run failed: {type(exc).__name__}: "
+                                                                f"{str(exc)[:4000]}")
+                raise
         finally:  # whatever happened above, the run ends
             self._client.set_terminated(self.run_id, status=self.status)
 
@@ -243,7 +253,9 @@ class Run:
         if self._staged is not None:
             # the file mlflow.log_table writes (orient split, no index); flush() adds its tag
             flat.to_json(self._staged.path(f"{path}.json"), orient="split", index=False, date_format="iso")
-            self._staged.tables.append({"path": f"{path}.json", "type": "table"})
+            entry = {"path": f"{path}.json", "type": "table"}
+            if entry not in self._staged.tables:  # (logged again: the file is replaced, listed once)
+                self._staged.tables.append(entry)
         else:
             self._client.log_table(self.run_id, data=flat, artifact_file=f"{path}.json")
         self.log_text(flat.to_csv(index=False, float_format="%.6g"), f"{path}.csv")

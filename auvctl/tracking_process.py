@@ -166,8 +166,10 @@ class TrackingProcess:
         """Read answers up to ``wanted``'s: those of calls sent ahead are kept, stale ones dropped."""
         while True:
             key = self._outstanding[0]
-            received = self._conn.recv()
-            self._outstanding.popleft()
+            self._conn.poll(None)  # Ctrl-C may strike here: nothing read yet
+            with _signals_held():  # but not between reading an answer and marking it read
+                received = self._conn.recv()
+                self._outstanding.popleft()
             if key is wanted or (isinstance(key, tuple) and key == wanted):
                 return received
             if isinstance(key, tuple):

@@ -192,15 +192,18 @@ def test_entry_point_as_subprocess(workdir):
     assert json.loads(done.stdout)["status"] == "completed"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_interrupt_leaves_no_run_running(workdir, sig):
+@pytest.mark.parametrize(("sig", "command"), [
+    (signal.SIGINT, ["eval", "-m", "controller=smc,iismc", "eval.seeds=20000"]),  # Hydra's jobs
+    (signal.SIGTERM, ["eval", "-m", "controller=smc,iismc", "eval.seeds=20000"]),
+    (signal.SIGINT, ["sweep", "controller=iismc", "controller.lam=2,5", "eval.seeds=20000"]),  # one batch
+])
+def test_interrupt_leaves_no_run_running(workdir, sig, command):
     """Ctrl-C or kill in the middle of a multirun: the parent (created before the jobs) ends KILLED."""
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     before = {r.info.run_id for r in all_runs(workdir)}
     # SIGINT at its default: a shell starts background jobs with it ignored, and Python then
     # keeps ignoring it (as it should), which would make this test depend on how it was started.
-    proc = subprocess.Popen([sys.executable, "-m", "auvctl", "eval", "-m", "controller=smc,iismc",
-                             "eval.seeds=20000"], cwd=workdir, env=env, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "auvctl", *command], cwd=workdir, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
@@ -251,6 +254,7 @@ def test_four_parallel_jobs_on_a_brand_new_store_and_the_pipe_closes_with_auvctl
                    "hydra.launcher.n_jobs=2", "--json", cwd=tmp_path, timeout=280)
     assert done.returncode == 0, done.stderr
     assert time.monotonic() - t0 < 150
+    assert "leaked" not in done.stderr  # joblib's shared-memory folders removed at exit
     report = json.loads(done.stdout)
     assert [r["status"] for r in report["runs"]] == ["completed"] * 4
     store = client(tmp_path)

@@ -211,3 +211,18 @@ def test_killed_cli_process_leaves_no_run_running(store, tmp_path):
     logged = client(store).get_run(run_id)
     assert logged.info.status == "KILLED"
     assert logged.data.tags["reason"] == "the auvctl process was killed"
+
+
+def test_a_staged_run_whose_writes_fail_is_not_finished(store, tmp_path, monkeypatch):
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    run = tracking.Run(experiment, "unwritable", {}, staged=True)
+    run.log_metrics({"x.std": 0.5})
+
+    def refuse(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(run._client, "log_batch", refuse)
+    with pytest.raises(OSError, match="disk full"):
+        run.end(None)
+    logged = client(store).get_run(run.run_id)
+    assert logged.info.status == "FAILED" and "disk full" in logged.data.tags["reason"]
