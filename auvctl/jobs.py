@@ -93,12 +93,14 @@ class RunRecord:
             run.fail(self.failure)
 
 
-def evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool) -> RunRecord:
+def evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool, timeseries: bool = True) -> RunRecord:
+    """An evaluation's metrics, statistics table, tags and (``timeseries`` and the config's
+    mlflow.log_timeseries) the first seed's time series."""
     table = ev.mean()
     if with_spread:
         table = pd.concat({"mean": table, "spread": ev.spread()}, axis=1)
     texts = {}
-    if cfg.mlflow.log_timeseries and len(ev.episode.t):
+    if timeseries and cfg.mlflow.log_timeseries and len(ev.episode.t):
         texts[f"timeseries/seed{ev.seeds[0]}.csv"] = _timeseries(ev)
     return RunRecord(metrics=_metrics(ev, with_spread), tables={"tables/statistics": table}, texts=texts,
                      tags={"status": ev.status, "reason": ev.reason, "seeds": str(ev.seeds)},
@@ -214,12 +216,12 @@ def _comparison_record(comparison: Comparison) -> tuple[RunRecord, dict[str, Any
     }
 
 
-def _compare_records(cfg: Any, container: dict[str, Any],
-                     evaluations: dict[str, Evaluation]) -> tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]:
+def _compare_records(cfg: Any, container: dict[str, Any], evaluations: dict[str, Evaluation],
+                     timeseries: bool = True) -> tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]:
     """What a compare logs: a record per controller's child run, the parent's, and the result."""
     children = {}
     for name, ev in evaluations.items():
-        children[name] = evaluation_record(ev, cfg, with_spread=True)
+        children[name] = evaluation_record(ev, cfg, with_spread=True, timeseries=timeseries)
         children[name].params = flatten({"controller": container["controllers"][name]})
     return (children, *_comparison_record(Comparison(evaluations, cfg.baseline)))
 
@@ -359,16 +361,12 @@ def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]
             evaluations = per_job[job]
             if command == "eval":
                 ev = evaluations[names[0]]
-                record = evaluation_record(ev, cfg, with_spread=True)
-                record.texts = {}
-                record.write(run)
+                evaluation_record(ev, cfg, with_spread=True, timeseries=False).write(run)
                 result = {"status": ev.status, "reason": ev.reason,
                           "controllers": {names[0]: {**_controller_result(ev, True), "run_id": run.run_id}}}
             else:
-                children, parent_record, summary = _compare_records(cfg, container, evaluations)
-                for record in children.values():
-                    record.texts = {}
-                result = _log_compare(run, command, evaluations, (children, parent_record, summary))
+                prepared = _compare_records(cfg, container, evaluations, timeseries=False)
+                result = _log_compare(run, command, evaluations, prepared)
         results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "output_dir": None, **result})
     return results
 

@@ -158,8 +158,7 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
             controller_cfg = dataclasses.replace(cfg.controller, **params)
             validate(controller_cfg, "controller.")
             ev = evaluate(scenario, build_controller(controller_cfg, scenario), seeds, cfg.controller.name)
-            record = evaluation_record(ev, cfg, with_spread=True)
-            record.texts = {}  # no time series per trial: the parent's study table has them all
+            record = evaluation_record(ev, cfg, with_spread=True, timeseries=False)  # (one per trial: too many)
             record.params = {f"controller.{k}": v for k, v in params.items()}
             record.tags.update({"trial": str(trial.number), "study": name})
             value = ev.summary()[objective]
