@@ -10,8 +10,9 @@ from auvctl.schema import register_configs, validate
 CONFIG_MODULE = "auvctl.conf"
 
 
-def compose_raw(config_name: str = "simulate", overrides: Sequence[str] = ()) -> Any:
-    """The composed DictConfig, types checked, values not yet validated."""
+def compose_raw(config_name: str = "simulate", overrides: Sequence[str] = (), return_hydra_config: bool = False) -> Any:
+    """The composed DictConfig, types checked, values not yet validated (with Hydra's own
+    ``hydra`` node when ``return_hydra_config``)."""
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
@@ -19,7 +20,7 @@ def compose_raw(config_name: str = "simulate", overrides: Sequence[str] = ()) ->
     if GlobalHydra.instance().is_initialized():
         GlobalHydra.instance().clear()
     with initialize_config_module(config_module=CONFIG_MODULE, version_base=None):
-        return compose(config_name=config_name, overrides=list(overrides))
+        return compose(config_name=config_name, overrides=list(overrides), return_hydra_config=return_hydra_config)
 
 
 def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ()) -> Any:
@@ -34,12 +35,5 @@ def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ())
 def launcher_choice(config_name: str, overrides: Sequence[str] = ()) -> str:
     """The ``hydra/launcher`` option a composition picks: from the overrides, or from a preset
     (``experiment=...``) that overrides it (``basic`` when nothing does)."""
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-
-    register_configs()
-    if GlobalHydra.instance().is_initialized():
-        GlobalHydra.instance().clear()
-    with initialize_config_module(config_module=CONFIG_MODULE, version_base=None):
-        cfg = compose(config_name=config_name, overrides=list(overrides), return_hydra_config=True)
+    cfg = compose_raw(config_name, overrides, return_hydra_config=True)
     return str(cfg.hydra.runtime.choices.get("hydra/launcher") or "basic")

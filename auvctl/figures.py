@@ -369,9 +369,6 @@ class FigureServer:
         if self._pending is not None:
             self.close()
 
-    def detach(self) -> None:
-        self._conn.close()
-
     def close(self) -> None:
         """Stop the server and any renderer it runs (SIGTERM, then SIGKILL)."""
         global _server
@@ -406,14 +403,6 @@ def figure_server() -> Iterator[None]:
         server, _server = _server, previous
         if server is not None:
             server.close()
-
-
-def forget_figure_server() -> None:
-    """In a forked child: drop this copy of the server's pipe (see forget_tracking_process)."""
-    global _server
-    if _server is not None:
-        _server.detach()
-        _server = None
 
 
 class BackgroundFigures:

@@ -156,16 +156,10 @@ LAUNCHER_TARGETS = {
 def test_launcher_presets_compose(launcher):
     """hydra/launcher=joblib (the plugin's own), slurm and ray_cluster (auvctl's presets, whose
     plugins are optional extras: composing needs none of them)."""
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
+    from auvctl.compose import compose_raw, launcher_choice
 
-    from auvctl.schema import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_module(config_module="auvctl.conf", version_base=None):
-        cfg = compose("eval", [f"hydra/launcher={launcher}"], return_hydra_config=True)
-    GlobalHydra.instance().clear()
+    cfg = compose_raw("eval", [f"hydra/launcher={launcher}"], return_hydra_config=True)
+    assert launcher_choice("eval", [f"hydra/launcher={launcher}"]) == launcher
     assert cfg.hydra.launcher._target_ == LAUNCHER_TARGETS[launcher]
     if launcher == "slurm":
         assert cfg.hydra.launcher.timeout_min > 0 and "submitit_folder" in cfg.hydra.launcher
