@@ -148,3 +148,34 @@ def test_adam_step_is_the_optimisers_own_step():
     for p, q in zip(made, twins, strict=True):
         for key in ("exp_avg", "exp_avg_sq", "step"):
             torch.testing.assert_close(ours.state[p][key], theirs.state[q][key], rtol=0, atol=0)
+
+
+def autograd_update(agent: Agent, batch: tuple[torch.Tensor, ...]) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """The textbook update's gradients through autograd: critic loss sum_i mean (Q_i - y)^2, then
+    actor loss -mean Q_1(s, actor(s)) (the critics as they are: no step in between)."""
+    obs, act, rew, next_obs, terminated = batch
+    y = agent.td_target(rew, next_obs, terminated)
+    critic_loss = sum(torch.nn.functional.mse_loss(q(obs, act), y) for q in agent.critics)
+    critic_grads = torch.autograd.grad(critic_loss, list(agent.critics.parameters()))
+    actor_loss = -agent.critics[0](obs, agent.actor(obs)).mean()
+    actor_grads = torch.autograd.grad(actor_loss, list(agent.actor.parameters()))
+    return list(critic_grads), list(actor_grads)
+
+
+@pytest.mark.parametrize("twin", [False, True])
+def test_hand_written_gradients_equal_autograds(twin):
+    """The update's chain rule, written out, gives autograd's gradients for both losses."""
+    agent = Agent(TrainerConfig(twin_critics=twin, target_noise=0.0), seed=3)
+    gen = torch.Generator().manual_seed(0)
+    batch = (torch.randn(128, 36, generator=gen), torch.rand(128, 6, generator=gen) * 2 - 1,
+             torch.randn(128, generator=gen), torch.randn(128, 36, generator=gen),
+             (torch.rand(128, generator=gen) < 0.1).float())
+    critic_ref, actor_ref = autograd_update(agent, batch)
+    # the critic step changes the critics the actor step differentiates through: freeze it
+    for opt in (agent.critic_opt, agent.actor_opt):
+        opt.param_groups[0]["lr"] = 0.0
+    agent.update(batch)
+    for p, ref in zip(agent.critics.parameters(), critic_ref, strict=True):
+        torch.testing.assert_close(p.grad, ref, rtol=1e-5, atol=1e-7)
+    for p, ref in zip(agent.actor.parameters(), actor_ref, strict=True):
+        torch.testing.assert_close(p.grad, ref, rtol=1e-5, atol=1e-7)

@@ -14,22 +14,71 @@ a delayed policy update and target-policy smoothing. One update:
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F  # noqa: N812 - torch's own convention
 from torch.optim.adam import adam
 
 if TYPE_CHECKING:
     from auvctl.schema import TrainerConfig
 
 
-# The forward passes call F.linear on parameter tuples taken once: the same arithmetic as
-# nn.Sequential / nn.Linear, without ~5 us of module dispatch per layer (an update makes 15
-# layer calls). The parameters stay the modules' own (optimisers, state_dict, load_state_dict
-# all update them in place), so the tuples never go stale.
+# The gradients are written out by hand (the chain rule for these two fixed architectures):
+# an update is ~17 M multiply-adds, 0.36 ms of sgemm on this CPU, while autograd's graph, its
+# engine and ~100 extra dispatches cost ~1.2 ms more. The parameters stay the modules' own
+# (the optimisers, state_dict and checkpoints see nothing different); the modules' forward
+# uses the same functions, and a test holds the hand-made gradients to autograd's.
+
+
+# autograd's own derivative kernels for tanh and relu: one op each, where 1 - a^2 or a mask
+# multiply is two or three (25 us against 4 us for a 128 x 128 relu here)
+_tanh_backward = torch.ops.aten.tanh_backward       # (grad, tanh output) -> grad (1 - out^2)
+_relu_backward = functools.partial(torch.ops.aten.threshold_backward, threshold=0)  # grad [out > 0]
+
+
+def actor_forward(weights: tuple[torch.Tensor, ...], obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """h0 = relu(obs W0' + b0), h1 = relu(h0 W1' + b1), a = tanh(h1 W2' + b2): (h0, h1, a)."""
+    w0, b0, w1, b1, w2, b2 = weights
+    h0 = torch.addmm(b0, obs, w0.t()).relu_()
+    h1 = torch.addmm(b1, h0, w1.t()).relu_()
+    return h0, h1, torch.addmm(b2, h1, w2.t()).tanh_()
+
+
+def actor_backward(weights: tuple[torch.Tensor, ...], obs: torch.Tensor, h0: torch.Tensor, h1: torch.Tensor,
+                   act: torch.Tensor, d_act: torch.Tensor) -> list[torch.Tensor]:
+    """dL/d(W0, b0, W1, b1, W2, b2) from dL/da and the activations of :func:`actor_forward`."""
+    _, _, w1, _, w2, _ = weights
+    d2 = _tanh_backward(d_act, act)     # d_act (1 - a^2)
+    d1 = _relu_backward(d2 @ w2, h1)    # (d2 W2) [h1 > 0]
+    d0 = _relu_backward(d1 @ w1, h0)
+    return [d0.t() @ obs, d0.sum(0), d1.t() @ h0, d1.sum(0), d2.t() @ h1, d2.sum(0)]
+
+
+def critic_forward(weights: tuple[torch.Tensor, ...], obs: torch.Tensor,
+                   act: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """g0 = relu(s V0' + c0), j = [g0, a], g1 = relu(j V1' + c1), q = g1 V2' + c2: (g0, j, g1, q)."""
+    v0, c0, v1, c1, v2, c2 = weights
+    g0 = torch.addmm(c0, obs, v0.t()).relu_()
+    joint = torch.cat([g0, act], dim=1)
+    g1 = torch.addmm(c1, joint, v1.t()).relu_()
+    return g0, joint, g1, torch.addmm(c2, g1, v2.t()).squeeze(1)
+
+
+def critic_backward(weights: tuple[torch.Tensor, ...], obs: torch.Tensor, g0: torch.Tensor, joint: torch.Tensor,
+                    g1: torch.Tensor, d_q: torch.Tensor,
+                    weight_grads: bool = True) -> tuple[list[torch.Tensor] | None, torch.Tensor]:
+    """(dL/d(V0, c0, V1, c1, V2, c2) or None, dL/da) from dL/dq (one value per row)."""
+    _, _, v1, _, v2, _ = weights
+    d1 = _relu_backward(d_q[:, None] @ v2, g1)
+    d_joint = d1 @ v1
+    d_act = d_joint[:, g0.shape[1]:]
+    if not weight_grads:
+        return None, d_act
+    d0 = _relu_backward(d_joint[:, :g0.shape[1]], g0)
+    return [d0.t() @ obs, d0.sum(0), d1.t() @ joint, d1.sum(0), d_q[None, :] @ g1, d_q.sum(0, keepdim=True)], d_act
 
 
 class Actor(nn.Module):
@@ -37,13 +86,10 @@ class Actor(nn.Module):
         super().__init__()
         self.net = nn.Sequential(nn.Linear(obs_dim, hidden[0]), nn.ReLU(), nn.Linear(hidden[0], hidden[1]), nn.ReLU(),
                                  nn.Linear(hidden[1], act_dim), nn.Tanh())
-        self.weights = tuple(self.net.parameters())  # w0, b0, w1, b1, w2, b2
+        self.weights = tuple(self.net.parameters())  # w0, b0, w1, b1, w2, b2: the modules' own tensors
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        w0, b0, w1, b1, w2, b2 = self.weights
-        h = torch.relu(F.linear(obs, w0, b0))
-        h = torch.relu(F.linear(h, w1, b1))
-        return torch.tanh(F.linear(h, w2, b2))
+        return actor_forward(self.weights, obs)[-1]
 
 
 class Critic(nn.Module):
@@ -57,10 +103,7 @@ class Critic(nn.Module):
         self.weights = (*self.state.parameters(), *self.joint.parameters(), *self.out.parameters())
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        w0, b0, w1, b1, w2, b2 = self.weights
-        h = torch.relu(F.linear(obs, w0, b0))
-        h = torch.relu(F.linear(torch.cat([h, act], dim=-1), w1, b1))
-        return F.linear(h, w2, b2).squeeze(-1)
+        return critic_forward(self.weights, obs, act)[-1]
 
 
 class ReplayBuffer:
@@ -115,7 +158,7 @@ class Agent:
         # parameter lists built once: walking the modules costs ~0.2 ms per update here
         self._actor_params = list(self.actor.parameters())
         self._critics_params = list(self.critics.parameters())
-        self._critic_params = list(self.critics[0].parameters())
+        self._per_critic_params = [list(c.parameters()) for c in self.critics]
         self._polyak = [(list(targ.parameters()), list(online.parameters()))
                         for targ, online in ((self.actor_targ, self.actor), (self.critics_targ, self.critics))]
         # numpy views of the actor's weights (shared memory: every in-place update shows)
@@ -142,28 +185,31 @@ class Agent:
             q_next = torch.minimum(q_next, q(next_obs, next_act))
         return rew + self.s.gamma * (1.0 - terminated) * q_next
 
+    @torch.no_grad()
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
         obs, act, rew, next_obs, terminated = batch
         y = self.td_target(rew, next_obs, terminated)
-        critic_loss = F.mse_loss(self.critics[0](obs, act), y)
-        for q in self.critics[1:]:
-            critic_loss = critic_loss + F.mse_loss(q(obs, act), y)
-        _clear_grads(self._critics_params)
-        critic_loss.backward()
+        critic_loss = 0.0
+        for critic, params in zip(self.critics, self._per_critic_params, strict=True):
+            g0, joint, g1, q = critic_forward(critic.weights, obs, act)
+            error = q - y
+            critic_loss += float(error.square().mean())                  # mean (Q - y)^2
+            grads, _ = critic_backward(critic.weights, obs, g0, joint, g1, error * (2.0 / len(y)))
+            _set_grads(params, grads)
         adam_step(self.critic_opt, self._critics_params)
         self.updates += 1
-        losses = {"critic_loss": float(critic_loss.detach())}
+        losses = {"critic_loss": critic_loss}
         if self.updates % self.s.policy_delay == 0:
-            for p in self._critic_params:  # the actor step needs dQ/da, not the critic's weight gradients
-                p.requires_grad_(False)
-            actor_loss = -self.critics[0](obs, self.actor(obs)).mean()
-            _clear_grads(self._actor_params)
-            actor_loss.backward()
-            for p in self._critic_params:
-                p.requires_grad_(True)
+            h0, h1, a = actor_forward(self.actor.weights, obs)
+            critic = self.critics[0]
+            g0, joint, g1, q = critic_forward(critic.weights, obs, a)
+            # actor loss = -mean Q_1(s, actor(s)): only dQ/da, not the critic's weight gradients
+            _, d_act = critic_backward(critic.weights, obs, g0, joint, g1, torch.full_like(q, -1.0 / len(q)),
+                                       weight_grads=False)
+            _set_grads(self._actor_params, actor_backward(self.actor.weights, obs, h0, h1, a, d_act))
             adam_step(self.actor_opt, self._actor_params)
             self.soft_update()
-            losses["actor_loss"] = float(actor_loss.detach())
+            losses["actor_loss"] = -float(q.mean())
         return losses
 
     @torch.no_grad()
@@ -173,10 +219,9 @@ class Agent:
             torch._foreach_lerp_(targ, online, self.s.tau)
 
 
-def _clear_grads(params: list[torch.Tensor]) -> None:
-    """Optimizer.zero_grad(set_to_none=True) without its profiler scope (~40 us per call here)."""
-    for p in params:
-        p.grad = None
+def _set_grads(params: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
+    for p, g in zip(params, grads, strict=True):
+        p.grad = g
 
 
 def adam_step(opt: torch.optim.Adam, params: list[torch.Tensor]) -> None:
