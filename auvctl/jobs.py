@@ -40,7 +40,8 @@ def config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
 
 
 def _timeseries(ev: Evaluation) -> str:
-    """The first seed's episode as CSV: t, pose and reference, velocities, tau, u_p, errors."""
+    """The first seed's episode as CSV: t, pose and reference, velocities, tau, u_p, errors and the
+    disturbance the law compensated (0, the true tau_d, or the observer's estimate)."""
     import io
 
     ep = ev.episode
@@ -49,8 +50,8 @@ def _timeseries(ev: Evaluation) -> str:
         names += [name, f"{name}_d"]
         columns += [ep.eta[:, i:i + 1], ep.eta_d[:, i:i + 1]]
     names += ["u", "v", "w", "p", "q", "r", *(f"tau_{n}" for n in "XYZKMN"), *(f"u_p{i + 1}" for i in range(6)),
-              *(f"e_{name}" for name in CHANNELS)]
-    columns += [ep.nu, ep.tau, ep.u_p, ep.errors]
+              *(f"e_{name}" for name in CHANNELS), *(f"tau_d_hat_{n}" for n in "XYZKMN")]
+    columns += [ep.nu, ep.tau, ep.u_p, ep.errors, ep.tau_d_hat if ep.tau_d_hat is not None else np.zeros_like(ep.tau)]
     buffer = io.StringIO()
     # np.savetxt, not DataFrame.to_csv: 3-4x faster for the ~100k numbers of a 20 s episode
     np.savetxt(buffer, np.hstack(columns), fmt="%.8g", delimiter=",", header=",".join(names), comments="")

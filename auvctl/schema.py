@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from omegaconf import MISSING
 
-from auvctl.control.options import Compensation, Switching
+from auvctl.control.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 from auvctl.errors import ConfigError
 
 Violation = tuple[str, Any, str]  # (field, value, rule)
@@ -214,10 +214,11 @@ class SMCConfig:
     switching: Switching = Switching.sign
     width: float = 0.1  # boundary width w of sat(s / w) and tanh(s / w)
     compensation: Compensation = Compensation.feedforward
+    observer_time_constant: Any = field(default_factory=lambda: list(OBSERVER_TIME_CONSTANT))  # T [s], 1 or 6
     model: VehicleConfig | None = None  # the controller's own vehicle model; null = the plant's
 
     def check(self) -> Iterator[Violation]:
-        yield from _check_gains(self, ("lam1", "xi", "lam"))
+        yield from _check_gains(self, ("lam1", "xi", "lam", "observer_time_constant"))
         yield from _check_positive(self, "width")
 
 
@@ -229,10 +230,11 @@ class IntegralLawOptions:
     switching: Switching = Switching.sign
     width: float = 0.1
     compensation: Compensation = Compensation.feedforward
+    observer_time_constant: Any = field(default_factory=lambda: list(OBSERVER_TIME_CONSTANT))  # T [s], 1 or 6
     model: VehicleConfig | None = None
 
     def check(self) -> Iterator[Violation]:
-        yield from _check_gains(self, ("boundary_layer",), ())
+        yield from _check_gains(self, ("boundary_layer", "observer_time_constant"), ())
         yield from _check_positive(self, "width")
 
 

@@ -12,4 +12,4 @@ defaults:
   - experiment: null   # a preset from experiment/, applied last
 
 seed: 0                     # noise seed
-compensation: feedforward   # what the control law knows of tau_d: feedforward (the paper) | none
+compensation: feedforward   # what the control law knows of tau_d: feedforward (the paper) | none | observer

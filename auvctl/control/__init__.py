@@ -16,20 +16,23 @@ __all__ = ["IISMC", "SMC", "Compensation", "Controller", "SlidingModeController"
 
 def _smc(cfg: Any, model, dt: float, disturbance) -> SMC:
     return SMC(model, dt, lam1=cfg.lam1, xi=cfg.xi, lam=cfg.lam, switching=cfg.switching, width=cfg.width,
-               compensation=cfg.compensation, disturbance=disturbance)
+               compensation=cfg.compensation, disturbance=disturbance,
+               observer_time_constant=cfg.observer_time_constant)
 
 
 def _iismc(cfg: Any, model, dt: float, disturbance) -> IISMC:
     return IISMC(model, dt, lam1=cfg.lam1, mu=cfg.mu, xi=cfg.xi, lam=cfg.lam, beta=cfg.beta, a=cfg.a,
                  boundary_layer=cfg.boundary_layer, switching=cfg.switching, width=cfg.width,
-                 compensation=cfg.compensation, disturbance=disturbance)
+                 compensation=cfg.compensation, disturbance=disturbance,
+                 observer_time_constant=cfg.observer_time_constant)
 
 
 def _diismc(cfg: Any, model, dt: float, disturbance) -> Controller:
     from auvctl.control.diismc import DIISMC, load_policy
 
     return DIISMC(load_policy(cfg.policy), model, dt, boundary_layer=cfg.boundary_layer, switching=cfg.switching,
-                  width=cfg.width, compensation=cfg.compensation, disturbance=disturbance)
+                  width=cfg.width, compensation=cfg.compensation, disturbance=disturbance,
+                  observer_time_constant=cfg.observer_time_constant)
 
 
 def build_controller(cfg: Any, scenario: Scenario) -> Controller:
@@ -43,3 +46,4 @@ def build_controller(cfg: Any, scenario: Scenario) -> Controller:
         raise TypeError(f"no controller is registered for config type {type(cfg).__name__}")
     model = scenario.plant.model if cfg.model is None else AUV.from_config(cfg.model, key="controller.model").model
     return build(cfg, model, scenario.dt, scenario.disturbance)
+

@@ -14,7 +14,15 @@ class Switching(IntEnum):
 
 
 class Compensation(IntEnum):
-    """What the control law is told of tau_d (spec 4): nothing, or the true value (the paper's Eq. 15)."""
+    """What the control law knows of tau_d (spec 4): nothing, the true value (the paper's Eq. 15),
+    or a disturbance observer's estimate (:mod:`auvctl.control.observer`)."""
 
     none = 0
     feedforward = 1
+    observer = 2
+
+
+# The disturbance observer's time constants T [s] per DOF (compensation=observer). Its estimate
+# carries the sensor noise on nu times M / T: the translations (M 22-54 kg) filter for 0.5 s,
+# the rotations (0.15-1.7 kg m^2), whose unknown moments tumble the vehicle, for 0.05 s.
+OBSERVER_TIME_CONSTANT = (0.5, 0.5, 0.5, 0.05, 0.05, 0.05)

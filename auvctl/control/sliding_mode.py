@@ -12,9 +12,11 @@ so that the commanded error acceleration is
 
 and the force is computed torque, tau = M nu_dot_cmd + C nu + D nu + g - tau_d_hat (Eq. 15).
 SMC is the case mu = 0, a = 0, Phi = 0, c = 0 (constant-rate reaching law s_dot = -xi sw(s));
-IISMC is c = 1 with Table 3's mu, beta, a and Phi = 1. The numbers live in one (9, 6) gain
-array whose rows are indexed by the constants below, so that a batch of controllers is one
-(B, 9, 6) array and DIISMC can rewrite the gains between policy steps.
+IISMC is c = 1 with Table 3's mu, beta, a and Phi = 1. tau_d_hat is zero, the true Eq. 28
+value or a disturbance observer's estimate (``compensation``, :mod:`auvctl.control.observer`).
+The numbers, the observer's time constants T included, live in one (10, 6) gain array whose
+rows are indexed by the constants below, so that a batch of controllers is one (B, 10, 6)
+array and DIISMC can rewrite the gains between policy steps.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from typing import NamedTuple
 import numpy as np
 
 from auvctl.control.base import Controller
-from auvctl.control.options import Compensation, Switching
+from auvctl.control.observer import observer_estimate_into, observer_start_into, observer_update_into
+from auvctl.control.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import inline_njit
 from auvctl.scenario.disturbance import (
@@ -43,8 +46,9 @@ from auvctl.vehicle.kinematics import (
 from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into
 
 # Rows of the gain array.
-LAM, LAM1, MU, XI, BETA, POWER, LAYER, ERROR_FEEDBACK, WIDTH = range(9)
-N_GAIN_ROWS = 9
+LAM, LAM1, MU, XI, BETA, POWER, LAYER, ERROR_FEEDBACK, WIDTH, OBSERVER_TIME = range(10)
+N_GAIN_ROWS = 10
+FEEDFORWARD, OBSERVER = int(Compensation.feedforward), int(Compensation.observer)
 
 
 class ControlScratch(NamedTuple):
@@ -161,14 +165,17 @@ def computed_torque_into(
 
 @inline_njit
 def disturbance_estimate_into(
-    t: float, compensation: int, disturbance: DisturbanceParams, out: np.ndarray
+    t: float, dt: float, first: bool, nu: np.ndarray, compensation: int, disturbance: DisturbanceParams,
+    model: VehicleModel, observer: np.ndarray, gains: np.ndarray, scratch: ControlScratch, out: np.ndarray,
 ) -> None:
-    """tau_d_hat per ``compensation``: zero, or the true Eq. 28 value at t_k (spec 4).
-
-    Process noise is never fed forward. An observer plugs in here.
-    """
-    if compensation == 1:
+    """tau_d_hat per ``compensation`` (spec 4): zero; the true Eq. 28 value at t_k (process
+    noise is never fed forward); or the observer's estimate from its state ``observer``
+    (``first``: the episode's first sample; reads ``scratch.trig``)."""
+    if compensation == FEEDFORWARD:
         disturbance_into(t, disturbance, out)
+    elif compensation == OBSERVER:
+        observer_estimate_into(model, scratch.trig, nu, gains[OBSERVER_TIME], dt, first, observer, scratch.work,
+                               scratch.vec, out)
     else:
         out[:] = 0.0
 
@@ -178,15 +185,30 @@ def sliding_mode_control_into(
     t: float, eta: np.ndarray, nu: np.ndarray,
     eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray,
     z: np.ndarray, gains: np.ndarray, switching: int, compensation: int,
-    model: VehicleModel, disturbance: DisturbanceParams, scratch: ControlScratch,
-    tau_out: np.ndarray, g_of_e: np.ndarray,
+    model: VehicleModel, disturbance: DisturbanceParams, dt: float, first: bool, observer: np.ndarray,
+    scratch: ControlScratch, tau_out: np.ndarray, g_of_e: np.ndarray,
 ) -> None:
-    """One control step from the measured state: tau_cmd and G(e) (the caller does z += Ts G(e))."""
+    """One control step from the measured state: tau_cmd, G(e) and ``scratch.tau_d_hat``.
+
+    The caller does z += Ts G(e) and, under ``compensation=observer``, starts the observer
+    before the first sample and updates it with the thrust applied (:func:`observer_step_into`).
+    """
     euler_trig_into(eta, scratch.trig)
     tracking_errors_into(eta, nu, eta_d, eta_d_dot, scratch.trig, scratch.e, scratch.e_dot, scratch.e_nu)
     error_acceleration_into(scratch.e, scratch.e_dot, z, gains, switching, scratch.e_ddot, g_of_e)
-    disturbance_estimate_into(t, compensation, disturbance, scratch.tau_d_hat)
+    disturbance_estimate_into(t, dt, first, nu, compensation, disturbance, model, observer, gains, scratch,
+                              scratch.tau_d_hat)
     computed_torque_into(eta, nu, eta_d_ddot, scratch.e_ddot, scratch.tau_d_hat, model, scratch, tau_out)
+
+
+@inline_njit
+def observer_step_into(
+    nu: np.ndarray, tau_p: np.ndarray, dt: float, model: VehicleModel, scratch: ControlScratch,
+    observer: np.ndarray,
+) -> None:
+    """The observer's integral over the step just commanded, with the thrust ``tau_p`` applied
+    (after allocation and saturation) and the estimate in ``scratch.tau_d_hat`` (Eq. O2)."""
+    observer_update_into(model, scratch.trig, nu, tau_p, scratch.tau_d_hat, dt, scratch.work, scratch.vec, observer)
 
 
 def _per_dof(value: float | list[float] | np.ndarray) -> np.ndarray:
@@ -197,7 +219,9 @@ class SlidingModeController(Controller):
     """A controller of the generalized law above. The simulator runs its law compiled.
 
     ``model`` is the controller's own copy of the vehicle (a mismatch with the plant is
-    allowed); ``disturbance`` is what ``compensation=feedforward`` feeds forward.
+    allowed); ``disturbance`` is what ``compensation=feedforward`` feeds forward. Under
+    ``compensation=observer``, :meth:`command` takes its own last command as the thrust
+    applied (the simulator's kernel uses the thrust after allocation and saturation).
     """
 
     def __init__(
@@ -215,30 +239,49 @@ class SlidingModeController(Controller):
             raise ValueError("compensation=feedforward needs the disturbance to feed forward (disturbance=...)")
         self.disturbance = disturbance or SinusoidalDisturbance.none()
         self.z = np.zeros(6)
+        self.observer = np.zeros(6)  # the observer's momentum integral I (Eq. O2)
         self._scratch = new_control_scratch()
         self._g = np.zeros(6)
+        self._started = False
 
     @staticmethod
     def gain_array(
         lam: float | list[float], lam1: float | list[float], xi: float | list[float],
         mu: float | list[float] = 0.0, beta: float | list[float] = 1.0, power: float | list[float] = 0.0,
         layer: float | list[float] = 0.0, error_feedback: float = 0.0, width: float | list[float] = 0.1,
+        observer_time_constant: float | tuple[float, ...] | list[float] = OBSERVER_TIME_CONSTANT,
     ) -> np.ndarray:
-        """The (9, 6) gain array; scalars apply to every DOF."""
-        rows = [lam, lam1, mu, xi, beta, power, layer, error_feedback, width]
+        """The (10, 6) gain array; scalars apply to every DOF."""
+        rows = [lam, lam1, mu, xi, beta, power, layer, error_feedback, width, observer_time_constant]
         return np.stack([_per_dof(r) for r in rows])
+
+    @property
+    def tau_d_hat(self) -> np.ndarray:
+        """The disturbance the last command compensated."""
+        return self._scratch.tau_d_hat.copy()
 
     def reset(self) -> None:
         self.z[:] = 0.0
+        self.observer[:] = 0.0
+        self._started = False
 
     def command(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference) -> np.ndarray:
         tau = np.empty(6)
+        eta = np.ascontiguousarray(eta, dtype=np.float64)
+        nu = np.ascontiguousarray(nu, dtype=np.float64)
+        observing = self.compensation == Compensation.observer
+        first = not self._started
+        if observing and first:
+            observer_start_into(self.model, nu, self.observer)
+        self._started = True
         sliding_mode_control_into(
-            float(t), np.ascontiguousarray(eta, dtype=np.float64), np.ascontiguousarray(nu, dtype=np.float64),
-            ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, self.z, self.gains, int(self.switching),
-            int(self.compensation), self.model, self.disturbance.params, self._scratch, tau, self._g,
+            float(t), eta, nu, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, self.z, self.gains, int(self.switching),
+            int(self.compensation), self.model, self.disturbance.params, self.dt, first, self.observer,
+            self._scratch, tau, self._g,
         )
         self.z += self.dt * self._g
+        if observing:
+            observer_step_into(nu, tau, self.dt, self.model, self._scratch, self.observer)
         return tau
 
 
@@ -249,8 +292,9 @@ class SMC(SlidingModeController):
         self, model: VehicleModel, dt: float, lam1: float | list[float] = 5.0, xi: float | list[float] = 0.03,
         lam: float | list[float] = 10.0, switching: Switching = Switching.sign, width: float = 0.1,
         compensation: Compensation = Compensation.feedforward, disturbance: SinusoidalDisturbance | None = None,
+        observer_time_constant: float | tuple[float, ...] | list[float] = OBSERVER_TIME_CONSTANT,
     ) -> None:
-        gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, width=width)
+        gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, width=width, observer_time_constant=observer_time_constant)
         super().__init__(gains, model, dt, switching, compensation, disturbance)
 
 
@@ -263,7 +307,8 @@ class IISMC(SlidingModeController):
         a: float | list[float] = 0.2, boundary_layer: float | list[float] = 1.0,
         switching: Switching = Switching.sign, width: float = 0.1,
         compensation: Compensation = Compensation.feedforward, disturbance: SinusoidalDisturbance | None = None,
+        observer_time_constant: float | tuple[float, ...] | list[float] = OBSERVER_TIME_CONSTANT,
     ) -> None:
-        gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, mu=mu, beta=beta, power=a,
-                                layer=boundary_layer, error_feedback=1.0, width=width)
+        gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, mu=mu, beta=beta, power=a, layer=boundary_layer,
+                                error_feedback=1.0, width=width, observer_time_constant=observer_time_constant)
         super().__init__(gains, model, dt, switching, compensation, disturbance)

@@ -16,7 +16,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from auvctl.control.sliding_mode import new_control_scratch, sliding_mode_control_into
+from auvctl.control.observer import observer_start_into
+from auvctl.control.sliding_mode import OBSERVER, new_control_scratch, observer_step_into, sliding_mode_control_into
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import FASTMATH, inline_njit
 from auvctl.metrics import (
@@ -57,6 +58,7 @@ class BatchState(NamedTuple):
 
     x: np.ndarray  # (B, 12) true state [eta, nu]
     z: np.ndarray  # (B, 6) integral of G(e) of the sliding-mode law
+    observer: np.ndarray  # (B, 6) the disturbance observer's momentum integral (compensation=observer)
     u_prev: np.ndarray  # (B, 6) last applied thruster command
     outcome: np.ndarray  # (B,) int64 outcome code
     n_samples: np.ndarray  # (B,) int64 samples recorded
@@ -74,6 +76,7 @@ class Traces(NamedTuple):
     tau: np.ndarray
     u_p: np.ndarray
     errors: np.ndarray  # (B, N + 1, 12)
+    tau_d_hat: np.ndarray  # (B, N + 1, 6) what the law compensated: 0, the true tau_d or the estimate
 
 
 class SampleScratch(NamedTuple):
@@ -106,6 +109,7 @@ def new_batch_state(x0: np.ndarray) -> BatchState:
     return BatchState(
         x=np.array(x0, dtype=np.float64, order="C"),
         z=np.zeros((b, 6)),
+        observer=np.zeros((b, 6)),
         u_prev=np.zeros((b, 6)),
         outcome=np.zeros(b, dtype=np.int64),
         n_samples=np.zeros(b, dtype=np.int64),
@@ -118,7 +122,7 @@ def new_batch_state(x0: np.ndarray) -> BatchState:
 def new_traces(n_members: int, n_steps: int, record: bool) -> Traces:
     length = n_steps + 1 if record else 0
     six = [np.zeros((n_members, length, 6)) for _ in range(5)]
-    return Traces(*six, np.zeros((n_members, length, 12)))
+    return Traces(*six, np.zeros((n_members, length, 12)), np.zeros((n_members, length, 6)))
 
 
 @inline_njit
@@ -217,6 +221,8 @@ def advance_member(
 
     ``disturbance`` acts on the plant; ``known_disturbance`` is what the law feeds forward
     under ``compensation=feedforward`` (the same, unless a controller was told otherwise).
+    Under ``compensation=observer`` the observer starts at sample 0 from the measured nu and
+    integrates the thrust actually applied (after allocation and saturation).
 
     Everything below is inlined into this one function; its scratch stays in cache.
     """
@@ -225,18 +231,27 @@ def advance_member(
     ss = new_sample_scratch()
     cs = new_control_scratch()
     ps = new_plant_scratch()
-    z = state.z[b]
+    z, observer = state.z[b], state.observer[b]
     for k in range(k0, k1):
         if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
             return
+        nu_meas = ss.meas[6:12]
+        if compensation == OBSERVER and k == 0:
+            observer_start_into(ctrl_model, nu_meas, observer)
         sliding_mode_control_into(
-            k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
-            switching, compensation, ctrl_model, known_disturbance, cs, ss.tau_cmd, ss.g_of_e,
+            k * sim.dt, ss.meas[0:6], nu_meas, ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
+            switching, compensation, ctrl_model, known_disturbance, sim.dt, k == 0, observer, cs, ss.tau_cmd,
+            ss.g_of_e,
         )
         for i in range(6):
             z[i] += sim.dt * ss.g_of_e[i]
+        if traces.tau_d_hat.shape[1] > 0:
+            for i in range(6):
+                traces.tau_d_hat[b, k, i] = cs.tau_d_hat[i]
         if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
             return
+        if compensation == OBSERVER:
+            observer_step_into(nu_meas, ss.tau_p, sim.dt, ctrl_model, cs, observer)
 
 
 @njit(parallel=True, cache=True)

@@ -232,6 +232,7 @@ def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
                 eta=traces.eta[b, :n].copy(), nu=traces.nu[b, :n].copy(), eta_d=traces.eta_d[b, :n].copy(),
                 tau=traces.tau[b, :n].copy(), u_p=traces.u_p[b, :n].copy(), errors=traces.errors[b, :n].copy(),
                 dt=scenario.dt, error_stats=state.error_stats[b].copy(), control_stats=state.control_stats[b].copy(),
+                tau_d_hat=traces.tau_d_hat[b, :n].copy(),
             ))
     return BatchResult(
         status=[t[0] for t in texts], reason=[t[1] for t in texts], n_samples=state.n_samples.copy(),
@@ -254,6 +255,9 @@ def _run_python_controller(scenario: Scenario, controller: Controller, seed: int
             break
         ref = Reference(ss.eta_d.copy(), ss.eta_d_dot.copy(), ss.eta_d_ddot.copy())
         ss.tau_cmd[:] = controller.command(k * scenario.dt, ss.meas[:6].copy(), ss.meas[6:].copy(), ref)
+        estimate = getattr(controller, "tau_d_hat", None)  # a sliding-mode controller's, when it has one
+        if estimate is not None:
+            traces.tau_d_hat[0, k] = estimate
         if not finish_sample(k, 0, state, params, plant, thrusters, dist, process, traces, ss, ps):
             break
     return _collect(scenario, state, traces, True).episodes[0]

@@ -11,5 +11,6 @@ policy: ${policy}     # the root key: shipped | runs:/<run_id>/policy | a path t
 boundary_layer: 1.0   # Phi of Eq. 13
 switching: sign
 width: 0.1
-compensation: ${compensation}
+compensation: ${compensation}   # the root key by default: feedforward (the paper) | none | observer
+observer_time_constant: [0.5, 0.5, 0.5, 0.05, 0.05, 0.05]   # T [s] per DOF of the observer (compensation=observer), > 0
 model: null

@@ -13,5 +13,6 @@ a: 0.2
 boundary_layer: 1.0   # Phi of Eq. 13
 switching: sign       # sign | sat | tanh
 width: 0.1
-compensation: ${compensation}   # the root key by default: feedforward (the paper) | none
+compensation: ${compensation}   # the root key by default: feedforward (the paper) | none | observer
+observer_time_constant: [0.5, 0.5, 0.5, 0.05, 0.05, 0.05]   # T [s] per DOF of the observer (compensation=observer), > 0
 model: null           # the controller's own vehicle model; null = the plant's

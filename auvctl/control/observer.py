@@ -1,0 +1,80 @@
+"""A disturbance observer for ``compensation=observer``: tau_d estimated from the measured
+motion, the controller's model and the applied thrust (auvctl's addition; the paper's law is
+handed the true tau_d, spec 4).
+
+Generalized-momentum observer (De Luca and Mattone 2003; the nonlinear disturbance observer
+of Chen et al. 2000 for a fully actuated vehicle). With p = M nu, Eq. 2 reads
+p_dot = tau_p + tau_d - n(eta, nu), n = C(nu) nu + D(nu) nu + g(eta), so
+
+    r(t) = L (M nu(t) - I(t)),   I(0) = M nu(0),   I_dot = tau_p + r - n(eta, nu)      (O1, O2)
+
+gives r_dot = L (tau_d - r): the estimate r = tau_d_hat is tau_d through a first-order lag
+of time constant T = 1 / L per DOF, without differentiating nu.
+
+Sampled at Ts with the thrust held over each step, O2 is integrated with tau_p and r held and
+n by the trapezoid rule (its second half is added at the next sample, once n is known there),
+and L = (1 - exp(-Ts / T)) / Ts, so that the sampled lag's pole is exp(-Ts / T), the
+continuous one's, for any T > 0. Whatever the controller's model gets wrong (mass, added
+mass, damping) enters n and is estimated with tau_d as one lumped force; sensor noise on nu
+reaches the estimate multiplied by L M, which is what bounds L from above.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auvctl.jit import inline_njit
+from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into
+
+
+@inline_njit
+def observer_gain(time_constant: float, dt: float) -> float:
+    """L = (1 - exp(-Ts / T)) / Ts: the sampled lag's pole exp(-Ts / T) (1 / T as Ts -> 0)."""
+    return -math.expm1(-dt / time_constant) / dt
+
+
+@inline_njit
+def observer_start_into(model: VehicleModel, nu: np.ndarray, integral: np.ndarray) -> None:
+    """I(0) = M nu(0), so that r(0) = 0 (Eq. O1 at t = 0)."""
+    m = model.mass_matrix
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += m[i, j] * nu[j]
+        integral[i] = acc
+
+
+@inline_njit
+def observer_estimate_into(
+    model: VehicleModel, trig: np.ndarray, nu: np.ndarray, time_constant: np.ndarray, dt: float, first: bool,
+    integral: np.ndarray, work: np.ndarray, bias: np.ndarray, out: np.ndarray,
+) -> None:
+    """At a sample: I <- I - Ts/2 n(eta, nu) (the trapezoid's second half of the step that ended
+    here; none at the first sample), then tau_d_hat = r = L (M nu - I) (Eq. O1).
+
+    ``trig``: Euler-angle trig of the measured attitude; ``work``, ``bias``: (6,) scratch.
+    """
+    if not first:
+        generalized_bias_into(model, trig, nu, work, bias)
+        for i in range(6):
+            integral[i] -= 0.5 * dt * bias[i]
+    m = model.mass_matrix
+    for i in range(6):
+        acc = -integral[i]
+        for j in range(6):
+            acc += m[i, j] * nu[j]
+        out[i] = observer_gain(time_constant[i], dt) * acc
+
+
+@inline_njit
+def observer_update_into(
+    model: VehicleModel, trig: np.ndarray, nu: np.ndarray, tau_p: np.ndarray, estimate: np.ndarray, dt: float,
+    work: np.ndarray, bias: np.ndarray, integral: np.ndarray,
+) -> None:
+    """I <- I + Ts (tau_p + r) - Ts/2 n(eta, nu) over the step the thrust is held (Eq. O2; the
+    trapezoid's other half of n comes at the next sample, in :func:`observer_estimate_into`)."""
+    generalized_bias_into(model, trig, nu, work, bias)
+    for i in range(6):
+        integral[i] += dt * (tau_p[i] + estimate[i]) - 0.5 * dt * bias[i]
