@@ -55,7 +55,8 @@ class BadInput(Exception):
 HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--resolve": False, "--info": True,
                "-i": True}
 INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
-FIGURE_COMMANDS = ("simulate", "eval", "compare")  # the commands that draw figures
+FIGURE_COMMANDS = ("simulate", "eval", "compare")  # the commands that draw figures (in the figure server)
+CONFIG_COMMANDS = ("simulate", "eval", "compare", "train", "tune", "robustness")  # a primary config each
 # Set by auvctl, which reads the jobs' results from these folders.
 RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
 
@@ -206,6 +207,10 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
                     from auvctl.tuning import check_tuning
 
                     check_tuning(cfg)  # a stored study of that name was made with these settings
+                if command == "robustness":
+                    from auvctl.robustness import check_robustness
+
+                    check_robustness(cfg)  # every plant of the grid exists and can hover
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc)
             if message is None:
@@ -217,7 +222,7 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
 
 
 def _controller_configs(command: str, cfg: Any) -> list[Any]:
-    if command == "compare":
+    if command in ("compare", "robustness"):
         return list(cfg.controllers.values())
     return [] if command == "train" else [cfg.controller]
 
@@ -673,6 +678,20 @@ def tune(
 
 
 @app.command(context_settings=RUN_SETTINGS)
+def robustness(
+    ctx: typer.Context,
+    seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>: seeds per cell"),
+    metric: str = typer.Option(None, "--metric", help="robustness.metric=<name>: " + " | ".join(OBJECTIVES)),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """SMC, IISMC and DIISMC x compensation (feedforward, none, observer) x sensor noise x model
+    mismatch x thruster saturation over N seeds: a report table and figures (conf/robustness.yaml) [OVERRIDES]."""
+    execute("robustness", ctx.args, {"eval.seeds": seeds, "robustness.metric": metric}, multirun, as_json, debug)
+
+
+@app.command(context_settings=RUN_SETTINGS)
 def train(
     ctx: typer.Context,
     resume: str = typer.Option(None, "--resume", help="Continue training run RUN_ID from its last checkpoint."),
@@ -701,15 +720,15 @@ def train(
 def config_show(
     ctx: typer.Context,
     command: str = typer.Option("simulate", "--command",
-                                help="whose primary config: simulate | eval | compare | train | tune"),
+                                help="whose primary config: simulate | eval | compare | train | tune | robustness"),
     debug: bool = DEBUG,
 ) -> None:
     """Print the composed, resolved config [OVERRIDES]."""
     try:
         overrides, _ = merge_options(ctx.args, {})
         overrides = with_local_configs(overrides)
-        if command not in ("simulate", "eval", "compare", "train", "tune"):
-            raise BadInput(f"--command={command!r}: must be one of simulate, eval, compare, train, tune")
+        if command not in CONFIG_COMMANDS:
+            raise BadInput(f"--command={command!r}: must be one of {', '.join(CONFIG_COMMANDS)}")
         from omegaconf import OmegaConf
 
         check_jobs(command, [overrides])

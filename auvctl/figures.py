@@ -137,6 +137,106 @@ def gain_schedule(episodes: dict[str, Episode]) -> Figure:
     return fig
 
 
+DISTURBANCE_LABELS = tuple(f"tau_d {n} [{u}]" for n, u in zip("XYZKMN", ("N",) * 3 + ("N m",) * 3, strict=True))
+
+
+def disturbance_estimate(episodes: dict[str, Episode]) -> Figure:
+    """The disturbance acting (black, dashed) and what each law compensated: the observer's
+    estimate, zero without compensation, the true value when fed forward."""
+    fig, axes = _grid(3, 2, "Disturbance: acting (dashed) and compensated by the law")
+    acting = next(ep for ep in episodes.values() if ep.tau_d is not None)
+    for i, ax in enumerate(axes):
+        ax.plot(acting.t, acting.tau_d[:, i], "k--", lw=1.0, label="acting")
+        for name, ep in episodes.items():
+            if ep.tau_d_hat is not None:
+                ax.plot(ep.t, ep.tau_d_hat[:, i], lw=0.9, label=name)
+        ax.set_ylabel(DISTURBANCE_LABELS[i])
+    axes[0].legend(fontsize="small")
+    return fig
+
+
+def _estimated(episodes: dict[str, Episode]) -> bool:
+    """Some law did not get the acting disturbance handed to it (an observer, or none)."""
+    import numpy as np
+
+    return any(ep.tau_d is not None and ep.tau_d_hat is not None and not np.allclose(ep.tau_d_hat, ep.tau_d)
+               for ep in episodes.values())
+
+
+def robustness_cells(table: Any) -> tuple[list[tuple], list[tuple]]:
+    """The rows (controller, compensation) and columns (noise, mismatch, saturation) of the grid."""
+    rows = list(dict.fromkeys(zip(table.controller, table.compensation, strict=True)))
+    cols = list(dict.fromkeys(zip(table.noise_scale, table.mismatch, table.saturation, strict=True)))
+    return rows, cols
+
+
+def _robustness_axes(table: Any, title: str, label: str, values: Any, norm: Any, cmap: str, text) -> Figure:
+    import numpy as np
+
+    plt = _pyplot()
+    rows, cols = robustness_cells(table)
+    grid = np.full((len(rows), len(cols)), np.nan)
+    where = {}
+    for k, r in enumerate(table.itertuples()):
+        i, j = rows.index((r.controller, r.compensation)), cols.index((r.noise_scale, r.mismatch, r.saturation))
+        grid[i, j], where[(i, j)] = values[k], r
+    fig, ax = plt.subplots(figsize=(2.2 + 1.05 * len(cols), 1.6 + 0.62 * len(rows)))
+    ax.set_facecolor("0.8")  # a cell whose every seed diverged has no value
+    image = ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, norm=norm, aspect="auto")
+    for (i, j), r in where.items():
+        shade = image.cmap(image.norm(grid[i, j])) if np.isfinite(grid[i, j]) else (0.8, 0.8, 0.8, 1)
+        dark = 0.299 * shade[0] + 0.587 * shade[1] + 0.114 * shade[2] < 0.5
+        ax.text(j, i, text(r), ha="center", va="center", fontsize=7, color="white" if dark else "black")
+    ax.set_xticks(range(len(cols)), [f"noise x{n:g}\n{'mismatch %+d%%' % round(100 * m) if m else 'nominal'}"
+                                     f"\n{'saturated' if s else 'unlimited'}" for n, m, s in cols], fontsize=7)
+    ax.set_yticks(range(len(rows)), [f"{c} / {comp}" for c, comp in rows], fontsize=8)
+    controllers = [c for c, _ in rows]
+    for i in range(1, len(rows)):
+        if controllers[i] != controllers[i - 1]:
+            ax.axhline(i - 0.5, color="k", lw=1.5)
+    bar = fig.colorbar(image, ax=ax, label=label, fraction=0.04, pad=0.02)
+    if norm is not None and np.isfinite(norm.vmin) and norm.vmin < norm.vmax:
+        ticks = np.geomspace(norm.vmin, norm.vmax, 5) if cmap == "viridis" else np.linspace(norm.vmin, norm.vmax, 5)
+        bar.minorticks_off()
+        bar.set_ticks(ticks, labels=[f"{t:.3g}" for t in ticks])
+    ax.set_title(title, fontsize=10)
+    fig.subplots_adjust(left=1.6 / fig.get_figwidth(), right=1 - 0.9 / fig.get_figwidth(),
+                        bottom=1.0 / fig.get_figheight(), top=1 - 0.45 / fig.get_figheight())
+    return fig
+
+
+def robustness_metric(table: Any, metric: str) -> Figure:
+    """The grid of `auvctl robustness`: ``metric``'s mean +- spread over each cell's completed
+    seeds (log colour scale), the share of diverged seeds where some diverged; grey: all diverged."""
+    import numpy as np
+    from matplotlib.colors import LogNorm
+
+    values = table[metric].to_numpy(dtype=float)
+    shown = values[np.isfinite(values) & (values > 0)]
+    norm = LogNorm(shown.min(), shown.max()) if shown.size and shown.min() < shown.max() else None
+
+    def text(r: Any) -> str:
+        mean, spread = getattr(r, metric), getattr(r, f"{metric}_spread")
+        if not np.isfinite(mean):
+            return "diverged"
+        out = f"{mean:.3g}\n±{spread:.1g}"
+        return out + (f"\n{r.divergence_rate:.0%} div" if r.divergence_rate > 0 else "")
+
+    seeds = int(table.seeds.iloc[0])
+    return _robustness_axes(table, f"{metric}: mean ± spread over each cell's completed seeds ({seeds} seeds)",
+                            f"{metric} (log scale)", values, norm, "viridis", text)
+
+
+def robustness_divergence(table: Any) -> Figure:
+    """The grid of `auvctl robustness`: the share of each cell's seeds that diverged."""
+    from matplotlib.colors import Normalize
+
+    seeds = int(table.seeds.iloc[0])
+    return _robustness_axes(table, f"Diverged seeds per cell (of {seeds})", "divergence rate",
+                            table.divergence_rate.to_numpy(dtype=float), Normalize(0.0, 1.0), "Reds",
+                            lambda r: f"{r.divergence_rate:.0%}")
+
+
 def tuning_history(trials: list[dict], objective: str, direction: str, search: dict[str, list[float]]) -> Figure:
     """An Optuna study: each trial's value and the best so far (left); each searched gain of
     the completed trials against the value, on Table 3's axes (right)."""
@@ -197,6 +297,7 @@ FIGURES = {
     "tracking_errors": tracking_errors,
     "thruster_commands": thruster_commands,
     "gain_schedule": gain_schedule,
+    "disturbance_estimate": disturbance_estimate,
 }
 
 
@@ -215,6 +316,8 @@ def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] 
     for name in names or tuple(FIGURES):
         if name == "gain_schedule" and all(ep.gains is None for ep in shown.values()):
             continue  # no tuned controller among them
+        if name == "disturbance_estimate" and not _estimated(shown):
+            continue  # every law was handed the disturbance acting
         fig = FIGURES[name](shown)
         try:
             path = folder / f"{name}.png"
@@ -250,7 +353,7 @@ def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, 
 
 # Two children of about equal work (measured: the error and thruster figures cost the most).
 SHARES = (("tracking_errors", "trajectory_3d", "velocity_tracking"),
-          ("pose_tracking", "thruster_commands", "gain_schedule"))
+          ("pose_tracking", "thruster_commands", "gain_schedule", "disturbance_estimate"))
 
 
 def _render_shares(episodes: dict[str, Episode], folder: Path) -> bool:

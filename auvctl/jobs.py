@@ -40,8 +40,8 @@ def config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
 
 
 def _timeseries(ev: Evaluation) -> str:
-    """The first seed's episode as CSV: t, pose and reference, velocities, tau, u_p, errors and the
-    disturbance the law compensated (0, the true tau_d, or the observer's estimate)."""
+    """The first seed's episode as CSV: t, pose and reference, velocities, tau, u_p, errors, the
+    disturbance acting and the one the law compensated (0, the true tau_d, or the observer's estimate)."""
     import io
 
     ep = ev.episode
@@ -50,8 +50,9 @@ def _timeseries(ev: Evaluation) -> str:
         names += [name, f"{name}_d"]
         columns += [ep.eta[:, i:i + 1], ep.eta_d[:, i:i + 1]]
     names += ["u", "v", "w", "p", "q", "r", *(f"tau_{n}" for n in "XYZKMN"), *(f"u_p{i + 1}" for i in range(6)),
-              *(f"e_{name}" for name in CHANNELS), *(f"tau_d_hat_{n}" for n in "XYZKMN")]
-    columns += [ep.nu, ep.tau, ep.u_p, ep.errors, ep.tau_d_hat if ep.tau_d_hat is not None else np.zeros_like(ep.tau)]
+              *(f"e_{name}" for name in CHANNELS), *(f"tau_d_{n}" for n in "XYZKMN"),
+              *(f"tau_d_hat_{n}" for n in "XYZKMN")]
+    columns += [ep.nu, ep.tau, ep.u_p, ep.errors, *(np.zeros_like(ep.tau) if a is None else a for a in (ep.tau_d, ep.tau_d_hat))]
     buffer = io.StringIO()
     # np.savetxt, not DataFrame.to_csv: 3-4x faster for the ~100k numbers of a 20 s episode
     np.savetxt(buffer, np.hstack(columns), fmt="%.8g", delimiter=",", header=",".join(names), comments="")
@@ -386,12 +387,20 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     return run_training(command, cfg_node, overrides)
 
 
+def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """`robustness`: see :mod:`auvctl.robustness`."""
+    from auvctl.robustness import robustness_job as run_grid
+
+    return run_grid(command, cfg_node, overrides)
+
+
 JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
     "simulate": single_controller_job,
     "eval": single_controller_job,
     "compare": compare_job,
     "train": train_job,
     "tune": tune_job,
+    "robustness": robustness_job,
 }
 
 

@@ -128,6 +128,36 @@ def _tuning(tune: dict[str, Any], shown: int = 10) -> Table:
     return table
 
 
+def _robustness(grid: dict[str, Any]) -> list[Table]:
+    """One table per controller: rows compensation x noise, columns mismatch x saturation; a cell
+    shows the metric's mean over its completed seeds and how many seeds diverged."""
+    metric, axes, n = grid["metric"], grid["axes"], len(grid["seeds"])
+    cells = {(c["controller"], c["compensation"], c["noise_scale"], c["mismatch"], c["saturation"]): c
+             for c in grid["cells"]}
+    columns = [(m, s) for m in axes["mismatch"] for s in axes["saturation"]]
+    tables = []
+    for controller in axes["controller"]:
+        table = Table(title=f"{controller}: {metric}, mean over completed seeds (of {n}); "
+                            "'k div' = k seeds diverged", title_justify="left")
+        table.add_column("compensation")
+        table.add_column("noise", justify="right")
+        for m, sat in columns:
+            table.add_column(f"{'nominal' if not m else f'{m:+.0%}'}{' sat' if sat else ''}", justify="right")
+        for comp in axes["compensation"]:
+            for noise in axes["noise_scale"]:
+                row = [comp, f"x{noise:g}"]
+                for m, sat in columns:
+                    cell = cells[(controller, comp, noise, m, sat)]
+                    diverged = cell["seeds"] - cell["completed"]
+                    if cell["completed"] == 0:
+                        row.append("[red]diverged[/red]")
+                    else:
+                        row.append(_fmt(cell[metric]) + (f" [red]({diverged} div)[/red]" if diverged else ""))
+                table.add_row(*row)
+        tables.append(table)
+    return tables
+
+
 def _sweep(summary: dict[str, Any]) -> Table:
     """The jobs of a multirun ranked by its objective, the best one marked."""
     table = Table(title=f"Jobs ({summary['direction']} {summary['objective']})")
@@ -160,6 +190,10 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
             if run["tune"].get("use"):
                 console.print(f"best gains written to {run['tune']['controller_yaml']}; use them with "
                               f"[bold]{run['tune']['use']}[/bold] (e.g. auvctl eval {run['tune']['use']})")
+        elif report["command"] == "robustness":
+            for table in _robustness(run["robustness"]):
+                console.print(table)
+            console.print(f"every cell: tables/robustness of run {run['run_id']} (auvctl ui)")
         elif report["command"] == "train":
             console.print(_training(run))
             console.print(f"policy: {run['policy']}  (auvctl eval --controller diismc policy={run['policy']})")

@@ -542,6 +542,46 @@ class TuneConfig(EvalConfig):
             yield "tune.search", list(self.tune.search), f"names none of {name}'s gains"
 
 
+@dataclass
+class RobustnessSettings:
+    """The grid of `auvctl robustness`: every controller crossed with each value below, each
+    cell evaluated over ``eval.seeds`` seeds on the batched path."""
+
+    compensation: list[Compensation] = field(default_factory=lambda: [Compensation.feedforward, Compensation.none,
+                                                                      Compensation.observer])
+    noise_scale: list[float] = field(default_factory=lambda: [1.0, 10.0])  # x noise.std and noise.process_std
+    # the plant's mass, inertia, added mass and damping x (1 + m); the controllers keep the nominal model
+    mismatch: list[float] = field(default_factory=lambda: [-0.2, 0.0, 0.2])
+    saturation: list[bool] = field(default_factory=lambda: [False, True])  # thrusters limited to max_thrust
+    max_thrust: float = 35.0  # per-thruster limit [N] where saturation is on (hover needs 17.6 N nominally)
+    metric: str = "mean_std_12"  # the headline statistic of the report (auvctl.sweep.OBJECTIVES)
+
+    def check(self) -> Iterator[Violation]:
+        from auvctl.sweep import OBJECTIVES
+
+        for name in ("compensation", "noise_scale", "mismatch", "saturation"):
+            values = getattr(self, name)
+            if not values:
+                yield name, values, "must list at least one value"
+            elif len(set(values)) != len(values):
+                yield name, values, "must not list a value twice"
+        if not all(math.isfinite(v) and v >= 0 for v in self.noise_scale):
+            yield "noise_scale", self.noise_scale, "entries must be >= 0"
+        if not all(-1 < v < 1 for v in self.mismatch):
+            yield "mismatch", self.mismatch, "entries must be in (-1, 1): scaled values stay positive"
+        yield from _check_positive(self, "max_thrust")
+        if self.metric not in OBJECTIVES:
+            yield "metric", self.metric, f"must be one of {', '.join(OBJECTIVES)}"
+
+
+@dataclass
+class RobustnessConfig(CompareConfig):
+    """Root config of `auvctl robustness`: controllers x what they know of tau_d x sensor noise x
+    model mismatch x thruster saturation."""
+
+    robustness: RobustnessSettings = field(default_factory=RobustnessSettings)
+
+
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig, "diismc": DIISMCConfig}
 
 
@@ -578,6 +618,7 @@ def register_configs() -> None:
     cs.store(group="schema/eval", name="eval", node=EvalSettings)
     cs.store(group="schema", name="train", node=TrainConfig)
     cs.store(group="schema", name="tune", node=TuneConfig)
+    cs.store(group="schema", name="robustness", node=RobustnessConfig)
     cs.store(group="schema/env", name="env", node=EnvConfig)
     cs.store(group="schema/trainer", name="trainer", node=TrainerConfig)
     cs.store(group="schema/vehicle", name="vehicle", node=VehicleConfig)

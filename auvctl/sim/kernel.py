@@ -28,7 +28,7 @@ from auvctl.metrics import (
     N_ERROR_STATS,
     accumulate_error_into,
 )
-from auvctl.scenario.disturbance import DisturbanceParams
+from auvctl.scenario.disturbance import DisturbanceParams, disturbance_into
 from auvctl.scenario.trajectory import HelixParams, helix_reference_into
 from auvctl.sim.integrator import rk4_step_into
 from auvctl.sim.plant import PlantScratch, new_plant_scratch
@@ -77,6 +77,7 @@ class Traces(NamedTuple):
     u_p: np.ndarray
     errors: np.ndarray  # (B, N + 1, 12)
     tau_d_hat: np.ndarray  # (B, N + 1, 6) what the law compensated: 0, the true tau_d or the estimate
+    tau_d: np.ndarray  # (B, N + 1, 6) the disturbance acting from sample k: tau_d(t_k) plus process noise
 
 
 class SampleScratch(NamedTuple):
@@ -122,7 +123,8 @@ def new_batch_state(x0: np.ndarray) -> BatchState:
 def new_traces(n_members: int, n_steps: int, record: bool) -> Traces:
     length = n_steps + 1 if record else 0
     six = [np.zeros((n_members, length, 6)) for _ in range(5)]
-    return Traces(*six, np.zeros((n_members, length, 12)), np.zeros((n_members, length, 6)))
+    return Traces(*six, np.zeros((n_members, length, 12)), np.zeros((n_members, length, 6)),
+                  np.zeros((n_members, length, 6)))
 
 
 @inline_njit
@@ -210,6 +212,18 @@ def finish_sample(
     return True
 
 
+@inline_njit
+def record_disturbance(
+    k: int, b: int, sim: SimParams, disturbance: DisturbanceParams, process: np.ndarray, tau_d_hat: np.ndarray,
+    traces: Traces, work: np.ndarray,
+) -> None:
+    """Record what the law compensated and what acts on the plant from sample k (``work``: (6,) scratch)."""
+    disturbance_into(k * sim.dt, disturbance, work)
+    for i in range(6):
+        traces.tau_d_hat[b, k, i] = tau_d_hat[i]
+        traces.tau_d[b, k, i] = work[i] + (process[b, k, i] if k < process.shape[1] else 0.0)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def advance_member(
     b: int, k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
@@ -246,8 +260,7 @@ def advance_member(
         for i in range(6):
             z[i] += sim.dt * ss.g_of_e[i]
         if traces.tau_d_hat.shape[1] > 0:
-            for i in range(6):
-                traces.tau_d_hat[b, k, i] = cs.tau_d_hat[i]
+            record_disturbance(k, b, sim, disturbance, process, cs.tau_d_hat, traces, ss.tau_ext)
         if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
             return
         if compensation == OBSERVER:

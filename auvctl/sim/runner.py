@@ -29,6 +29,7 @@ from auvctl.sim.kernel import (
     new_batch_state,
     new_sample_scratch,
     new_traces,
+    record_disturbance,
 )
 from auvctl.sim.plant import new_plant_scratch
 from auvctl.vehicle import AUV
@@ -232,7 +233,7 @@ def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
                 eta=traces.eta[b, :n].copy(), nu=traces.nu[b, :n].copy(), eta_d=traces.eta_d[b, :n].copy(),
                 tau=traces.tau[b, :n].copy(), u_p=traces.u_p[b, :n].copy(), errors=traces.errors[b, :n].copy(),
                 dt=scenario.dt, error_stats=state.error_stats[b].copy(), control_stats=state.control_stats[b].copy(),
-                tau_d_hat=traces.tau_d_hat[b, :n].copy(),
+                tau_d_hat=traces.tau_d_hat[b, :n].copy(), tau_d=traces.tau_d[b, :n].copy(),
             ))
     return BatchResult(
         status=[t[0] for t in texts], reason=[t[1] for t in texts], n_samples=state.n_samples.copy(),
@@ -256,8 +257,8 @@ def _run_python_controller(scenario: Scenario, controller: Controller, seed: int
         ref = Reference(ss.eta_d.copy(), ss.eta_d_dot.copy(), ss.eta_d_ddot.copy())
         ss.tau_cmd[:] = controller.command(k * scenario.dt, ss.meas[:6].copy(), ss.meas[6:].copy(), ref)
         estimate = getattr(controller, "tau_d_hat", None)  # a sliding-mode controller's, when it has one
-        if estimate is not None:
-            traces.tau_d_hat[0, k] = estimate
+        record_disturbance(k, 0, params, dist, process, np.zeros(6) if estimate is None else estimate, traces,
+                           np.empty(6))
         if not finish_sample(k, 0, state, params, plant, thrusters, dist, process, traces, ss, ps):
             break
     return _collect(scenario, state, traces, True).episodes[0]
