@@ -146,10 +146,10 @@ def disturbance_estimate(episodes: dict[str, Episode]) -> Figure:
     fig, axes = _grid(3, 2, "Disturbance: acting (dashed) and compensated by the law")
     acting = next(ep for ep in episodes.values() if ep.tau_d is not None)
     for i, ax in enumerate(axes):
-        ax.plot(acting.t, acting.tau_d[:, i], "k--", lw=1.0, label="acting")
         for name, ep in episodes.items():
             if ep.tau_d_hat is not None:
-                ax.plot(ep.t, ep.tau_d_hat[:, i], lw=0.9, label=name)
+                ax.plot(ep.t, ep.tau_d_hat[:, i], lw=0.8, alpha=0.75, label=name)
+        ax.plot(acting.t, acting.tau_d[:, i], "k--", lw=1.3, label="acting", zorder=3)  # on top of the noisy estimates
         ax.set_ylabel(DISTURBANCE_LABELS[i])
     axes[0].legend(fontsize="small")
     return fig
@@ -187,7 +187,7 @@ def _robustness_axes(table: Any, title: str, label: str, values: Any, norm: Any,
         shade = image.cmap(image.norm(grid[i, j])) if np.isfinite(grid[i, j]) else (0.8, 0.8, 0.8, 1)
         dark = 0.299 * shade[0] + 0.587 * shade[1] + 0.114 * shade[2] < 0.5
         ax.text(j, i, text(r), ha="center", va="center", fontsize=7, color="white" if dark else "black")
-    ax.set_xticks(range(len(cols)), [f"noise x{n:g}\n{'mismatch %+d%%' % round(100 * m) if m else 'nominal'}"
+    ax.set_xticks(range(len(cols)), [f"noise x{n:g}\n{f'mismatch {m:+.0%}' if m else 'nominal'}"
                                      f"\n{'saturated' if s else 'unlimited'}" for n, m, s in cols], fontsize=7)
     ax.set_yticks(range(len(rows)), [f"{c} / {comp}" for c, comp in rows], fontsize=8)
     controllers = [c for c, _ in rows]

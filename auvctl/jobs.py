@@ -52,7 +52,8 @@ def _timeseries(ev: Evaluation) -> str:
     names += ["u", "v", "w", "p", "q", "r", *(f"tau_{n}" for n in "XYZKMN"), *(f"u_p{i + 1}" for i in range(6)),
               *(f"e_{name}" for name in CHANNELS), *(f"tau_d_{n}" for n in "XYZKMN"),
               *(f"tau_d_hat_{n}" for n in "XYZKMN")]
-    columns += [ep.nu, ep.tau, ep.u_p, ep.errors, *(np.zeros_like(ep.tau) if a is None else a for a in (ep.tau_d, ep.tau_d_hat))]
+    columns += [ep.nu, ep.tau, ep.u_p, ep.errors,
+                *(np.zeros_like(ep.tau) if a is None else a for a in (ep.tau_d, ep.tau_d_hat))]
     buffer = io.StringIO()
     # np.savetxt, not DataFrame.to_csv: 3-4x faster for the ~100k numbers of a 20 s episode
     np.savetxt(buffer, np.hstack(columns), fmt="%.8g", delimiter=",", header=",".join(names), comments="")

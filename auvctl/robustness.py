@@ -93,7 +93,8 @@ def seed_statistics(batch: BatchResult) -> dict[str, np.ndarray]:
     """Each objective per seed (B,): the mean of the 12 stds, the RMS of the six pose RMSEs, effort, chattering."""
     columns = error_metric_arrays(batch.error_stats, batch.n_samples, batch.dt)
     cs = batch.control_stats
-    return {"mean_std_12": columns["std"].mean(axis=1), "pose_rms": np.sqrt(np.mean(columns["rmse"][:, :6] ** 2, axis=1)),
+    return {"mean_std_12": columns["std"].mean(axis=1),
+            "pose_rms": np.sqrt(np.mean(columns["rmse"][:, :6] ** 2, axis=1)),
             "effort": cs[:, EFFORT], "effort_net": cs[:, EFFORT_NET], "chattering": cs[:, CHATTERING]}
 
 

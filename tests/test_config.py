@@ -23,7 +23,7 @@ def group_options() -> list[tuple[str, str]]:
     return found
 
 
-PRIMARY = ("simulate", "eval", "compare", "train", "tune")
+PRIMARY = ("simulate", "eval", "compare", "train", "tune", "robustness")
 ONLY_IN = {"env": "train", "trainer": "train"}  # groups that one primary config alone has
 
 

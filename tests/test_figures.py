@@ -17,7 +17,8 @@ from auvctl.sim import Scenario
 
 @pytest.fixture(scope="module")
 def episodes():
-    cfg = compose_config("compare", ["sim.duration=2.0", "eval.seeds=1"])
+    # IISMC with the observer: its estimate differs from the acting disturbance (one more figure)
+    cfg = compose_config("compare", ["sim.duration=2.0", "eval.seeds=1", "controllers.iismc.compensation=observer"])
     scenario = Scenario.from_config(cfg)
     return {name: evaluate(scenario, build_controller(c, scenario), [0], name).episode
             for name, c in cfg.controllers.items()}
@@ -149,3 +150,10 @@ def _alive(pid: int) -> bool:
     except OSError:
         return False
     return "\nState:\tZ" not in state
+
+
+def test_the_disturbance_figure_needs_a_law_not_handed_the_disturbance(episodes, tmp_path):
+    fed = {"smc": episodes["smc"], "diismc": episodes["diismc"]}  # both feed the true tau_d forward
+    assert "disturbance_estimate.png" not in _names(figures.save_all(fed, tmp_path / "fed"))
+    drawn = _names(figures.save_all({"iismc": episodes["iismc"]}, tmp_path / "observed"))
+    assert "disturbance_estimate.png" in drawn

@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from auvctl.compose import compose_config
+from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.robustness import grid, plant_config, plants, run_grid
 from auvctl.sim import Scenario, run_batch
-from auvctl.control import build_controller
 from auvctl.vehicle import AUV
 
-SMALL = ["~controller@controllers.smc", "~controller@controllers.diismc", "baseline=iismc", "robustness.compensation=[feedforward,none]",
+SMALL = ["~controller@controllers.smc", "~controller@controllers.diismc", "baseline=iismc",
+         "robustness.compensation=[feedforward,none]",
          "robustness.noise_scale=[1.0]", "robustness.mismatch=[0.0,0.2]", "robustness.saturation=[false]",
          "eval.seeds=2", "sim.duration=8"]
 
