@@ -275,7 +275,7 @@ def _records(frame: pd.DataFrame) -> dict[str, dict[str, Any]]:
 
 # The controller fields that only set numbers of the gain array: eval jobs differing in
 # nothing else (and in their seeds) are members of one batched evaluation.
-GAIN_FIELDS = ("lam1", "mu", "xi", "lam", "beta", "a", "boundary_layer", "width")
+GAIN_FIELDS = ("lam1", "mu", "xi", "lam", "beta", "a", "boundary_layer", "width", "observer_time_constant")
 
 
 def _fixed_gain(controller_cfg: Any) -> bool:

@@ -58,13 +58,18 @@ def test_absolute_figures(episode):
     assert mean_std(m) == pytest.approx(m["std"].mean())
 
 
-def test_gain_sets_in_one_batch_equal_each_evaluated_alone():
+@pytest.mark.parametrize("variants", [
+    (["controller.lam=3"], ["controller.lam=9"]),
+    (["compensation=observer", "controller.observer_time_constant=0.1"],  # a row of the gain array too
+     ["compensation=observer", "controller.observer_time_constant=[0.4,0.4,0.4,0.02,0.02,0.02]"]),
+])
+def test_gain_sets_in_one_batch_equal_each_evaluated_alone(variants):
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.evaluation import evaluate, evaluate_gain_sets
     from auvctl.sim import Scenario
 
-    cfgs = [compose_config("eval", ["controller=iismc", "sim.duration=2", f"controller.lam={lam}"]) for lam in (3, 9)]
+    cfgs = [compose_config("eval", ["controller=iismc", "sim.duration=2", *v]) for v in variants]
     scenario = Scenario.from_config(cfgs[0])
     controllers = [build_controller(c.controller, scenario) for c in cfgs]
     seeds = [[4, 5], [6]]
