@@ -4,9 +4,11 @@ Every controller of ``controllers`` is crossed with ``robustness.compensation`` 
 knows of tau_d: the true value, nothing, an observer's estimate), ``noise_scale`` (the sensor
 and process noise of ``noise`` multiplied), ``mismatch`` (the plant's mass, rigid-body inertia,
 added mass and damping multiplied by 1 + m while the controller keeps the nominal model) and
-``saturation`` (the plant's thrusters limited to ``max_thrust``). Each cell is one batched
-engine call over ``eval.seeds`` seeds. A cell's statistics are the mean and spread over its
-completed seeds; a diverged seed counts only in the cell's divergence rate.
+``saturation`` (the plant's thrusters limited to ``max_thrust``, or not limited at all). Each
+cell is one batched engine call over ``eval.seeds`` seeds. A cell's statistics are taken over
+its completed seeds, as ``auvctl eval`` takes them (pose_rms from the seed-averaged RMSEs, the
+others seed means), with their spread over those seeds; a diverged seed counts only in the
+cell's divergence rate.
 """
 
 from __future__ import annotations
@@ -54,12 +56,11 @@ def grid(cfg: Any) -> list[Cell]:
 def plant_config(vehicle: Any, mismatch: float, max_thrust: float | None) -> Any:
     """The plant of a cell: mass, rigid-body inertia, added mass, linear and quadratic damping
     times 1 + mismatch (the hull, hence buoyancy, unchanged); thrusters limited to ``max_thrust``
-    (None: as configured)."""
+    (None: unlimited, whatever the vehicle config says)."""
     factor = 1.0 + mismatch
     inertia = dataclasses.replace(vehicle.inertia, **{f.name: getattr(vehicle.inertia, f.name) * factor
                                                      for f in dataclasses.fields(vehicle.inertia)})
-    thrusters = vehicle.thrusters if max_thrust is None else dataclasses.replace(vehicle.thrusters,
-                                                                                  max_thrust=max_thrust)
+    thrusters = dataclasses.replace(vehicle.thrusters, max_thrust=max_thrust)
     return dataclasses.replace(
         vehicle, mass=vehicle.mass * factor, inertia=inertia, thrusters=thrusters,
         added_mass=[v * factor for v in vehicle.added_mass],
@@ -89,23 +90,27 @@ def check_robustness(cfg: Any) -> None:
     plants(cfg)
 
 
-def seed_statistics(batch: BatchResult) -> dict[str, np.ndarray]:
-    """Each objective per seed (B,): the mean of the 12 stds, the RMS of the six pose RMSEs, effort, chattering."""
+def seed_statistics(batch: BatchResult) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Each objective per seed (B,): the mean of the 12 stds, the RMS of the six pose RMSEs,
+    effort, net effort, chattering; and the six pose RMSEs per seed (B, 6)."""
     columns = error_metric_arrays(batch.error_stats, batch.n_samples, batch.dt)
     cs = batch.control_stats
-    return {"mean_std_12": columns["std"].mean(axis=1),
-            "pose_rms": np.sqrt(np.mean(columns["rmse"][:, :6] ** 2, axis=1)),
-            "effort": cs[:, EFFORT], "effort_net": cs[:, EFFORT_NET], "chattering": cs[:, CHATTERING]}
+    pose = columns["rmse"][:, :6]
+    return {"mean_std_12": columns["std"].mean(axis=1), "pose_rms": np.sqrt(np.mean(pose**2, axis=1)),
+            "effort": cs[:, EFFORT], "effort_net": cs[:, EFFORT_NET], "chattering": cs[:, CHATTERING]}, pose
 
 
 def cell_row(cell: Cell, batch: BatchResult, wall_s: float) -> dict[str, Any]:
     completed = np.array([s == "completed" for s in batch.status])
     row: dict[str, Any] = {**cell._asdict(), "seeds": len(completed), "completed": int(completed.sum()),
                            "divergence_rate": float(1.0 - completed.mean())}
-    for name, values in seed_statistics(batch).items():
+    per_seed, pose = seed_statistics(batch)
+    for name, values in per_seed.items():
         done = values[completed]
         row[name] = float(done.mean()) if done.size else math.nan
         row[f"{name}_spread"] = float(done.std()) if done.size else math.nan
+    if completed.any():  # as Evaluation.summary: the RMS of the seed-averaged pose RMSEs
+        row["pose_rms"] = float(np.sqrt(np.mean(pose[completed].mean(axis=0) ** 2)))
     failures = [r for s, r in zip(batch.status, batch.reason, strict=True) if s != "completed"]
     row["first_failure"] = failures[0] if failures else ""
     row["wall_s"] = wall_s
@@ -165,9 +170,10 @@ def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[st
                           f"mismatch {row['mismatch']:+g}{' saturated' if row['saturation'] else ''}: "
                           f"{row['completed']}/{row['seeds']} completed)", soft_wrap=True)
 
-    table = run_grid(cfg, progress)
     tags = {"controller": ",".join(cfg.controllers), "metric": metric}
+    # the run is open while the grid runs: an error or Ctrl-C there ends it FAILED or KILLED
     with open_job_run(command, cfg, "robustness", overrides, tags, os.environ.get(PARENT_ENV)) as run:
+        table = run_grid(cfg, progress)
         config_record(container).write(run)
         run.log_table(table.set_index(list(AXES)), "tables/robustness")
         run.log_metrics(summary_metrics(table, metric))

@@ -25,6 +25,6 @@ robustness:
   compensation: [feedforward, none, observer]   # what the law knows of tau_d: the true value, nothing, an estimate
   noise_scale: [1.0, 10.0]    # x noise.std (sensors) and noise.process_std
   mismatch: [-0.2, 0.0, 0.2]  # the plant's mass, inertia, added mass and damping x (1 + m); controllers keep the nominal model
-  saturation: [false, true]   # per-thruster limit max_thrust on the plant
+  saturation: [false, true]   # the plant's thrusters unlimited, or limited to max_thrust (whatever vehicle.thrusters says)
   max_thrust: 35.0            # [N]: above what SMC needs here (27.5 N), below the peaks of IISMC (36.7 N); hover needs 17.6 N (24.5 N at mismatch -0.2)
   metric: mean_std_12         # the report's headline: mean_std_12 | pose_rms | effort | effort_net | chattering

@@ -100,22 +100,38 @@ def test_unknown_disturbance_with_the_observer_meets_the_acceptance():
 
 
 class Observing(Delegating):
-    """A user's controller that reports the disturbance it compensated."""
+    """A user's controller that passes the applied thrust on and reports what it compensated."""
+
+    def applied(self, tau_p):
+        self.inner.applied(tau_p)
 
     @property
     def tau_d_hat(self) -> np.ndarray:
         return self.inner.tau_d_hat
 
 
-def test_python_command_equals_the_kernel_with_the_observer():
-    """SlidingModeController.command runs the same observer (its command is the thrust applied
-    while nothing saturates)."""
-    _, scenario, ctrl = build("controller=iismc", "compensation=observer", "sim.duration=3")
+@pytest.mark.parametrize("limit", [None, 30.0])
+def test_python_command_equals_the_kernel_with_the_observer(limit):
+    """SlidingModeController.command runs the same observer on the thrust the simulator reports
+    applied, saturated or not (at 30 N IISMC's front thrusters saturate most of the time)."""
+    extra = [] if limit is None else [f"vehicle.thrusters.max_thrust={limit}"]
+    _, scenario, ctrl = build("controller=iismc", "compensation=observer", "sim.duration=3", *extra)
     compiled = run_episode(scenario, ctrl, seed=2)
     python = run_episode(scenario, Observing(ctrl), seed=2)
     assert compiled.status == python.status == "completed"
+    if limit is not None:
+        assert np.mean(np.abs(compiled.u_p) >= limit - 1e-9) > 0.1
     np.testing.assert_allclose(python.eta, compiled.eta, rtol=0, atol=1e-9)
     np.testing.assert_allclose(python.tau_d_hat, compiled.tau_d_hat, rtol=0, atol=1e-8)
+
+
+def test_a_command_nobody_reported_on_counts_as_applied():
+    """Driving the controller by hand (no applied()): the observer takes each command as the
+    thrust, which is the simulator's thrust while nothing saturates."""
+    _, scenario, ctrl = build("controller=iismc", "compensation=observer", "sim.duration=2")
+    compiled = run_episode(scenario, ctrl, seed=1)
+    by_hand = run_episode(scenario, Delegating(ctrl), seed=1)  # Delegating passes no applied() on
+    np.testing.assert_allclose(by_hand.eta, compiled.eta, rtol=0, atol=1e-9)
 
 
 def test_feedforward_and_none_record_what_they_compensate():

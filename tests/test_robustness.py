@@ -12,6 +12,7 @@ import pytest
 from auvctl.compose import compose_config
 from auvctl.control import build_controller
 from auvctl.errors import ConfigError
+from auvctl.evaluation import evaluate
 from auvctl.robustness import grid, plant_config, plants, run_grid
 from auvctl.sim import Scenario, run_batch
 from auvctl.vehicle import AUV
@@ -57,6 +58,9 @@ def test_every_cell_is_the_engine_on_that_plant_with_the_nominal_controller():
     assert (row.mismatch, row.completed) == (0.2, 2)
     assert row.mean_std_12 == pytest.approx(per_seed.mean(), rel=1e-12)
     assert row.mean_std_12_spread == pytest.approx(per_seed.std(), rel=1e-9)
+    summary = evaluate(heavy, controller, [0, 1], "iismc").summary()  # what `auvctl eval` reports
+    for name in ("pose_rms", "mean_std_12", "effort", "chattering"):
+        assert row[name] == pytest.approx(summary[name], rel=1e-12)
     # tau_d unknown on the nominal plant: the paper's gains lose the vehicle
     lost = table.iloc[2]
     assert (lost.compensation, lost.mismatch, lost.completed, lost.divergence_rate) == ("none", 0.0, 0, 1.0)
@@ -106,3 +110,25 @@ def test_bad_grid_values_exit_2_naming_the_key(cli, args, message, workdir):
     assert result.exit_code == 2, result.output
     assert message in result.output and "Traceback" not in result.output
     assert sorted(Path(workdir).rglob("*")) == before  # nothing written
+
+
+def test_a_grid_that_fails_midway_ends_its_run_failed(cli, workdir, monkeypatch):
+    import mlflow
+
+    import auvctl.robustness as robustness
+
+    calls = []
+
+    def breaks(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("the engine broke")
+        return run_batch(*args, **kwargs)
+
+    monkeypatch.setattr(robustness, "run_batch", breaks)
+    result = cli("robustness", *SMALL, "--json")
+    assert result.exit_code == 1
+    run = json.loads(result.stdout)["runs"][0]
+    assert run["status"] == "failed" and "the engine broke" in run["reason"]
+    logged = mlflow.MlflowClient(f"sqlite:///{workdir}/runs/mlflow.db").get_run(run["run_id"])
+    assert logged.info.status == "FAILED"

@@ -220,8 +220,9 @@ class SlidingModeController(Controller):
 
     ``model`` is the controller's own copy of the vehicle (a mismatch with the plant is
     allowed); ``disturbance`` is what ``compensation=feedforward`` feeds forward. Under
-    ``compensation=observer``, :meth:`command` takes its own last command as the thrust
-    applied (the simulator's kernel uses the thrust after allocation and saturation).
+    ``compensation=observer`` the observer integrates the thrust :meth:`applied` reports (the
+    simulator's, after allocation and saturation); a command that nobody reported on is taken
+    as applied as commanded.
     """
 
     def __init__(
@@ -243,6 +244,7 @@ class SlidingModeController(Controller):
         self._scratch = new_control_scratch()
         self._g = np.zeros(6)
         self._started = False
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None  # (nu, tau_cmd) not yet integrated
 
     @staticmethod
     def gain_array(
@@ -264,15 +266,19 @@ class SlidingModeController(Controller):
         self.z[:] = 0.0
         self.observer[:] = 0.0
         self._started = False
+        self._pending = None
 
     def command(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference) -> np.ndarray:
+        if self._pending is not None:  # the last command, never reported on: taken as applied
+            self.applied(self._pending[1])
         tau = np.empty(6)
         eta = np.ascontiguousarray(eta, dtype=np.float64)
         nu = np.ascontiguousarray(nu, dtype=np.float64)
-        observing = self.compensation == Compensation.observer
         first = not self._started
-        if observing and first:
-            observer_start_into(self.model, nu, self.observer)
+        if self.compensation == Compensation.observer:
+            if first:
+                observer_start_into(self.model, nu, self.observer)
+            self._pending = (nu, tau)
         self._started = True
         sliding_mode_control_into(
             float(t), eta, nu, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, self.z, self.gains, int(self.switching),
@@ -280,9 +286,16 @@ class SlidingModeController(Controller):
             self._scratch, tau, self._g,
         )
         self.z += self.dt * self._g
-        if observing:
-            observer_step_into(nu, tau, self.dt, self.model, self._scratch, self.observer)
-        return tau
+        return tau.copy()
+
+    def applied(self, tau_p: np.ndarray) -> None:
+        """The observer's integral over the step just commanded, with the thrust applied (Eq. O2)."""
+        if self._pending is None:
+            return
+        nu, _ = self._pending
+        self._pending = None
+        observer_step_into(nu, np.ascontiguousarray(tau_p, dtype=np.float64), self.dt, self.model, self._scratch,
+                           self.observer)
 
 
 class SMC(SlidingModeController):

@@ -69,7 +69,7 @@ class Evaluator:
         law = self.cfg.controller  # the law the agent was trained with, but its six parameters
         controller = DIISMC(self.policy(actor), sc.plant.model, sc.dt, boundary_layer=law.boundary_layer,
                             switching=law.switching, width=law.width, compensation=law.compensation,
-                            disturbance=sc.disturbance)
+                            disturbance=sc.disturbance, observer_time_constant=law.observer_time_constant)
         ev = evaluate(sc, controller, self.seeds, "diismc")
         summary = ev.summary()
         return {"eval.pose_rms": summary["pose_rms"], "eval.mean_std_12": summary["mean_std_12"],

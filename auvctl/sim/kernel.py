@@ -231,7 +231,7 @@ def advance_member(
     disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
     sim: SimParams, traces: Traces,
 ) -> None:
-    """Member b through samples k0 ... k1 - 1 under the sliding-mode law with its gains (9, 6).
+    """Member b through samples k0 ... k1 - 1 under the sliding-mode law with its gains (10, 6).
 
     ``disturbance`` acts on the plant; ``known_disturbance`` is what the law feeds forward
     under ``compensation=feedforward`` (the same, unless a controller was told otherwise).
@@ -274,7 +274,7 @@ def advance_sliding_mode(
     disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
     sim: SimParams, traces: Traces,
 ) -> None:
-    """Advance every running member through samples k0 ... k1 - 1 under its own gains (B, 9, 6).
+    """Advance every running member through samples k0 ... k1 - 1 under its own gains (B, 10, 6).
 
     Members are independent and run in parallel, one real call each (the step itself is
     inlined into ``advance_member``). Gains may change between calls (DIISMC); z persists.

@@ -104,7 +104,7 @@ def run_batch(
     record: bool = False,
     chunk: int = DEFAULT_CHUNK,
 ) -> BatchResult:
-    """B members of one scenario and law that differ in noise seed, gains (B, 9, 6) or initial state (B, 12).
+    """B members of one scenario and law that differ in noise seed, gains (B, 10, 6) or initial state (B, 12).
 
     B is the largest of the given batch sizes; a single seed, gain set or state is shared.
     Member b with seed s equals ``run_episode`` with that seed, gains and state. Each member
@@ -259,6 +259,8 @@ def _run_python_controller(scenario: Scenario, controller: Controller, seed: int
         estimate = getattr(controller, "tau_d_hat", None)  # a sliding-mode controller's, when it has one
         record_disturbance(k, 0, params, dist, process, np.zeros(6) if estimate is None else estimate, traces,
                            np.empty(6))
-        if not finish_sample(k, 0, state, params, plant, thrusters, dist, process, traces, ss, ps):
+        going = finish_sample(k, 0, state, params, plant, thrusters, dist, process, traces, ss, ps)
+        controller.applied(ss.tau_p.copy())  # the thrust after allocation and saturation
+        if not going:
             break
     return _collect(scenario, state, traces, True).episodes[0]
