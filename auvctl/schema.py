@@ -552,7 +552,7 @@ class RobustnessSettings:
     noise_scale: list[float] = field(default_factory=lambda: [1.0, 10.0])  # x noise.std and noise.process_std
     # the plant's mass, inertia, added mass and damping x (1 + m); the controllers keep the nominal model
     mismatch: list[float] = field(default_factory=lambda: [-0.2, 0.0, 0.2])
-    saturation: list[bool] = field(default_factory=lambda: [False, True])  # thrusters limited to max_thrust, or unlimited
+    saturation: list[bool] = field(default_factory=lambda: [False, True])  # unlimited, or limited to max_thrust
     max_thrust: float = 35.0  # per-thruster limit [N] where saturation is on (hover needs 17.6 N nominally)
     metric: str = "mean_std_12"  # the headline statistic of the report (auvctl.sweep.OBJECTIVES)
 
