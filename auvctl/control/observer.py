@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from auvctl.jit import inline_njit
-from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into
+from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into, momentum_into
 
 
 @inline_njit
@@ -38,12 +38,7 @@ def observer_gain(time_constant: float, dt: float) -> float:
 @inline_njit
 def observer_start_into(model: VehicleModel, nu: np.ndarray, integral: np.ndarray) -> None:
     """I(0) = M nu(0), so that r(0) = 0 (Eq. O1 at t = 0)."""
-    m = model.mass_matrix
-    for i in range(6):
-        acc = 0.0
-        for j in range(6):
-            acc += m[i, j] * nu[j]
-        integral[i] = acc
+    momentum_into(model.mass_matrix, nu, integral)
 
 
 @inline_njit
@@ -60,12 +55,9 @@ def observer_estimate_into(
         generalized_bias_into(model, trig, nu, work, bias)
         for i in range(6):
             integral[i] -= 0.5 * dt * bias[i]
-    m = model.mass_matrix
+    momentum_into(model.mass_matrix, nu, out)
     for i in range(6):
-        acc = -integral[i]
-        for j in range(6):
-            acc += m[i, j] * nu[j]
-        out[i] = observer_gain(time_constant[i], dt) * acc
+        out[i] = observer_gain(time_constant[i], dt) * (out[i] - integral[i])
 
 
 @inline_njit

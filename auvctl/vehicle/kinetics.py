@@ -50,6 +50,16 @@ def added_mass_matrix(added_mass: np.ndarray) -> np.ndarray:
 
 
 @inline_njit
+def momentum_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
+    """p = M nu, the generalized momentum (spec 1)."""
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += mass_matrix[i, j] * nu[j]
+        out[i] = acc
+
+
+@inline_njit
 def coriolis_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
     """C(nu) in Kirchhoff form from the total M (spec 1, Fossen Eq. 3.46).
 
