@@ -172,6 +172,7 @@ def robustness_cells(table: Any) -> tuple[list[tuple], list[tuple]]:
 
 def _robustness_axes(table: Any, title: str, label: str, values: Any, norm: Any, cmap: str, text) -> Figure:
     import numpy as np
+    from matplotlib.colors import LogNorm
 
     plt = _pyplot()
     rows, cols = robustness_cells(table)
@@ -196,7 +197,8 @@ def _robustness_axes(table: Any, title: str, label: str, values: Any, norm: Any,
             ax.axhline(i - 0.5, color="k", lw=1.5)
     bar = fig.colorbar(image, ax=ax, label=label, fraction=0.04, pad=0.02)
     if norm is not None and np.isfinite(norm.vmin) and norm.vmin < norm.vmax:
-        ticks = np.geomspace(norm.vmin, norm.vmax, 5) if cmap == "viridis" else np.linspace(norm.vmin, norm.vmax, 5)
+        spaced = np.geomspace if isinstance(norm, LogNorm) else np.linspace
+        ticks = spaced(norm.vmin, norm.vmax, 5)
         bar.minorticks_off()
         bar.set_ticks(ticks, labels=[f"{t:.3g}" for t in ticks])
     ax.set_title(title, fontsize=10)

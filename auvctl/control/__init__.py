@@ -46,4 +46,3 @@ def build_controller(cfg: Any, scenario: Scenario) -> Controller:
         raise TypeError(f"no controller is registered for config type {type(cfg).__name__}")
     model = scenario.plant.model if cfg.model is None else AUV.from_config(cfg.model, key="controller.model").model
     return build(cfg, model, scenario.dt, scenario.disturbance)
-

@@ -278,7 +278,7 @@ class SlidingModeController(Controller):
         if self.compensation == Compensation.observer:
             if first:
                 observer_start_into(self.model, nu, self.observer)
-            self._pending = (nu, tau)
+            self._pending = (nu.copy(), tau)  # (the caller may reuse its array before applied())
         self._started = True
         sliding_mode_control_into(
             float(t), eta, nu, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, self.z, self.gains, int(self.switching),
