@@ -22,11 +22,27 @@ reaches the estimate multiplied by L M, which is what bounds L from above.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from auvctl.jit import inline_njit
+from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
 from auvctl.vehicle.kinetics import VehicleModel, generalized_bias_into, momentum_into
+
+
+class ObserverScratch(NamedTuple):
+    """What one observer step computes, kept until its update after the step."""
+
+    trig: np.ndarray  # (7,) Euler-angle trig of the measured attitude
+    work: np.ndarray  # (6,)
+    bias: np.ndarray  # (6,) n(eta, nu) at the measured state, the controller's model
+    estimate: np.ndarray  # (6,) tau_d_hat = r
+
+
+@inline_njit
+def new_observer_scratch() -> ObserverScratch:
+    return ObserverScratch(np.empty(N_TRIG), np.empty(6), np.empty(6), np.zeros(6))
 
 
 @inline_njit
@@ -42,31 +58,28 @@ def observer_start_into(model: VehicleModel, nu: np.ndarray, integral: np.ndarra
 
 
 @inline_njit
-def observer_estimate_into(
-    model: VehicleModel, trig: np.ndarray, nu: np.ndarray, time_constant: np.ndarray, dt: float, first: bool,
-    integral: np.ndarray, work: np.ndarray, bias: np.ndarray, out: np.ndarray,
+def observer_sample_into(
+    model: VehicleModel, meas: np.ndarray, time_constant: np.ndarray, dt: float, first: bool,
+    integral: np.ndarray, scratch: ObserverScratch,
 ) -> None:
-    """At a sample: I <- I - Ts/2 n(eta, nu) (the trapezoid's second half of the step that ended
-    here; none at the first sample), then tau_d_hat = r = L (M nu - I) (Eq. O1).
-
-    ``trig``: Euler-angle trig of the measured attitude; ``work``, ``bias``: (6,) scratch.
-    """
+    """At a sample, from the measured state [eta, nu] (12): n(eta, nu); I <- I - Ts/2 n (the
+    trapezoid's second half of the step that ended here; none at the first sample); then
+    ``scratch.estimate`` = tau_d_hat = r = L (M nu - I) (Eq. O1)."""
+    nu = meas[6:12]
+    euler_trig_into(meas[0:6], scratch.trig)
+    generalized_bias_into(model, scratch.trig, nu, scratch.work, scratch.bias)
     if not first:
-        generalized_bias_into(model, trig, nu, work, bias)
         for i in range(6):
-            integral[i] -= 0.5 * dt * bias[i]
-    momentum_into(model.mass_matrix, nu, out)
+            integral[i] -= 0.5 * dt * scratch.bias[i]
+    momentum_into(model.mass_matrix, nu, scratch.estimate)
     for i in range(6):
-        out[i] = observer_gain(time_constant[i], dt) * (out[i] - integral[i])
+        scratch.estimate[i] = observer_gain(time_constant[i], dt) * (scratch.estimate[i] - integral[i])
 
 
 @inline_njit
-def observer_update_into(
-    model: VehicleModel, trig: np.ndarray, nu: np.ndarray, tau_p: np.ndarray, estimate: np.ndarray, dt: float,
-    work: np.ndarray, bias: np.ndarray, integral: np.ndarray,
-) -> None:
-    """I <- I + Ts (tau_p + r) - Ts/2 n(eta, nu) over the step the thrust is held (Eq. O2; the
-    trapezoid's other half of n comes at the next sample, in :func:`observer_estimate_into`)."""
-    generalized_bias_into(model, trig, nu, work, bias)
+def observer_update_into(tau_p: np.ndarray, dt: float, scratch: ObserverScratch, integral: np.ndarray) -> None:
+    """I <- I + Ts (tau_p + r) - Ts/2 n(eta, nu) over the step the thrust ``tau_p`` is held, the
+    thrust applied after allocation and saturation (Eq. O2; the trapezoid's other half of n
+    comes at the next sample, in :func:`observer_sample_into`)."""
     for i in range(6):
-        integral[i] += dt * (tau_p[i] + estimate[i]) - 0.5 * dt * bias[i]
+        integral[i] += dt * (tau_p[i] + scratch.estimate[i]) - 0.5 * dt * scratch.bias[i]

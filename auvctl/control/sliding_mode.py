@@ -27,7 +27,12 @@ from typing import NamedTuple
 import numpy as np
 
 from auvctl.control.base import Controller
-from auvctl.control.observer import observer_estimate_into, observer_start_into, observer_update_into
+from auvctl.control.observer import (
+    new_observer_scratch,
+    observer_sample_into,
+    observer_start_into,
+    observer_update_into,
+)
 from auvctl.control.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import inline_njit
@@ -165,17 +170,15 @@ def computed_torque_into(
 
 @inline_njit
 def disturbance_estimate_into(
-    t: float, dt: float, first: bool, nu: np.ndarray, compensation: int, disturbance: DisturbanceParams,
-    model: VehicleModel, observer: np.ndarray, gains: np.ndarray, scratch: ControlScratch, out: np.ndarray,
+    t: float, compensation: int, disturbance: DisturbanceParams, observed: np.ndarray, out: np.ndarray,
 ) -> None:
     """tau_d_hat per ``compensation`` (spec 4): zero; the true Eq. 28 value at t_k (process
-    noise is never fed forward); or the observer's estimate from its state ``observer``
-    (``first``: the episode's first sample; reads ``scratch.trig``)."""
+    noise is never fed forward); or ``observed``, the observer's estimate at this sample."""
     if compensation == FEEDFORWARD:
         disturbance_into(t, disturbance, out)
     elif compensation == OBSERVER:
-        observer_estimate_into(model, scratch.trig, nu, gains[OBSERVER_TIME], dt, first, observer, scratch.work,
-                               scratch.vec, out)
+        for i in range(6):
+            out[i] = observed[i]
     else:
         out[:] = 0.0
 
@@ -185,30 +188,20 @@ def sliding_mode_control_into(
     t: float, eta: np.ndarray, nu: np.ndarray,
     eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray,
     z: np.ndarray, gains: np.ndarray, switching: int, compensation: int,
-    model: VehicleModel, disturbance: DisturbanceParams, dt: float, first: bool, observer: np.ndarray,
-    scratch: ControlScratch, tau_out: np.ndarray, g_of_e: np.ndarray,
+    model: VehicleModel, disturbance: DisturbanceParams, observed: np.ndarray, scratch: ControlScratch,
+    tau_out: np.ndarray, g_of_e: np.ndarray,
 ) -> None:
     """One control step from the measured state: tau_cmd, G(e) and ``scratch.tau_d_hat``.
 
-    The caller does z += Ts G(e) and, under ``compensation=observer``, starts the observer
-    before the first sample and updates it with the thrust applied (:func:`observer_step_into`).
+    The caller does z += Ts G(e) and, under ``compensation=observer``, runs the observer
+    (:mod:`auvctl.control.observer`) around it: its estimate ``observed`` before the command,
+    its update with the thrust applied after.
     """
     euler_trig_into(eta, scratch.trig)
     tracking_errors_into(eta, nu, eta_d, eta_d_dot, scratch.trig, scratch.e, scratch.e_dot, scratch.e_nu)
     error_acceleration_into(scratch.e, scratch.e_dot, z, gains, switching, scratch.e_ddot, g_of_e)
-    disturbance_estimate_into(t, dt, first, nu, compensation, disturbance, model, observer, gains, scratch,
-                              scratch.tau_d_hat)
+    disturbance_estimate_into(t, compensation, disturbance, observed, scratch.tau_d_hat)
     computed_torque_into(eta, nu, eta_d_ddot, scratch.e_ddot, scratch.tau_d_hat, model, scratch, tau_out)
-
-
-@inline_njit
-def observer_step_into(
-    nu: np.ndarray, tau_p: np.ndarray, dt: float, model: VehicleModel, scratch: ControlScratch,
-    observer: np.ndarray,
-) -> None:
-    """The observer's integral over the step just commanded, with the thrust ``tau_p`` applied
-    (after allocation and saturation) and the estimate in ``scratch.tau_d_hat`` (Eq. O2)."""
-    observer_update_into(model, scratch.trig, nu, tau_p, scratch.tau_d_hat, dt, scratch.work, scratch.vec, observer)
 
 
 def _per_dof(value: float | list[float] | np.ndarray) -> np.ndarray:
@@ -242,9 +235,10 @@ class SlidingModeController(Controller):
         self.z = np.zeros(6)
         self.observer = np.zeros(6)  # the observer's momentum integral I (Eq. O2)
         self._scratch = new_control_scratch()
+        self._observer_scratch = new_observer_scratch()
         self._g = np.zeros(6)
         self._started = False
-        self._pending: tuple[np.ndarray, np.ndarray] | None = None  # (nu, tau_cmd) not yet integrated
+        self._pending: np.ndarray | None = None  # a command the observer has not integrated yet
 
     @staticmethod
     def gain_array(
@@ -270,20 +264,22 @@ class SlidingModeController(Controller):
 
     def command(self, t: float, eta: np.ndarray, nu: np.ndarray, ref: Reference) -> np.ndarray:
         if self._pending is not None:  # the last command, never reported on: taken as applied
-            self.applied(self._pending[1])
+            self.applied(self._pending)
         tau = np.empty(6)
         eta = np.ascontiguousarray(eta, dtype=np.float64)
         nu = np.ascontiguousarray(nu, dtype=np.float64)
-        first = not self._started
+        observed = self._observer_scratch
         if self.compensation == Compensation.observer:
-            if first:
+            if not self._started:
                 observer_start_into(self.model, nu, self.observer)
-            self._pending = (nu.copy(), tau)  # (the caller may reuse its array before applied())
+            observer_sample_into(self.model, np.concatenate([eta, nu]), self.gains[OBSERVER_TIME], self.dt,
+                                 not self._started, self.observer, observed)
+            self._pending = tau
         self._started = True
         sliding_mode_control_into(
             float(t), eta, nu, ref.eta_d, ref.eta_d_dot, ref.eta_d_ddot, self.z, self.gains, int(self.switching),
-            int(self.compensation), self.model, self.disturbance.params, self.dt, first, self.observer,
-            self._scratch, tau, self._g,
+            int(self.compensation), self.model, self.disturbance.params, observed.estimate, self._scratch, tau,
+            self._g,
         )
         self.z += self.dt * self._g
         return tau.copy()
@@ -292,10 +288,9 @@ class SlidingModeController(Controller):
         """The observer's integral over the step just commanded, with the thrust applied (Eq. O2)."""
         if self._pending is None:
             return
-        nu, _ = self._pending
         self._pending = None
-        observer_step_into(nu, np.ascontiguousarray(tau_p, dtype=np.float64), self.dt, self.model, self._scratch,
-                           self.observer)
+        observer_update_into(np.ascontiguousarray(tau_p, dtype=np.float64), self.dt, self._observer_scratch,
+                             self.observer)
 
 
 class SMC(SlidingModeController):

@@ -16,8 +16,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from auvctl.control.observer import observer_start_into
-from auvctl.control.sliding_mode import OBSERVER, new_control_scratch, observer_step_into, sliding_mode_control_into
+from auvctl.control.observer import (
+    new_observer_scratch,
+    observer_sample_into,
+    observer_start_into,
+    observer_update_into,
+)
+from auvctl.control.sliding_mode import OBSERVER, OBSERVER_TIME, new_control_scratch, sliding_mode_control_into
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import FASTMATH, inline_njit
 from auvctl.metrics import (
@@ -245,17 +250,18 @@ def advance_member(
     ss = new_sample_scratch()
     cs = new_control_scratch()
     ps = new_plant_scratch()
+    observed = new_observer_scratch()
     z, observer = state.z[b], state.observer[b]
     for k in range(k0, k1):
         if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
             return
-        nu_meas = ss.meas[6:12]
-        if compensation == OBSERVER and k == 0:
-            observer_start_into(ctrl_model, nu_meas, observer)
+        if compensation == OBSERVER:
+            if k == 0:
+                observer_start_into(ctrl_model, ss.meas[6:12], observer)
+            observer_sample_into(ctrl_model, ss.meas, gains[OBSERVER_TIME], sim.dt, k == 0, observer, observed)
         sliding_mode_control_into(
-            k * sim.dt, ss.meas[0:6], nu_meas, ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
-            switching, compensation, ctrl_model, known_disturbance, sim.dt, k == 0, observer, cs, ss.tau_cmd,
-            ss.g_of_e,
+            k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
+            switching, compensation, ctrl_model, known_disturbance, observed.estimate, cs, ss.tau_cmd, ss.g_of_e,
         )
         for i in range(6):
             z[i] += sim.dt * ss.g_of_e[i]
@@ -264,7 +270,7 @@ def advance_member(
         if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
             return
         if compensation == OBSERVER:
-            observer_step_into(nu_meas, ss.tau_p, sim.dt, ctrl_model, cs, observer)
+            observer_update_into(ss.tau_p, sim.dt, observed, observer)
 
 
 @njit(parallel=True, cache=True)
