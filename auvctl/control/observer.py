@@ -52,23 +52,19 @@ def observer_gain(time_constant: float, dt: float) -> float:
 
 
 @inline_njit
-def observer_start_into(model: VehicleModel, nu: np.ndarray, integral: np.ndarray) -> None:
-    """I(0) = M nu(0), so that r(0) = 0 (Eq. O1 at t = 0)."""
-    momentum_into(model.mass_matrix, nu, integral)
-
-
-@inline_njit
 def observer_sample_into(
     model: VehicleModel, meas: np.ndarray, time_constant: np.ndarray, dt: float, first: bool,
     integral: np.ndarray, scratch: ObserverScratch,
 ) -> None:
     """At a sample, from the measured state [eta, nu] (12): n(eta, nu); I <- I - Ts/2 n (the
-    trapezoid's second half of the step that ended here; none at the first sample); then
-    ``scratch.estimate`` = tau_d_hat = r = L (M nu - I) (Eq. O1)."""
+    trapezoid's second half of the step that ended here), or I = M nu at the first sample, so
+    that r(0) = 0; then ``scratch.estimate`` = tau_d_hat = r = L (M nu - I) (Eq. O1)."""
     nu = meas[6:12]
     euler_trig_into(meas[0:6], scratch.trig)
     generalized_bias_into(model, scratch.trig, nu, scratch.work, scratch.bias)
-    if not first:
+    if first:
+        momentum_into(model.mass_matrix, nu, integral)
+    else:
         for i in range(6):
             integral[i] -= 0.5 * dt * scratch.bias[i]
     momentum_into(model.mass_matrix, nu, scratch.estimate)

@@ -30,7 +30,6 @@ from auvctl.control.base import Controller
 from auvctl.control.observer import (
     new_observer_scratch,
     observer_sample_into,
-    observer_start_into,
     observer_update_into,
 )
 from auvctl.control.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
@@ -270,8 +269,6 @@ class SlidingModeController(Controller):
         nu = np.ascontiguousarray(nu, dtype=np.float64)
         observed = self._observer_scratch
         if self.compensation == Compensation.observer:
-            if not self._started:
-                observer_start_into(self.model, nu, self.observer)
             observer_sample_into(self.model, np.concatenate([eta, nu]), self.gains[OBSERVER_TIME], self.dt,
                                  not self._started, self.observer, observed)
             self._pending = tau

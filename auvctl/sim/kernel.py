@@ -19,7 +19,6 @@ from numba import njit, prange
 from auvctl.control.observer import (
     new_observer_scratch,
     observer_sample_into,
-    observer_start_into,
     observer_update_into,
 )
 from auvctl.control.sliding_mode import OBSERVER, OBSERVER_TIME, new_control_scratch, sliding_mode_control_into
@@ -256,8 +255,6 @@ def advance_member(
         if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
             return
         if compensation == OBSERVER:
-            if k == 0:
-                observer_start_into(ctrl_model, ss.meas[6:12], observer)
             observer_sample_into(ctrl_model, ss.meas, gains[OBSERVER_TIME], sim.dt, k == 0, observer, observed)
         sliding_mode_control_into(
             k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
