@@ -389,6 +389,8 @@ def fetch_artifacts(uri: str, store: str) -> str:
 
     from auvctl.control.diismc import PolicyError
 
+    # MLflow's download bar is noise before a one-line answer (and in a log file).
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     try:
         return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=store)
     except (MlflowException, OSError) as exc:

@@ -74,3 +74,64 @@ def test_trainer_configs(name):
     assert trainer.agent.actor.net[0].out_features == 128 and cfg.batch_size == 128 and cfg.episodes == 200
     assert len(trainer.agent.critics) == (2 if name == "td3" else 1) and cfg.policy_delay == (2 if name == "td3" else 1)
     assert (cfg.noise_start, cfg.noise_end) == (0.2, 0.1) and trainer.seed == 3
+
+
+# --- a checkpoint a user was handed (issue 16, item 1) ----------------------------------------
+
+
+class _Payload:
+    """Pickles as a call of os.system: what a crafted checkpoint would run on load."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_unread(tmp_path):
+    from auvctl.rl.train import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError
+
+    trainer = make_trainer()
+    trainer.train(2)
+    good = tmp_path / "good.pt"
+    trainer.save(good)
+    marker = tmp_path / "pwned"
+    payload = torch.load(good, weights_only=True)
+    payload["state"]["history"] = _Payload(marker)  # everything else a valid checkpoint
+    crafted = tmp_path / "crafted.pt"
+    torch.save(payload, crafted)
+    whole = tmp_path / "whole.pt"
+    torch.save(_Payload(marker), whole)
+    for path in (crafted, whole):
+        with pytest.raises(CheckpointError, match="refused unread"):
+            make_trainer().load(path)
+    assert not marker.exists()
+    # a plain dict that is not ours, junk bytes, an empty file, another format version
+    torch.save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION + 1}, tmp_path / "future.pt")
+    torch.save({"weights": torch.zeros(3)}, tmp_path / "other.pt")
+    (tmp_path / "junk.pt").write_bytes(np.random.default_rng(0).bytes(4096))
+    (tmp_path / "empty.pt").write_bytes(b"")
+    for name, rule in (("future", "format version"), ("other", "not an auvctl training checkpoint"),
+                       ("junk", "not a readable checkpoint"), ("empty", "not a readable checkpoint")):
+        with pytest.raises(CheckpointError, match=rule):
+            make_trainer().load(tmp_path / f"{name}.pt")
+
+
+def test_a_checkpoint_of_another_agent_is_refused(tmp_path):
+    from auvctl.rl.train import CheckpointError
+
+    trainer = make_trainer()
+    trainer.train(2)
+    trainer.save(tmp_path / "c.pt")
+    wide = TrainerConfig(actor_hidden=[32, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=500, episodes=4,
+                         warmup_steps=20)
+    other = Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), wide, seed=7)
+    with pytest.raises(CheckpointError, match="not a checkpoint of this trainer"):
+        other.load(tmp_path / "c.pt")
+    small = TrainerConfig(actor_hidden=[16, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=10, episodes=4,
+                          warmup_steps=20)
+    with pytest.raises(CheckpointError, match="does not fit"):
+        Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), small, seed=7).load(tmp_path / "c.pt")

@@ -88,7 +88,7 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(workdir):
     run_id = checkpoint.parent.name
     import torch
 
-    saved = torch.load(checkpoint, weights_only=False)["state"].episode
+    saved = torch.load(checkpoint, weights_only=True)["state"]["episode"]
     assert 0 < saved < int(episodes)  # killed mid-training
     deadline = time.monotonic() + 30  # the tracking process ends the orphaned run
     while client(workdir).get_run(run_id).info.status == "RUNNING" and time.monotonic() < deadline:
@@ -111,3 +111,34 @@ def test_resume_keeps_the_runs_own_config(workdir):
     assert "--resume continues the run with its own config" in done.stderr and "Traceback" not in done.stderr
     missing = auvctl("train", "--resume", "0123", cwd=workdir)
     assert missing.returncode == 2 and "0123" in missing.stderr and "Traceback" not in missing.stderr
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
+
+
+def test_resume_from_a_crafted_checkpoint_runs_nothing(workdir):
+    """A checkpoint.pt that would call os.system on unpickling: refused in one line, exit 2."""
+    import torch
+
+    done = auvctl("train", "--episodes", "2", *TINY, ONE_EVAL, "--json", cwd=workdir)
+    assert done.returncode == 0, done.stderr
+    run_id = json.loads(done.stdout)["runs"][0]["run_id"]
+    checkpoint = workdir / "runs" / "checkpoints" / run_id / "checkpoint.pt"
+    payload = torch.load(checkpoint, weights_only=True)
+    marker = workdir / "pwned"
+    payload["state"] = _Payload(marker)
+    torch.save(payload, checkpoint)
+    resumed = auvctl("train", "--resume", run_id, "--episodes", "4", cwd=workdir)
+    assert resumed.returncode == 2, resumed.stderr
+    lines = [line for line in resumed.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "--resume" in lines[0] and "refused unread" in lines[0], resumed.stderr
+    assert not marker.exists()
+    checkpoint.write_bytes(b"")  # an empty (truncated) checkpoint: one line as well
+    empty = auvctl("train", "--resume", run_id, "--episodes", "4", cwd=workdir)
+    assert empty.returncode == 2 and "not a readable checkpoint" in empty.stderr and "Traceback" not in empty.stderr
+    assert client(workdir).get_run(run_id).info.status == "FINISHED"  # the run itself untouched

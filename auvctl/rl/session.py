@@ -112,12 +112,31 @@ def _find_checkpoint(run_id: str) -> Path:
     return fetched
 
 
+def _resume_from(trainer: Any, run_id: str) -> None:
+    """Load the run's last checkpoint; one that is not a usable checkpoint is bad input."""
+    from auvctl.errors import ConfigError
+    from auvctl.rl.train import CheckpointError
+
+    try:
+        trainer.load(_find_checkpoint(run_id))
+    except CheckpointError as exc:
+        raise ConfigError("--resume", run_id, f"cannot be resumed: {exc}") from None
+
+
 def check_training(cfg: Any) -> None:
     """What a train job would refuse only later: an evaluation scenario at another dt, a
-    --resume run that is not a training run of this store (ConfigError)."""
+    --resume run that is not a training run of this store or whose checkpoint is not one
+    (ConfigError)."""
+    from auvctl.errors import ConfigError
+    from auvctl.rl.train import CheckpointError, read_checkpoint
+
     Evaluator(cfg)
     if cfg.resume:
         stored_config(cfg.resume)
+        try:  # read with the weights-only unpickler: a crafted file is refused here, before any run
+            read_checkpoint(_find_checkpoint(cfg.resume))
+        except CheckpointError as exc:
+            raise ConfigError("--resume", cfg.resume, f"cannot be resumed: {exc}") from None
 
 
 RESUME_OVERRIDES = ("trainer.episodes=", "resume=", "mlflow.")  # what --resume may change
@@ -177,7 +196,7 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     if resume:
-        trainer.load(_find_checkpoint(resume))
+        _resume_from(trainer, resume)
     tags = {"command": command, "overrides": " ".join(overrides), "controller": "diismc",
             "trainer": cfg.trainer.name}
     t0 = time.perf_counter()

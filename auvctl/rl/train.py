@@ -5,11 +5,18 @@ A checkpoint, written at episode boundaries, holds everything the next episode d
 networks, targets, optimisers, the replay buffer, the numpy and torch RNG states and the
 counters. Episode e resets the environment with seed ``seed * 1_000_003 + e``, so the
 environment needs no saved state. N episodes straight equal N/2, save, load, N/2.
+
+A checkpoint holds tensors, numbers, strings, lists and dicts only, and is read with
+``torch.load(weights_only=True)``: a file a user was handed cannot run code when it is
+loaded (a pickle of anything else is refused), and whatever loads is checked against this
+trainer's shapes before a single parameter is touched (:class:`CheckpointError`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -43,6 +50,14 @@ class TrainerState:
     episode: int = 0
     global_step: int = 0
     history: list[EpisodeStats] = field(default_factory=list)
+
+
+CHECKPOINT_FORMAT = "auvctl-trainer-checkpoint"
+CHECKPOINT_VERSION = 2  # 1: the TrainerState pickled as an object (loading it needed weights_only=False)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed from: not one of ours, corrupt, or for another agent."""
 
 
 class Trainer:
@@ -119,36 +134,97 @@ class Trainer:
     def save(self, path: str | Path) -> None:
         """Everything the next episode depends on, in one file (written atomically)."""
         a = self.agent
+        st = self.state
         payload = {
+            "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
             "actor": a.actor.state_dict(), "critics": a.critics.state_dict(),
             "actor_targ": a.actor_targ.state_dict(), "critics_targ": a.critics_targ.state_dict(),
-            "actor_opt": a.actor_opt.state_dict(), "critic_opt": a.critic_opt.state_dict(), "updates": a.updates,
+            "actor_opt": a.actor_opt.state_dict(), "critic_opt": a.critic_opt.state_dict(), "updates": int(a.updates),
             # the filled part only: a 10^6 buffer is 320 MB, 200 episodes fill 64 MB of it
-            "buffer": {**{k: getattr(self.buffer, k)[:self.buffer.size] for k in self.BUFFER_ARRAYS},
-                       "ptr": self.buffer.ptr, "size": self.buffer.size},
+            "buffer": {**{k: torch.from_numpy(getattr(self.buffer, k)[:self.buffer.size].copy())
+                          for k in self.BUFFER_ARRAYS},
+                       "ptr": int(self.buffer.ptr), "size": int(self.buffer.size)},
             "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-            "state": self.state, "seed": self.seed,
+            "state": {"episode": st.episode, "global_step": st.global_step,
+                      "history": [dataclasses.asdict(h) for h in st.history]},
+            "seed": self.seed,
         }
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
         with open(tmp, "wb") as fh:
-            torch.save(payload, fh, pickle_protocol=pickle.HIGHEST_PROTOCOL)
+            torch.save(payload, fh)  # protocol 2: the weights-only unpickler reads no other
         tmp.replace(path)
 
     def load(self, path: str | Path) -> None:
-        payload = torch.load(path, weights_only=False)
+        """Resume from ``path``; :class:`CheckpointError` if it is not a checkpoint of this
+        trainer (the trainer is then half-loaded and must not be used). Never executes code
+        from the file."""
+        path = Path(path)
+        payload = read_checkpoint(path)
         a = self.agent
-        a.actor.load_state_dict(payload["actor"])
-        a.critics.load_state_dict(payload["critics"])
-        a.actor_targ.load_state_dict(payload["actor_targ"])
-        a.critics_targ.load_state_dict(payload["critics_targ"])
-        a.actor_opt.load_state_dict(payload["actor_opt"])
-        a.critic_opt.load_state_dict(payload["critic_opt"])
-        a.updates = payload["updates"]
-        saved = payload["buffer"]
-        for key in self.BUFFER_ARRAYS:
-            getattr(self.buffer, key)[:saved["size"]] = saved[key]
-        self.buffer.ptr, self.buffer.size = saved["ptr"], saved["size"]
-        self.rng.bit_generator.state = payload["rng"]
-        torch.set_rng_state(payload["torch_rng"])
-        self.state = payload["state"]
+        try:
+            saved = payload["buffer"]
+            size, ptr = _whole(saved["size"], "buffer.size"), _whole(saved["ptr"], "buffer.ptr")
+            if size > self.buffer.capacity or ptr >= max(self.buffer.capacity, 1):
+                raise CheckpointError(f"its replay buffer ({size} transitions) does not fit this trainer's "
+                                      f"buffer of {self.buffer.capacity}")
+            for key in self.BUFFER_ARRAYS:
+                value, target = saved[key], getattr(self.buffer, key)
+                if not isinstance(value, torch.Tensor) or tuple(value.shape) != (size, *target.shape[1:]):
+                    raise CheckpointError(f"its buffer array {key!r} is not a tensor of shape "
+                                          f"{(size, *target.shape[1:])}")
+                target[:size] = value.numpy()
+            self.buffer.ptr, self.buffer.size = ptr, size
+            state = payload["state"]
+            self.state = TrainerState(_whole(state["episode"], "episode"), _whole(state["global_step"], "global_step"),
+                                      [EpisodeStats(**h) for h in state["history"]])
+            for name in ("actor", "critics", "actor_targ", "critics_targ"):
+                getattr(a, name).load_state_dict(payload[name])
+            a.actor_opt.load_state_dict(payload["actor_opt"])
+            a.critic_opt.load_state_dict(payload["critic_opt"])
+            a.updates = _whole(payload["updates"], "updates")
+            self.rng.bit_generator.state = payload["rng"]
+            torch.set_rng_state(payload["torch_rng"])
+        except CheckpointError as exc:
+            raise CheckpointError(f"{path}: {exc}") from None
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as exc:
+            raise CheckpointError(f"{path} is not a checkpoint of this trainer "
+                                  f"({type(exc).__name__}: {_first_line(exc)})") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0][:200] if text else type(exc).__name__
+
+
+def _whole(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise CheckpointError(f"its {name} is {value!r}, not a count")
+    return value
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The checkpoint's payload, unpickled with torch's weights-only unpickler: tensors and
+    plain containers only, no class is constructed and no function called."""
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; anything else is not ours
+        raise CheckpointError(f"{path} is not a readable checkpoint (not the zip archive torch.save writes)")
+    try:
+        payload = torch.load(path, weights_only=True, map_location="cpu")
+    except pickle.UnpicklingError as exc:
+        first = _first_line(exc)
+        if "Weights only load failed" in first or "Unsupported" in str(exc):
+            raise CheckpointError(f"{path} holds objects other than tensors and plain values and was refused "
+                                  "unread (a checkpoint cannot run code); it was not written by this "
+                                  "version of auvctl train") from None
+        raise CheckpointError(f"{path} is not a readable checkpoint ({first})") from None
+    except (RuntimeError, EOFError, OSError, ValueError, TypeError, AttributeError, ImportError) as exc:
+        raise CheckpointError(f"{path} is not a readable checkpoint ({type(exc).__name__}: "
+                              f"{_first_line(exc)})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path} is not an auvctl training checkpoint")
+    if payload.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"{path} is a checkpoint of format version {payload.get('version')!r}; this "
+                              f"auvctl reads version {CHECKPOINT_VERSION}")
+    return payload
