@@ -10,7 +10,16 @@ import numpy as np
 import pandas as pd
 
 from auvctl.control.tracking_error import CHANNELS
-from auvctl.metrics import METRIC_COLUMNS, headline, improvement, mean_std, paper_table4, pose_rms
+from auvctl.metrics import (
+    METRIC_COLUMNS,
+    chattering_windows,
+    headline,
+    improvement,
+    mean_std,
+    paper_table4,
+    pose_rms,
+    pose_rms_windows,
+)
 from auvctl.sim import BatchResult, Episode, Scenario, run_batch, run_episode
 
 if TYPE_CHECKING:
@@ -67,6 +76,8 @@ class Evaluation:
             "pose_rms": pose_rms(mean),
             "mean_std_12": mean_std(mean),
             **self.control(),
+            **pose_rms_windows(self.batch.error_stats),  # over t < eval.transient_s and the rest
+            **chattering_windows(self.batch.control_stats),
             "wall_time_s": self.wall_s,
             "steps_per_s": self.vehicle_steps / self.wall_s if self.wall_s > 0 else float("nan"),
         }

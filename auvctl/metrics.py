@@ -19,12 +19,16 @@ from auvctl.jit import inline_njit
 if TYPE_CHECKING:
     import pandas as pd
 
-# Columns of the per-channel accumulator (12, N_ERROR_STATS).
+# Columns of the per-channel accumulator (12, N_ERROR_STATS). The last four split the pose
+# channels (0-5; zero on the velocity channels) at the transient window: sum of e^2 and the
+# sample count over samples k < n_transient (t_k < transient_s), then over the rest.
 MEAN, M2, MIN, MAX, SUMSQ, SUMABS, FIRSTABS, LASTABS = range(8)
-N_ERROR_STATS = 8
-# Columns of the control accumulator (N_CONTROL_STATS,).
-EFFORT, EFFORT_NET, CHATTERING = range(3)
-N_CONTROL_STATS = 3
+SUMSQ_TRANSIENT, N_TRANSIENT, SUMSQ_STEADY, N_STEADY = range(8, 12)
+N_ERROR_STATS = 12
+# Columns of the control accumulator (N_CONTROL_STATS,): chattering split as above, each
+# increment |u_p[k] - u_p[k-1]| counted in the window of its later command k.
+EFFORT, EFFORT_NET, CHATTERING, CHATTERING_TRANSIENT, CHATTERING_STEADY = range(5)
+N_CONTROL_STATS = 5
 
 POSE_CHANNELS = CHANNELS[:6]
 METRIC_COLUMNS = ("std", "min", "max", "rmse", "iae", "max_abs")
@@ -85,14 +89,47 @@ def error_metrics(stats: np.ndarray, n_samples: int, dt: float) -> pd.DataFrame:
 def control_metrics(stats: np.ndarray) -> dict[str, float]:
     """Effort sum ||tau_k||^2 Ts, the same net of the hover wrench g(eta_k), and chattering
     sum |u_p[k+1] - u_p[k]|, over the applied commands k = 0 ... N - 1 (the command computed at
-    the last sample is never applied)."""
+    the last sample is never applied); chattering split at the transient window as in
+    :func:`chattering_windows`."""
     return {"effort": float(stats[EFFORT]), "effort_net": float(stats[EFFORT_NET]),
-            "chattering": float(stats[CHATTERING])}
+            "chattering": float(stats[CHATTERING]), **chattering_windows(stats)}
 
 
 def pose_rms(metrics: pd.DataFrame) -> float:
     """RMS of the six pose-error RMSEs, metres and radians mixed as in spec 8: one absolute figure."""
     return float(np.sqrt(np.mean(metrics.loc[list(POSE_CHANNELS), "rmse"].to_numpy() ** 2)))
+
+
+def pose_rms_windows(error_stats: np.ndarray) -> dict[str, float]:
+    """``pose_rms`` over the transient window (samples t_k < transient_s) and over the rest.
+
+    As :func:`pose_rms` takes the seeds' mean table: per seed and pose channel the RMSE over
+    the window's own samples, sqrt(sum e^2 / n), averaged over the seeds that have samples
+    there; then the RMS of the six. ``error_stats``: (12, N_ERROR_STATS) of one episode or
+    (B, 12, N_ERROR_STATS) of B seeds. NaN where no seed has a sample in the window (a
+    window of length 0, or an episode that stopped before it began).
+    """
+    import warnings
+
+    stats = np.asarray(error_stats).reshape(-1, *np.shape(error_stats)[-2:])[:, :6]
+    out = {}
+    for key, total, count in (("pose_rms_transient", SUMSQ_TRANSIENT, N_TRANSIENT),
+                              ("pose_rms_steady", SUMSQ_STEADY, N_STEADY)):
+        with np.errstate(divide="ignore", invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # nanmean of a window no seed reached
+            rmse = np.nanmean(np.sqrt(stats[..., total] / stats[..., count]), axis=0)
+        out[key] = float(np.sqrt(np.mean(rmse**2)))
+    return out
+
+
+def chattering_windows(control_stats: np.ndarray) -> dict[str, float]:
+    """Chattering over the transient window and over the rest, averaged over the seeds like
+    ``chattering``: the increments |u_p[k] - u_p[k-1]| with 1 <= k < n_transient, then those
+    with n_transient <= k <= N - 1 (the two add up to ``chattering``). ``control_stats``:
+    (N_CONTROL_STATS,) or (B, N_CONTROL_STATS)."""
+    stats = np.asarray(control_stats).reshape(-1, N_CONTROL_STATS).mean(axis=0)
+    return {"chattering_transient": float(stats[CHATTERING_TRANSIENT]),
+            "chattering_steady": float(stats[CHATTERING_STEADY])}
 
 
 def mean_std(metrics: pd.DataFrame) -> float:

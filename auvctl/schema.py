@@ -321,6 +321,9 @@ class EvalSettings:
     """The evaluation over noise seeds (Eq. 28 disturbance plus noise, 20 s by default)."""
 
     seeds: Any = 10  # a count n (seeds 0 ... n-1) or an explicit list of seeds
+    # pose RMS and chattering are also reported over t < transient_s and over the rest
+    # (*_transient, *_steady); null: DEFAULT_TRANSIENT_S, and an episode that short is all transient
+    transient_s: float | None = None
 
     def seed_list(self) -> list[int]:
         return list(range(int(self.seeds))) if np.isscalar(self.seeds) else [int(x) for x in self.seeds]
@@ -332,6 +335,19 @@ class EvalSettings:
         elif not self.seeds or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0
                                        for x in self.seeds):
             yield "seeds", self.seeds, "must be a count >= 1 or a non-empty list of seeds >= 0"
+        if self.transient_s is not None and not (math.isfinite(self.transient_s) and self.transient_s >= 0):
+            yield "transient_s", self.transient_s, f"must be >= 0 s (or null: {DEFAULT_TRANSIENT_S:g} s)"
+
+
+DEFAULT_TRANSIENT_S = 2.0  # [s] eval.transient_s when null
+
+
+def _check_transient(cfg: Any) -> Iterator[Violation]:
+    """eval.transient_s, when given, must fit in the episode (a rule across the eval and sim groups)."""
+    value, duration = cfg.eval.transient_s, cfg.sim.duration
+    if (value is not None and math.isfinite(value) and value >= 0 and math.isfinite(duration)
+            and value > duration + 1e-9):
+        yield "eval.transient_s", value, f"must not exceed the episode, sim.duration={duration:g} s"
 
 
 @dataclass
@@ -358,13 +374,18 @@ class SimulateConfig(ScenarioConfig):
     """Root config of one closed-loop episode (`auvctl simulate`, `auvctl.simulate()`)."""
 
     controller: Any = MISSING  # one of CONTROLLER_SCHEMAS, chosen by the controller group
+    # simulate reads eval.transient_s only (its one seed is ``seed``): the statistics' window
+    # is the evaluation's setting, not the scenario's timing (sim.*), and the same key everywhere
+    eval: EvalSettings = field(default_factory=EvalSettings)
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        yield from _check_transient(self)
 
 
 @dataclass
 class EvalConfig(SimulateConfig):
     """Root config of `auvctl eval`: one controller over ``eval.seeds`` noise seeds."""
-
-    eval: EvalSettings = field(default_factory=EvalSettings)
 
 
 @dataclass
@@ -377,6 +398,7 @@ class CompareConfig(ScenarioConfig):
 
     def check(self) -> Iterator[Violation]:
         yield from super().check()
+        yield from _check_transient(self)
         if not self.controllers:
             yield "controllers", self.controllers, "must name at least one controller"
         elif self.baseline not in self.controllers:

@@ -26,10 +26,14 @@ from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import FASTMATH, inline_njit
 from auvctl.metrics import (
     CHATTERING,
+    CHATTERING_STEADY,
+    CHATTERING_TRANSIENT,
     EFFORT,
     EFFORT_NET,
     N_CONTROL_STATS,
     N_ERROR_STATS,
+    SUMSQ_STEADY,
+    SUMSQ_TRANSIENT,
     accumulate_error_into,
 )
 from auvctl.scenario.disturbance import DisturbanceParams, disturbance_into
@@ -49,6 +53,10 @@ class SimParams(NamedTuple):
     n_steps: int  # N; samples k = 0 ... N
     pitch_limit: float  # [rad]
     position_limit: float  # [m]
+    # samples k < n_transient (t_k < transient_s) form the transient window of the split
+    # statistics (pose sum e^2, chattering); the rest is steady state. It rides here, beside
+    # the timing it counts in, because every path (batched, DIISMC, Python controller) reads it.
+    n_transient: int
 
 
 class ThrusterModel(NamedTuple):
@@ -157,9 +165,12 @@ def begin_sample(
         return False
     n = state.n_samples[b]
     stats = state.error_stats[b]
+    window = SUMSQ_TRANSIENT if k < sim.n_transient else SUMSQ_STEADY  # its count is the next column
     for i in range(6):
         accumulate_error_into(stats, n, i, ss.e[i])
         accumulate_error_into(stats, n, 6 + i, ss.e_nu[i])
+        stats[i, window] += ss.e[i] * ss.e[i]
+        stats[i, window + 1] += 1.0
     state.n_samples[b] = n + 1
     if traces.eta.shape[1] > 0:
         for i in range(6):
@@ -200,11 +211,14 @@ def finish_sample(
     restoring_into(plant.weight, plant.buoyancy, plant.r_g, plant.r_b, ss.trig, ss.restoring)
     cs = state.control_stats[b]
     u_prev = state.u_prev[b]
+    window = CHATTERING_TRANSIENT if k < sim.n_transient else CHATTERING_STEADY
     for i in range(6):
         cs[EFFORT] += ss.tau_p[i] ** 2 * dt
         cs[EFFORT_NET] += (ss.tau_p[i] - ss.restoring[i]) ** 2 * dt
         if k > 0:
-            cs[CHATTERING] += abs(ss.u_p[i] - u_prev[i])
+            du = abs(ss.u_p[i] - u_prev[i])
+            cs[CHATTERING] += du
+            cs[window] += du
         u_prev[i] = ss.u_p[i]
     if process.shape[1] > 0:
         for i in range(6):

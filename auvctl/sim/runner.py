@@ -16,7 +16,7 @@ from auvctl.errors import ConfigError
 from auvctl.scenario.disturbance import SinusoidalDisturbance
 from auvctl.scenario.noise import NoiseDraw, NoiseModel
 from auvctl.scenario.trajectory import Helix, Reference
-from auvctl.schema import SimConfig, SimulateConfig
+from auvctl.schema import DEFAULT_TRANSIENT_S, SimConfig, SimulateConfig
 from auvctl.sim.episode import BatchResult, Episode, outcome_text
 from auvctl.sim.kernel import (
     RUNNING,
@@ -46,6 +46,7 @@ class Scenario:
     disturbance: SinusoidalDisturbance
     noise: NoiseModel
     sim: SimConfig
+    transient_s: float = DEFAULT_TRANSIENT_S  # eval.transient_s: the window of the transient/steady statistics
 
     @classmethod
     def from_config(cls, cfg: SimulateConfig) -> Scenario:
@@ -58,7 +59,9 @@ class Scenario:
         d = cfg.disturbance
         disturbance = SinusoidalDisturbance(d.bias, d.sin_amplitude, d.sin_frequency, d.cos_amplitude, d.cos_frequency)
         noise = NoiseModel(cfg.noise.std, cfg.noise.process_std)
-        return cls(plant, trajectory, disturbance, noise, cfg.sim)
+        window = getattr(cfg, "eval", None)  # a training config has none: the default window
+        transient_s = DEFAULT_TRANSIENT_S if window is None or window.transient_s is None else window.transient_s
+        return cls(plant, trajectory, disturbance, noise, cfg.sim, transient_s=float(transient_s))
 
     @property
     def dt(self) -> float:
@@ -69,8 +72,14 @@ class Scenario:
         return self.sim.n_steps
 
     @property
+    def n_transient(self) -> int:
+        """Samples t_k = k Ts < transient_s (at most all N + 1): the transient window."""
+        return min(math.ceil(self.transient_s / self.dt - 1e-9), self.n_steps + 1)
+
+    @property
     def params(self) -> SimParams:
-        return SimParams(self.dt, self.n_steps, math.radians(self.sim.pitch_limit_deg), float(self.sim.position_limit))
+        return SimParams(self.dt, self.n_steps, math.radians(self.sim.pitch_limit_deg), float(self.sim.position_limit),
+                         self.n_transient)
 
     @property
     def thrusters(self) -> ThrusterModel:

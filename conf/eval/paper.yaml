@@ -4,3 +4,4 @@ defaults:
   - _self_
 
 seeds: 10   # a count (seeds 0 ... n-1) or a list, e.g. [0, 7, 42]
+transient_s: null   # [s] pose RMS and chattering also over t < transient_s and the rest; null: 2 s
