@@ -38,6 +38,7 @@ bench: install
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_cli.py
 	$(BIN)/python benchmarks/bench_batch.py
+	$(BIN)/python benchmarks/bench_front.py
 	$(BIN)/python benchmarks/bench_train.py
 
 # Train the DIISMC policy at the paper's scale (200 episodes of 10 s; ~10-15 min on 2 cores)

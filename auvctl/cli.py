@@ -56,7 +56,7 @@ HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--reso
                "-i": True}
 INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
 FIGURE_COMMANDS = ("simulate", "eval", "compare")  # the commands that draw figures (in the figure server)
-CONFIG_COMMANDS = ("simulate", "eval", "compare", "train", "tune", "robustness")  # a primary config each
+CONFIG_COMMANDS = ("simulate", "eval", "compare", "train", "tune", "front", "robustness")  # a primary config each
 # Set by auvctl, which reads the jobs' results from these folders.
 RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
 
@@ -207,6 +207,11 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
                     from auvctl.tuning import check_tuning
 
                     check_tuning(cfg)  # a stored study of that name was made with these settings
+                if command == "front":
+                    from auvctl.front import check_front
+
+                    check_front(cfg, scenario)  # the references build; a stored front of that name
+                    # matches; the trials to save exist
                 if command == "robustness":
                     from auvctl.robustness import check_robustness
 
@@ -224,7 +229,7 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
 def _controller_configs(command: str, cfg: Any) -> list[Any]:
     if command in ("compare", "robustness"):
         return list(cfg.controllers.values())
-    return [] if command == "train" else [cfg.controller]
+    return [] if command == "train" else [cfg.controller]  # (front: check_front builds its references)
 
 
 # --- running -------------------------------------------------------------------------------
@@ -677,6 +682,36 @@ def tune(
             debug)
 
 
+SAVE = typer.Option(None, "--save", metavar="TRIAL", help="front.save=[N,...]: write completed trial N as "
+                    "controller=front_<study>_<N> (repeatable; adds no trials unless --trials is given)")
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def front(
+    ctx: typer.Context,
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: the law searched, iismc | smc"),
+    trials: int = typer.Option(None, "--trials", help="n_trials=<n>: trials this command adds (default 200; "
+                                                       "0 with --save)"),
+    study: str = typer.Option(None, "--study", help="front.study=<name>: the study to create or resume"),
+    objectives: str = typer.Option(None, "--objectives", help="front.objectives=[A,B]: two of pose_rms, "
+                                                               "mean_std_12, chattering, effort_net (A,B)"),
+    save: list[int] = SAVE,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """The constant-gain front: Optuna's NSGA-II searches the law's constant gains (a box wider than
+    Table 3) for two objectives at once (default pose_rms vs chattering), a generation of trials x
+    eval.seeds in one batched engine call; SMC and IISMC at Table 3's gains and DIISMC (shipped
+    policy, and policy=<another>) are placed on it. One MLflow run: tables/front, tables/references,
+    figures/pareto_front.png. The same --study resumes. Save a front point with `auvctl front --study
+    NAME --save N` plus the search's overrides (the report prints the command), then use it anywhere
+    as controller=front_<study>_<N> (conf/front.yaml) [OVERRIDES]."""
+    options = {"controller": controller, "n_trials": trials, "front.study": study,
+               "front.objectives": f"[{objectives}]" if objectives else None,
+               "front.save": f"[{','.join(str(n) for n in save)}]" if save else None}
+    execute("front", ctx.args, options, False, as_json, debug)
+
+
 @app.command(context_settings=RUN_SETTINGS)
 def robustness(
     ctx: typer.Context,
@@ -720,7 +755,8 @@ def train(
 def config_show(
     ctx: typer.Context,
     command: str = typer.Option("simulate", "--command",
-                                help="whose primary config: simulate | eval | compare | train | tune | robustness"),
+                                help="whose primary config: simulate | eval | compare | train | tune | front | "
+                                     "robustness"),
     debug: bool = DEBUG,
 ) -> None:
     """Print the composed, resolved config [OVERRIDES]."""

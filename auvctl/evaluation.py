@@ -115,11 +115,12 @@ def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name:
 
 
 def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds: list[list[int]],
-                       name: str) -> list[Evaluation]:
+                       name: str, record: bool = True) -> list[Evaluation]:
     """Controllers of one fixed-gain law that differ only in their gains, controller j over
     ``seeds[j]``: one batched call of the engine for all of them (one member per controller and
-    seed), then a recorded episode of each one's first seed. Equal, member for member, to
-    evaluating each on its own (tested)."""
+    seed), then a recorded episode of each one's first seed (``record``; without it, statistics
+    only: each Evaluation's episode is None, as a search's trials need). Equal, member for
+    member, to evaluating each on its own (tested)."""
     from auvctl.control import SlidingModeController
     from auvctl.control.diismc import DIISMC
 
@@ -142,8 +143,8 @@ def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds:
         start += len(own_seeds)
         own = BatchResult(status=batch.status[part], reason=batch.reason[part], n_samples=batch.n_samples[part],
                           dt=batch.dt, error_stats=batch.error_stats[part], control_stats=batch.control_stats[part])
-        episode = run_episode(scenario, controller, seed=own_seeds[0])
-        steps = int(np.sum(np.maximum(own.n_samples - 1, 0))) + max(len(episode.t) - 1, 0)
+        episode = run_episode(scenario, controller, seed=own_seeds[0]) if record else None
+        steps = int(np.sum(np.maximum(own.n_samples - 1, 0))) + (max(len(episode.t) - 1, 0) if record else 0)
         out.append(Evaluation(name, list(own_seeds), own, episode, share + time.perf_counter() - t1, steps))
     return out
 

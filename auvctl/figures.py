@@ -281,6 +281,56 @@ def tuning_history(trials: list[dict], objective: str, direction: str, search: d
     return fig
 
 
+def pareto_front(trials: list[dict], references: dict[str, tuple[float, float] | None], objectives: list[str],
+                 study: str, n_seeds: int, saved: list[int] = ()) -> Figure:
+    """`auvctl front`: objective 1 against objective 2 for every completed trial (faint), the
+    non-dominated ones as a staircase with their trial numbers, the saved ones ringed, and the
+    reference controllers as labelled markers (None: it diverged, listed in the legend only)."""
+    import numpy as np
+
+    plt = _pyplot()
+    first, second = objectives
+    fig, ax = plt.subplots(figsize=(8.5, 6.0))
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.1, top=0.91)
+    done = [t for t in trials if t["state"] == "complete" and t[first] is not None and t[second] is not None]
+    front = sorted((t for t in done if t["on_front"]), key=lambda t: t[first])
+    ax.plot([t[first] for t in done], [t[second] for t in done], "o", ms=3.5, color="0.55", alpha=0.35,
+            label=f"trials ({len(done)} completed of {len(trials)})")
+    if front:
+        xs, ys = [t[first] for t in front], [t[second] for t in front]
+        ax.plot(xs, ys, "-", drawstyle="steps-post", color="tab:blue", lw=1.2, alpha=0.8)
+        ax.plot(xs, ys, "o", ms=5, color="tab:blue", label=f"front ({len(front)} non-dominated)")
+        step = max(1, len(front) // 30)  # the trial numbers, for --save (every one up to 30 points)
+        for t in front[::step]:
+            ax.annotate(str(t["trial"]), (t[first], t[second]), xytext=(3, 3), textcoords="offset points",
+                        fontsize=6, color="tab:blue")
+    ringed = [t for t in done if t["trial"] in set(saved)]
+    if ringed:
+        ax.plot([t[first] for t in ringed], [t[second] for t in ringed], "o", ms=11, mfc="none", mec="k",
+                mew=1.2, label="saved (controller=front_...)")
+    markers = ["*", "D", "s", "^", "P", "X", "v", "h"]
+    colours = ["tab:red", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
+    for i, (label, point) in enumerate(references.items()):
+        style = {"marker": markers[i % len(markers)], "color": colours[i % len(colours)], "ls": "none",
+                 "ms": 14 if markers[i % len(markers)] == "*" else 9, "mec": "k", "mew": 0.6}
+        if point is None or not all(v is not None and np.isfinite(v) for v in point):
+            ax.plot([], [], **style, label=f"{label}: diverged")
+            continue
+        ax.plot([point[0]], [point[1]], **style, label=label, zorder=5)
+        ax.annotate(label, point, xytext=(7, -3), textcoords="offset points", fontsize=8, color=style["color"])
+    shown = [v for t in done for v in (t[first], t[second])] + [
+        v for p in references.values() if p is not None for v in p if v is not None]
+    if shown and min(shown) > 0:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel(f"{first} (minimized)")
+    ax.set_ylabel(f"{second} (minimized)")
+    ax.grid(True, which="both", lw=0.4, alpha=0.4)
+    ax.legend(fontsize="small", loc="upper right")
+    ax.set_title(f"Constant-gain front, study {study}: {first} vs {second} over {n_seeds} seeds", fontsize=10)
+    return fig
+
+
 def save_figure(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as a PNG and free it."""
     plt = _pyplot()

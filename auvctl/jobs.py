@@ -388,6 +388,13 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     return run_training(command, cfg_node, overrides)
 
 
+def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """`front`: see :mod:`auvctl.front` (optuna loads only here)."""
+    from auvctl.front import front_job as run_front
+
+    return run_front(command, cfg_node, overrides)
+
+
 def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`robustness`: see :mod:`auvctl.robustness`."""
     from auvctl.robustness import robustness_job as run_grid
@@ -401,6 +408,7 @@ JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
     "compare": compare_job,
     "train": train_job,
     "tune": tune_job,
+    "front": front_job,
     "robustness": robustness_job,
 }
 

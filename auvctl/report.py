@@ -128,6 +128,34 @@ def _tuning(tune: dict[str, Any], shown: int = 10) -> Table:
     return table
 
 
+def _front(front: dict[str, Any], shown: int = 25) -> list[Table]:
+    """The front's points (by the first objective; all trials in tables/front of the run) and
+    where each reference controller stands against them."""
+    first, second = front["objectives"]
+    names = list(front["search"])
+    points = sorted((t for t in front["trials"] if t["on_front"]), key=lambda t: t[first])
+    step = max(1, -(-len(points) // shown))
+    which = f"{len(points)} (one in {step} shown)" if step > 1 else f"{len(points)}"
+    table = Table(title=f"Front {front['study']}: {which} non-dominated of {front['trials_now']} trials "
+                        f"({front['pruned']} pruned, {front['trials_now'] - front['trials_before']} new), "
+                        f"{len(front['seeds'])} seeds", title_justify="left")
+    for column in ("trial", first, second, *names):
+        table.add_column(column, justify="right")
+    for t in points[::step]:
+        table.add_row(str(t["trial"]), _fmt(t[first]), _fmt(t[second]), *(_fmt(t.get(n)) for n in names))
+    refs = Table(title="References on the same scenario and seeds (dominated by: trials better in both; "
+                       f"vs front: {first} below the front's at its {second}, %)", title_justify="left")
+    for column in ("reference", first, second, "dominated by", "vs front %"):
+        refs.add_column(column, justify="left" if column == "reference" else "right")
+    for entry in front["references"].values():
+        if entry["status"] != "completed":
+            refs.add_row(entry["label"], "[red]diverged[/red]", "", "", "")
+            continue
+        refs.add_row(entry["label"], _fmt(entry[first]), _fmt(entry[second]), str(entry["dominated_by"]),
+                     _fmt(entry["vs_front_pct"]))
+    return [table, refs]
+
+
 def _robustness(grid: dict[str, Any]) -> list[Table]:
     """One table per controller: rows compensation x noise, columns mismatch x saturation; a cell
     shows the metric's mean over its completed seeds and how many seeds diverged."""
@@ -190,6 +218,13 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
             if run["tune"].get("use"):
                 console.print(f"best gains written to {run['tune']['controller_yaml']}; use them with "
                               f"[bold]{run['tune']['use']}[/bold] (e.g. auvctl eval {run['tune']['use']})")
+        elif report["command"] == "front":
+            for table in _front(run["front"]):
+                console.print(table)
+            for saved in run["front"]["saved"]:
+                console.print(f"trial {saved['trial']} written to {saved['controller_yaml']}; use it with "
+                              f"[bold]{saved['use']}[/bold] (e.g. auvctl eval {saved['use']})")
+            console.print(f"save a point: {run['front']['save_with']}")
         elif report["command"] == "robustness":
             for table in _robustness(run["robustness"]):
                 console.print(table)

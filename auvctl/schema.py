@@ -564,6 +564,100 @@ class TuneConfig(EvalConfig):
             yield "tune.search", list(self.tune.search), f"names none of {name}'s gains"
 
 
+# The statistics a constant-gain front (`auvctl front`) trades off: two of them, both minimized.
+FRONT_OBJECTIVES = ("pose_rms", "mean_std_12", "chattering", "effort_net")
+# What `auvctl front` searches by default: wider than Table 3's ranges in every gain.
+FRONT_RANGES = {"lam1": [0.5, 20.0], "mu": [0.0, 10.0], "xi": [0.001, 0.2], "lam": [0.5, 20.0],
+                "beta": [0.001, 0.3], "a": [0.01, 0.99]}
+GAIN_DOMAINS = {"lam1": "> 0", "mu": ">= 0", "xi": "> 0", "lam": "> 0", "beta": "> 0", "a": "in (0, 1)"}
+DEFAULT_FRONT_TRIALS = 200  # n_trials of `auvctl front` when null and nothing is saved
+
+
+class FrontSampler(enum.Enum):
+    nsga2 = "nsga2"  # NSGA-II: a generation of front.population trials is one batched evaluation
+    tpe = "tpe"  # multi-objective TPE, front.population trials asked (constant liar) per batch
+
+
+def _in_domain(name: str, low: float, high: float) -> bool:
+    if name == "mu":
+        return low >= 0
+    return low > 0 and (name != "a" or high < 1)
+
+
+@dataclass
+class FrontSettings:
+    """Optuna's multi-objective search of a law's constant gains (`auvctl front`): each trial one
+    gain set shared by the six DOFs, evaluated over ``eval.seeds``; both objectives minimized."""
+
+    objectives: list[str] = field(default_factory=lambda: ["pose_rms", "chattering"])
+    sampler: FrontSampler = FrontSampler.nsga2
+    population: int = 25  # trials per generation (nsga2) or batch (tpe): one batched engine call
+    study: str | None = None  # null: front_<controller>_<objective 1>_<objective 2>; the same name resumes it
+    storage: str = "sqlite:///runs/optuna.db"
+    sampler_seed: int = 0
+    search: dict[str, list[float]] = field(default_factory=lambda: {k: list(v) for k, v in FRONT_RANGES.items()})
+    log: list[str] = field(default_factory=lambda: ["lam1", "xi", "lam", "beta"])  # sampled log-uniformly
+    save: list[int] = field(default_factory=list)  # completed trials to write as controller=front_<study>_<n>
+    output_dir: str = "runs/conf/controller"
+
+    def check(self) -> Iterator[Violation]:
+        objectives = list(self.objectives)
+        unknown = [o for o in objectives if o not in FRONT_OBJECTIVES]
+        if len(objectives) != 2 or unknown or objectives[0] == objectives[1]:
+            what = f" ({', '.join(map(repr, unknown))} is not one)" if unknown else ""
+            yield "objectives", objectives, f"must be two different statistics of {', '.join(FRONT_OBJECTIVES)}{what}"
+        if not (isinstance(self.population, int) and self.population >= 2):
+            yield "population", self.population, "must be >= 2 trials"
+        if self.sampler_seed < 0:
+            yield "sampler_seed", self.sampler_seed, "must be >= 0"
+        if not self.search:
+            yield "search", self.search, "must name at least one gain"
+        for name, bounds in self.search.items():
+            if name not in FRONT_RANGES:
+                yield f"search.{name}", bounds, f"not a searchable gain ({', '.join(FRONT_RANGES)})"
+            elif (len(bounds) != 2 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
+                  or not bounds[0] < bounds[1]):
+                yield f"search.{name}", bounds, "must be [low, high] with low < high"
+            elif not _in_domain(name, *bounds):
+                yield f"search.{name}", bounds, f"must lie where {name} is valid ({name} {GAIN_DOMAINS[name]})"
+        for name in self.log:
+            if name not in self.search:
+                yield "log", list(self.log), f"{name!r} is not a gain of front.search"
+            elif self.search[name][0] <= 0:
+                yield "log", list(self.log), f"{name!r} is sampled log-uniformly: its low bound must be > 0"
+        if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in self.save):
+            yield "save", list(self.save), "must be trial numbers >= 0"
+        elif len(set(self.save)) != len(self.save):
+            yield "save", list(self.save), "must not name a trial twice"
+        if self.study is not None and not re.fullmatch(r"[A-Za-z0-9_-]+", self.study):
+            yield "study", self.study, "must be letters, digits, '_' or '-' (it names the saved controllers' files)"
+
+
+@dataclass
+class FrontConfig(EvalConfig):
+    """Root config of `auvctl front`: the evaluation scenario, the law whose constant gains are
+    searched (``controller``), the reference controllers placed on the front, Optuna's search."""
+
+    n_trials: int | None = None  # trials added to the study; null: DEFAULT_FRONT_TRIALS, or 0 with front.save
+    references: dict[str, Any] = field(default_factory=dict)  # name -> controller config, placed on the front
+    front: FrontSettings = field(default_factory=FrontSettings)
+
+    def trials_to_add(self) -> int:
+        if self.n_trials is not None:
+            return self.n_trials
+        return 0 if self.front.save else DEFAULT_FRONT_TRIALS
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        if self.n_trials is not None and self.n_trials < 0:
+            yield "n_trials", self.n_trials, "must be >= 0 (0: no new trials, the front as it is)"
+        name = getattr(self.controller, "name", None)
+        if name == "diismc":
+            yield "controller", name, "diismc's gains come from its policy: search smc or iismc (policy= places it)"
+        elif not any(hasattr(self.controller, k) for k in self.front.search):
+            yield "front.search", list(self.front.search), f"names none of {name}'s gains"
+
+
 @dataclass
 class RobustnessSettings:
     """The grid of `auvctl robustness`: every controller crossed with each value below, each
@@ -640,6 +734,7 @@ def register_configs() -> None:
     cs.store(group="schema/eval", name="eval", node=EvalSettings)
     cs.store(group="schema", name="train", node=TrainConfig)
     cs.store(group="schema", name="tune", node=TuneConfig)
+    cs.store(group="schema", name="front", node=FrontConfig)
     cs.store(group="schema", name="robustness", node=RobustnessConfig)
     cs.store(group="schema/env", name="env", node=EnvConfig)
     cs.store(group="schema/trainer", name="trainer", node=TrainerConfig)

@@ -23,7 +23,7 @@ def group_options() -> list[tuple[str, str]]:
     return found
 
 
-PRIMARY = ("simulate", "eval", "compare", "train", "tune", "robustness")
+PRIMARY = ("simulate", "eval", "compare", "train", "tune", "front", "robustness")
 ONLY_IN = {"env": "train", "trainer": "train"}  # groups that one primary config alone has
 
 

@@ -1,0 +1,457 @@
+"""`auvctl front`: the constant-gain front, Optuna's multi-objective search of a law's constant gains.
+
+Does a learned gain schedule (DIISMC) beat every constant gain, and where? A trial is one set of
+constant gains of ``controller`` (IISMC or SMC; each gain shared by the six DOFs, as the DIISMC
+policy sets them), drawn from ``front.search`` (wider than Table 3 by default) and evaluated on
+the evaluation scenario over ``eval.seeds`` seeds; its values are the two ``front.objectives``
+(default pose_rms and chattering), both minimized. NSGA-II (``front.sampler``) asks a generation
+of ``front.population`` trials at once, and the whole generation, every trial on every seed, is
+one batched call of the engine (:func:`auvctl.evaluation.evaluate_gain_sets`, statistics only).
+A trial that diverges on any seed is pruned. The reference controllers (``references``: Table 3's
+SMC and IISMC, DIISMC with the shipped policy and with ``policy=`` if another is given) are
+evaluated on the same scenario and seeds and placed on the front.
+
+The study lives in ``front.storage`` (``sqlite:///runs/optuna.db``, beside `auvctl tune`'s) under
+``front.study``: the same command again adds ``n_trials`` more. Optuna's own bookkeeping on an
+sqlite store costs ~0.25 s a trial when a generation's trials are asked at once (every ask reads
+the running ones back), so the search runs on an in-memory copy of the study and each finished
+generation is written to the store in one go: an interrupted search keeps its finished
+generations. ``front.save`` (``--save N``) writes completed trials as controller options,
+``<front.output_dir>/front_<study>_<trial>.yaml`` (``controller=front_<study>_<trial>``).
+
+One MLflow run per command, no child runs: ``tables/front`` (every trial: gains, the objectives,
+the other statistics, its Pareto rank, whether it is on the front), ``tables/references`` and
+``figures/pareto_front.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from auvctl.control import build_controller
+from auvctl.errors import ConfigError
+from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
+from auvctl.sim import Scenario
+
+SAVED_PREFIX = "front_"
+STATISTICS = ("pose_rms", "mean_std_12", "effort", "effort_net", "chattering")  # kept for every trial
+IDENTITY_ATTR = "auvctl_front"  # the study's user attribute: what its trials were made with
+KEPT_ATTR = "auvctl"  # a trial's user attribute: its statistics (and a pruned one's reason)
+
+
+# --- non-dominated sorting (both objectives minimized) ---------------------------------------
+
+
+def dominates(a: Any, b: Any) -> bool:
+    """``a`` dominates ``b``: no worse in every objective and better in at least one."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return bool(np.all(a <= b) and np.any(a < b))
+
+
+def pareto_ranks(points: Any) -> np.ndarray:
+    """Each point's Pareto rank, all objectives minimized: 1 for the non-dominated points, 2 for
+    those dominated only by rank-1 points, and so on; 0 for a point with a non-finite value
+    (ranked nowhere). Equal points share a rank. ``points``: (n, m)."""
+    values = np.asarray(points, dtype=float)
+    if values.ndim == 1:  # one objective
+        values = values[:, None]
+    ranks = np.zeros(len(values), dtype=int)
+    left = np.flatnonzero(np.all(np.isfinite(values), axis=1))
+    rank = 0
+    while left.size:
+        rank += 1
+        v = values[left]
+        # dominated[i, j]: point j dominates point i
+        no_worse = np.all(v[None, :, :] <= v[:, None, :], axis=2)
+        better = np.any(v[None, :, :] < v[:, None, :], axis=2)
+        first = ~np.any(no_worse & better, axis=1)
+        ranks[left[first]] = rank
+        left = left[~first]
+    return ranks
+
+
+def non_dominated(points: Any) -> np.ndarray:
+    """A mask of the non-dominated points (rank 1 of :func:`pareto_ranks`)."""
+    return pareto_ranks(points) == 1
+
+
+# --- the study ---------------------------------------------------------------------------------
+
+
+def study_name(cfg: Any) -> str:
+    first, second = cfg.front.objectives
+    return cfg.front.study or f"front_{cfg.controller.name}_{first}_{second}"
+
+
+def search_space(cfg: Any) -> dict[str, Any]:
+    """The searched gains the controller has (SMC has no mu, beta, a) as Optuna distributions."""
+    from optuna.distributions import FloatDistribution
+
+    return {name: FloatDistribution(float(lo), float(hi), log=name in cfg.front.log)
+            for name, (lo, hi) in cfg.front.search.items() if hasattr(cfg.controller, name)}
+
+
+def _bounds(space: dict[str, Any]) -> dict[str, list[float]]:
+    return {k: [d.low, d.high] for k, d in space.items()}
+
+
+def study_identity(cfg: Any) -> dict[str, Any]:
+    """What makes a study's trials comparable: the law, objectives, search space, seeds and every
+    other value of the config (the searched gains, the search's own settings, the references and
+    the tracking store aside)."""
+    space = search_space(cfg)
+    rest = {k: v for k, v in dataclasses.asdict(cfg).items()
+            if k not in ("front", "n_trials", "mlflow", "references", "policy")}
+    rest["controller"] = {k: v for k, v in rest["controller"].items() if k not in space}
+    digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return {"controller": cfg.controller.name, "objectives": list(cfg.front.objectives),
+            "search": _bounds(space), "log": sorted(k for k, d in space.items() if d.log),
+            "seeds": cfg.eval.seed_list(), "config": digest}
+
+
+def _load_stored(cfg: Any) -> Any | None:
+    """The stored study of this name, or None (no store, or no such study). Creates nothing."""
+    import optuna
+
+    url = cfg.front.storage
+    local = _local_file(url)
+    if local is not None and not local.is_file():
+        return None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        return optuna.load_study(study_name=study_name(cfg), storage=_storage(url))
+    except KeyError:
+        return None
+
+
+def check_front(cfg: Any, scenario: Scenario | None = None) -> None:
+    """Before any run: every reference controller builds (a DIISMC's policy loads), a stored
+    study of this name is a front made with this config's settings, and every trial
+    ``front.save`` names is a completed trial of it (ConfigError otherwise, naming the key)."""
+    import optuna
+
+    scenario = scenario or Scenario.from_config(cfg)
+    for ref_name, ctrl in reference_configs(cfg).items():
+        try:
+            build_controller(ctrl, scenario)
+        except ConfigError as exc:  # named as the references' key, not the searched controller's
+            key = exc.key.replace("controller.", f"references.{ref_name}.", 1) if exc.key.startswith(
+                "controller.") else exc.key
+            raise ConfigError(key, exc.value, exc.rule) from None
+    name = study_name(cfg)
+    study = _load_stored(cfg)
+    if study is not None:
+        stored = study.user_attrs.get(IDENTITY_ATTR)
+        if len(study.directions) != 2 or stored is None:
+            raise ConfigError("front.study", name, "is a study of another kind in front.storage (auvctl tune's?); "
+                                                   "choose another front.study")
+        identity = study_identity(cfg)
+        if stored != identity:
+            changed = ", ".join(k for k in identity if stored.get(k) != identity[k])
+            raise ConfigError("front.study", name, f"was made with another {changed}: its trials would not "
+                              "compare; choose another front.study (or the settings it was made with)")
+    if cfg.front.save:
+        trials = [] if study is None else study.get_trials(deepcopy=False)
+        complete = {t.number for t in trials if t.state == optuna.trial.TrialState.COMPLETE}
+        missing = [n for n in cfg.front.save if n not in complete]
+        if missing:
+            where = (f"study {name} has no trials yet" if not trials else
+                     f"study {name} has {len(trials)} trials, {len(complete)} of them completed")
+            raise ConfigError("front.save", list(cfg.front.save),
+                              f"trial {missing[0]} is not a completed trial ({where})")
+
+
+JOURNAL = "journal:///"  # front.storage=journal:///runs/front.log: Optuna's journal file, ~10x faster writes
+
+
+def _local_file(url: str) -> Path | None:
+    for prefix in ("sqlite:///", JOURNAL):
+        if url.startswith(prefix):
+            return Path(url.removeprefix(prefix))
+    return None
+
+
+def _storage(url: str) -> Any:
+    """Optuna's storage at ``url``: a database (RDB URL) or a journal file (journal:///path);
+    a local file's folder is created first."""
+    import optuna
+
+    local = _local_file(url)
+    if local is not None:
+        local.parent.mkdir(parents=True, exist_ok=True)
+    if url.startswith(JOURNAL):
+        from optuna.storages.journal import JournalFileBackend
+
+        return optuna.storages.JournalStorage(JournalFileBackend(str(local)))
+    return optuna.storages.RDBStorage(url)
+
+
+def _sampler(cfg: Any, before: int) -> Any:
+    """Seeded by the study's size too: a resumed study goes on sampling where it was."""
+    import optuna
+
+    seed = cfg.front.sampler_seed + before
+    if cfg.front.sampler.value == "tpe":
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
+    return optuna.samplers.NSGAIISampler(population_size=cfg.front.population, seed=seed)
+
+
+# --- evaluation ----------------------------------------------------------------------------------
+
+
+def trial_outcome(ev: Evaluation, objectives: list[str]) -> tuple[list[float] | None, dict[str, Any]]:
+    """A trial's two values (None when it is pruned) and what it keeps, one user attribute (each
+    costs the store a write): its statistics, and why it was pruned."""
+    summary = ev.summary()
+    kept: dict[str, Any] = {k: json_number(summary[k]) for k in STATISTICS}
+    values = [float(summary[o]) for o in objectives]
+    if ev.status != "completed" or not all(math.isfinite(v) for v in values):
+        kept["reason"] = ev.reason or f"{objectives} are {values}"
+        return None, kept
+    return values, kept
+
+
+def evaluate_gain_batch(cfg: Any, scenario: Scenario, params: list[dict[str, float]],
+                        seeds: list[int]) -> list[Evaluation]:
+    """Each gain set on ``controller`` over ``seeds``, all in one batched engine call."""
+    controllers = [build_controller(dataclasses.replace(cfg.controller, **p), scenario) for p in params]
+    return evaluate_gain_sets(scenario, controllers, [seeds] * len(controllers), cfg.controller.name, record=False)
+
+
+def search(cfg: Any, scenario: Scenario, stored: Any, n_trials: int, seeds: list[int],
+           progress: Any = None) -> None:
+    """Add ``n_trials`` trials to ``stored``: batches of ``front.population`` asked from an
+    in-memory copy of the study, each batch one engine call, then written to the store."""
+    import optuna
+
+    space = search_space(cfg)
+    objectives = list(cfg.front.objectives)
+    finished = [t for t in stored.get_trials(deepcopy=False) if t.state.is_finished()]
+    work = optuna.create_study(directions=["minimize", "minimize"], sampler=_sampler(cfg, len(finished)))
+    work.add_trials(finished)
+    done = 0
+    while done < n_trials:
+        t0 = time.perf_counter()
+        asked = [work.ask(space) for _ in range(min(cfg.front.population, n_trials - done))]
+        evaluations = evaluate_gain_batch(cfg, scenario, [t.params for t in asked], seeds)
+        pruned = 0
+        for trial, ev in zip(asked, evaluations, strict=True):
+            values, kept = trial_outcome(ev, objectives)
+            trial.set_user_attr(KEPT_ATTR, kept)
+            if values is None:
+                pruned += 1
+                work.tell(trial, state=optuna.trial.TrialState.PRUNED)
+            else:
+                work.tell(trial, values)
+        everything = work.get_trials(deepcopy=False)
+        stored.add_trials([everything[t.number] for t in asked])
+        done += len(asked)
+        if progress is not None:
+            progress(done, n_trials, len(asked), pruned, time.perf_counter() - t0)
+
+
+def reference_configs(cfg: Any) -> dict[str, Any]:
+    """The controllers placed on the front: ``references``, and DIISMC with the shipped policy
+    beside one whose policy is another (``policy=``)."""
+    from auvctl.schema import DIISMCConfig
+
+    out: dict[str, Any] = {}
+    shipped = any(isinstance(c, DIISMCConfig) and c.policy == "shipped" for c in cfg.references.values())
+    for name, ctrl in cfg.references.items():
+        if isinstance(ctrl, DIISMCConfig) and ctrl.policy != "shipped" and not shipped:
+            out[f"{name}_shipped"] = dataclasses.replace(ctrl, policy="shipped")
+            shipped = True
+        out[name] = ctrl
+    return out
+
+
+def reference_label(name: str, ctrl: Any) -> str:
+    """A reference's name on the figure: a DIISMC's with its policy."""
+    policy = getattr(ctrl, "policy", None)
+    return name if policy is None else f"{name} ({policy})"
+
+
+def evaluate_references(cfg: Any, scenario: Scenario, seeds: list[int]) -> dict[str, tuple[Any, Evaluation]]:
+    return {name: (ctrl, evaluate(scenario, build_controller(ctrl, scenario), seeds, name))
+            for name, ctrl in reference_configs(cfg).items()}
+
+
+# --- tables ---------------------------------------------------------------------------------------
+
+
+def kept(trial: Any) -> dict[str, Any]:
+    return trial.user_attrs.get(KEPT_ATTR) or {}
+
+
+def front_table(trials: list[Any], space: dict[str, Any], objectives: list[str]) -> pd.DataFrame:
+    """Every trial: state, gains, the two objectives, its Pareto rank (1: on the front; 0 and
+    None: pruned), on_front, the other statistics and a pruned trial's reason."""
+    import optuna
+
+    complete = optuna.trial.TrialState.COMPLETE
+    rows = []
+    for t in trials:
+        ok = t.state == complete
+        rows.append({"trial": t.number, "state": t.state.name.lower(), **{k: t.params.get(k) for k in space},
+                     **{o: (t.values[i] if ok else None) for i, o in enumerate(objectives)},
+                     **{f"stat.{k}": kept(t).get(k) for k in STATISTICS if k not in objectives},
+                     "reason": kept(t).get("reason", "")})
+    frame = pd.DataFrame(rows, columns=["trial", "state", *space, *objectives,
+                                        *(f"stat.{k}" for k in STATISTICS if k not in objectives), "reason"])
+    points = frame[objectives].to_numpy(dtype=float) if len(frame) else np.zeros((0, 2))
+    ranks = pareto_ranks(points)
+    frame.insert(3 + len(space), "rank", pd.Series([int(r) if r else None for r in ranks], index=frame.index,
+                                                   dtype=object))
+    frame.insert(4 + len(space), "on_front", ranks == 1)
+    return frame.set_index("trial")
+
+
+def compare_to_front(point: list[float], table: pd.DataFrame, objectives: list[str]) -> dict[str, Any]:
+    """Where a controller stands against the trials: how many dominate it, and the front's
+    ``objectives[0]`` at its ``objectives[1]`` (the best of the trials no worse in the second),
+    with its own as a % reduction of that (> 0: it beats every constant gain there)."""
+    first, second = objectives
+    done = table[table.state == "complete"]
+    values = done[[first, second]].to_numpy(dtype=float)
+    dominated_by = int(sum(dominates(v, point) for v in values))
+    within = done[done[second] <= point[1]]
+    best = float(within[first].min()) if len(within) else None
+    return {"dominated_by": dominated_by, "dominated": dominated_by > 0,
+            f"front_{first}_at_its_{second}": best,
+            "vs_front_pct": None if best is None or best == 0 else 100.0 * (best - point[0]) / best}
+
+
+def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:
+    def value(v: Any) -> Any:
+        if isinstance(v, (bool, np.bool_)):
+            return bool(v)
+        if isinstance(v, (float, np.floating)):
+            return json_number(v)
+        if isinstance(v, np.integer):
+            return int(v)
+        return v
+    return [{"trial": int(idx), **{k: value(v) for k, v in row.items()}} for idx, row in frame.iterrows()]
+
+
+# --- the job ----------------------------------------------------------------------------------------
+
+
+def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    import optuna
+
+    from auvctl.jobs import config_objects, config_record, open_job_run
+    from auvctl.report import stderr_console
+    from auvctl.tracking import PARENT_ENV
+    from auvctl.tuning import write_controller_yaml
+
+    cfg, container = config_objects(cfg_node)
+    scenario = Scenario.from_config(cfg)
+    space, seeds = search_space(cfg), cfg.eval.seed_list()
+    objectives, name, n_trials = list(cfg.front.objectives), study_name(cfg), cfg.trials_to_add()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    check_front(cfg, scenario)  # (again: the CLI checked before any run; the library may call this directly)
+    stored = optuna.create_study(study_name=name, storage=_storage(cfg.front.storage), load_if_exists=True,
+                                 directions=["minimize", "minimize"])
+    if IDENTITY_ATTR not in stored.user_attrs:
+        stored.set_user_attr(IDENTITY_ATTR, study_identity(cfg))
+    before = len(stored.get_trials(deepcopy=False))
+    console = stderr_console()
+
+    def progress(done: int, total: int, batch: int, pruned: int, wall: float) -> None:
+        console.print(f"front: {done}/{total} trials ({batch} x {len(seeds)} seeds in {wall:.1f} s, "
+                      f"{pruned} pruned), {time.perf_counter() - t0:.1f} s", soft_wrap=True)
+
+    tags = {"controller": cfg.controller.name, "study": name, "objectives": " vs ".join(objectives)}
+    # the run is open while the search runs: an error or Ctrl-C there ends it FAILED or KILLED
+    with open_job_run(command, cfg, f"front-{cfg.controller.name}", overrides, tags,
+                      os.environ.get(PARENT_ENV)) as run:
+        config_record(container).write(run)
+        if n_trials:
+            t0 = time.perf_counter()
+            search(cfg, scenario, stored, n_trials, seeds, progress)
+        references = evaluate_references(cfg, scenario, seeds)
+        trials = stored.get_trials(deepcopy=False)
+        table = front_table(trials, space, objectives)
+        refs = {}
+        for ref_name, (ctrl, ev) in references.items():
+            summary = ev.summary()
+            entry: dict[str, Any] = {"label": reference_label(ref_name, ctrl), "controller": ctrl.name,
+                                     "policy": getattr(ctrl, "policy", None), "status": ev.status,
+                                     "reason": ev.reason, **{k: json_number(summary[k]) for k in STATISTICS}}
+            if ev.status == "completed":
+                entry.update(compare_to_front([summary[o] for o in objectives], table, objectives))
+            refs[ref_name] = entry
+        saved = []
+        by_number = {t.number: t for t in trials}
+        for number in cfg.front.save:
+            trial = by_number[number]
+            controller = f"{SAVED_PREFIX}{name}_{number}"
+            values = ", ".join(f"{o} {v:.6g}" for o, v in zip(objectives, trial.values, strict=True))
+            note = (f"auvctl front: study {name}, trial {number} of {len(trials)} "
+                    f"({'on' if table.loc[number, 'on_front'] else 'off'} the front), {values} "
+                    f"over {len(seeds)} seeds")
+            path = write_controller_yaml(container, trial.params, Path(cfg.front.output_dir), controller, note)
+            saved.append({"trial": number, "controller_yaml": str(path.resolve()), "use": f"controller={controller}",
+                          **{o: json_number(v) for o, v in zip(objectives, trial.values, strict=True)}})
+            run.log_files([path], "controller")
+        on_front = table[table.on_front].sort_values(objectives[0])
+        completed, pruned = int((table.state == "complete").sum()), int((table.state == "pruned").sum())
+        run.log_table(table, "tables/front")
+        if refs:
+            run.log_table(pd.DataFrame(refs).T.rename_axis("reference"), "tables/references")
+        metrics = {"trials": len(table), "completed": completed, "pruned": pruned, "front_size": len(on_front)}
+        for ref_name, entry in refs.items():
+            for key in (*objectives, "dominated_by", "vs_front_pct"):
+                if isinstance(entry.get(key), (int, float)):
+                    metrics[f"{ref_name}.{key}"] = float(entry[key])
+        run.log_metrics(metrics)
+        status = "completed" if completed or not len(table) else "diverged"
+        reason = "" if status == "completed" else f"every trial of study {name} diverged"
+        run.set_tags({"status": status, "reason": reason, "front": " ".join(str(n) for n in on_front.index)})
+        if cfg.mlflow.log_figures:
+            _log_figure(run, table, refs, objectives, name, len(seeds), [s["trial"] for s in saved])
+        if status != "completed":
+            run.fail(reason)
+    result = {"study": name, "storage": cfg.front.storage, "controller": cfg.controller.name,
+              "objectives": objectives, "sampler": cfg.front.sampler.value, "population": cfg.front.population,
+              "search": _bounds(space), "log": sorted(k for k, d in space.items() if d.log), "seeds": seeds,
+              "trials_before": before, "trials_now": len(table), "pruned": pruned,
+              "front": [int(n) for n in on_front.index],
+              "trials": _records(table[["state", *space, *objectives, "rank", "on_front"]]),
+              "references": refs, "saved": saved,
+              "save_with": save_command(name, overrides)}
+    return {"run_id": run.run_id, "status": status, "reason": reason, "controllers": {}, "front": result}
+
+
+# Overrides that only steer the search (not what its trials ran): left out of the save command.
+SEARCH_ONLY = ("n_trials=", "front.save=", "front.sampler=", "front.population=", "front.sampler_seed=",
+               "front.study=", "hydra.")
+
+
+def save_command(study: str, overrides: list[str]) -> str:
+    """The command that saves a trial of this study: its name, and the overrides its trials ran with."""
+    kept = [o for o in overrides if not o.lstrip("+~").startswith(SEARCH_ONLY)]
+    return " ".join(["auvctl front", f"--study {study}", *kept, "--save <trial>"])
+
+
+def _log_figure(run: Any, table: pd.DataFrame, refs: dict[str, Any], objectives: list[str], study: str,
+                n_seeds: int, saved: list[int]) -> None:
+    import tempfile
+
+    from auvctl.figures import pareto_front, save_figure
+
+    points = {entry["label"]: (entry[objectives[0]], entry[objectives[1]]) if entry["status"] == "completed"
+              else None for entry in refs.values()}
+    with tempfile.TemporaryDirectory(prefix="auvctl-front-") as folder:
+        fig = pareto_front(_records(table), points, objectives, study, n_seeds, saved)
+        run.log_files([save_figure(fig, Path(folder) / "pareto_front.png")], "figures")
