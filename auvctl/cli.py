@@ -455,7 +455,7 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
         finally:
             _stop_parallel_workers()
         results = _collect_results(sweep_dir, jobs)
-        summary = _log_sweep_summary(parent, results, objective)
+        summary = _log_sweep_summary(parent, results, objective, training=command == "train")
     return results, parent.run_id, summary
 
 
@@ -528,13 +528,19 @@ def _collect_results(folder: Path, jobs: list[list[str]] | None, single: bool = 
     return results
 
 
-def _log_sweep_summary(parent: Any, results: list[dict[str, Any]], objective: Objective) -> dict[str, Any]:
+def _log_sweep_summary(parent: Any, results: list[dict[str, Any]], objective: Objective,
+                       training: bool = False) -> dict[str, Any]:
     """The jobs table and the best job on the multirun's parent; returns the summary."""
     import pandas as pd
 
-    from auvctl.sweep import summarise
+    from auvctl.sweep import summarise, training_seeds
 
     summary = summarise(results, objective)
+    if training:  # a training run per seed: every seed and their mean and spread
+        training = summary["training"] = training_seeds(results)
+        parent.log_table(pd.DataFrame(training["seeds"]).set_index("job"), "tables/seeds")
+        parent.log_metrics({f"seeds.{key}.{part}": value[part] for key, value in training["statistics"].items()
+                            for part in ("mean", "spread")})
     rows = []
     for r, job in zip(results, summary["jobs"], strict=True):
         row = {"job": r["job"], "overrides": " ".join(r["overrides"]), "status": r["status"],
@@ -733,6 +739,9 @@ def train(
     episodes: int = typer.Option(None, "--episodes", help="trainer.episodes=<n>"),
     seed: int = typer.Option(None, "--seed", help="seed=<n>: the run's seed (networks, noise, episodes)"),
     trainer: str = typer.Option(None, "--trainer", help="trainer=<name>: ddpg | td3"),
+    seeds: int = typer.Option(None, "--seeds", min=1,
+                              help="N training seeds 0..N-1 as a multirun, in parallel on all cores: one parent "
+                                   "run with every seed's evaluation and their mean and spread"),
     as_json: bool = JSON,
     debug: bool = DEBUG,
 ) -> None:
@@ -748,7 +757,17 @@ def train(
                   "(trainer.episodes) and mlflow.* may change", debug, BadInput(shown))
     options = {"resume": resume if "resume=" not in " ".join(ctx.args) else None, "trainer.episodes": episodes,
                "seed": seed, "trainer": trainer}
-    execute("train", ctx.args, options, False, as_json, debug)
+    multirun = False
+    if seeds is not None:
+        if resume or seed is not None or any(a.startswith("seed=") for a in ctx.args):
+            _fail(f"--seeds={seeds}: trains seeds 0..{seeds - 1}; it does not go with --resume, --seed or seed=",
+                  debug, BadInput("--seeds"))
+        options["seed"] = ",".join(str(s) for s in range(seeds))
+        if seeds > 1 and not any(a.startswith("hydra/launcher=") for a in ctx.args):
+            # one process per seed, torch on one thread each: the cores are the parallelism
+            options.update({"hydra/launcher": "joblib", "hydra.launcher.n_jobs": min(seeds, os.cpu_count() or 1)})
+        multirun = True
+    execute("train", ctx.args, options, multirun, as_json, debug)
 
 
 @config_app.command("show", context_settings=RUN_SETTINGS)

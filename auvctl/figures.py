@@ -117,23 +117,48 @@ def thruster_commands(episodes: dict[str, Episode]) -> Figure:
 
 
 def gain_schedule(episodes: dict[str, Episode]) -> Figure:
-    """The six parameters DIISMC's policy chose over time (episodes without a schedule are left out)."""
+    """The six parameters DIISMC's policy chose over time, and below them what the policy
+    sees and pays for: the pose error (position and attitude norms, log scale) and the
+    chattering rate sum_i |u_p,i[k] - u_p,i[k-1]| (a 0.1 s moving mean). Episodes without a
+    schedule are left out of the gain panels and drawn thin in the bottom row for reference."""
+    import numpy as np
+
     from auvctl.control.diismc import ACTION_NAMES
     from auvctl.schema import EnvConfig
 
-    fig, axes = _grid(3, 2, "DIISMC parameters set by the policy (axes: Table 3's DIISMC ranges)")
+    fig, axes = _grid(4, 2, "DIISMC parameters set by the policy, beside the error and the chattering "
+                      "(gain axes: Table 3's DIISMC ranges)")
     table3 = EnvConfig()
-    for i, ax in enumerate(axes):
+    colors = {name: f"C{i}" for i, name in enumerate(episodes)}
+    for i, ax in enumerate(axes[:6]):
         ax.ticklabel_format(axis="y", style="plain", useOffset=False)  # values, not 1e-8 wiggles
         lo, hi = table3.action_low[i], table3.action_high[i]
         for name, ep in episodes.items():
             if ep.gains is not None:
-                ax.plot(ep.t, ep.gains[:, i], lw=1.0, label=name)
+                ax.plot(ep.t, ep.gains[:, i], lw=1.0, label=name, color=colors[name])
                 lo, hi = min(lo, ep.gains[:, i].min()), max(hi, ep.gains[:, i].max())
         pad = 0.05 * (hi - lo)
         ax.set_ylim(lo - pad, hi + pad)
         ax.set_ylabel(ACTION_NAMES[i])
     axes[0].legend(fontsize="small")
+    err_ax, chat_ax = axes[6], axes[7]
+    for name, ep in episodes.items():
+        scheduled = ep.gains is not None
+        width, alpha = (1.0, 1.0) if scheduled else (0.7, 0.6)
+        position = np.linalg.norm(ep.errors[:, :3], axis=1)
+        attitude = np.linalg.norm(ep.errors[:, 3:6], axis=1)
+        err_ax.semilogy(ep.t, np.maximum(position, 1e-6), lw=width, alpha=alpha, color=colors[name],
+                        label=f"{name} |e_xyz| [m]")
+        err_ax.semilogy(ep.t, np.maximum(attitude, 1e-6), ":", lw=width, alpha=alpha, color=colors[name],
+                        label=f"{name} |e_angles| [rad]")
+        if len(ep.t) > 1:
+            rate = np.abs(np.diff(ep.u_p, axis=0)).sum(axis=1)
+            window = max(1, int(round(0.1 / ep.dt)))
+            smooth = np.convolve(rate, np.ones(window) / window, mode="same")
+            chat_ax.plot(ep.t[1:], smooth, lw=width, alpha=alpha, color=colors[name], label=name)
+    err_ax.set_ylabel("pose error")
+    err_ax.legend(fontsize="x-small", ncol=2)
+    chat_ax.set_ylabel("sum |du_p| per step [N]")
     return fig
 
 

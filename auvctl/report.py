@@ -202,6 +202,24 @@ def _sweep(summary: dict[str, Any]) -> Table:
     return table
 
 
+def _training_seeds(training: dict[str, Any]) -> Table:
+    """Every training seed's final evaluation, then the mean and spread over the seeds."""
+    from auvctl.sweep import TRAINING_STATISTICS
+
+    table = Table(title=f"Training seeds ({training['completed']} of {training['total']} completed)")
+    for column in ("seed", "status", *TRAINING_STATISTICS, "run"):
+        table.add_column(column, justify="left" if column in ("status", "run") else "right")
+    for row in training["seeds"]:
+        table.add_row(str(row["seed"]), row["status"], *(_fmt(row[k]) if row[k] is not None else "-"
+                                                        for k in TRAINING_STATISTICS), str(row["run_id"] or "-"))
+    stats = training["statistics"]
+    table.add_row("mean", "", *(_fmt(stats[k]["mean"]) if k in stats else "-" for k in TRAINING_STATISTICS), "",
+                  style="bold")
+    table.add_row("spread", "", *(_fmt(stats[k]["spread"]) if k in stats else "-" for k in TRAINING_STATISTICS),
+                  "", style="bold")
+    return table
+
+
 def print_report(report: dict[str, Any], console: Console | None = None) -> None:
     if console is None:
         console = Console()
@@ -246,7 +264,9 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
             console.print(f"[yellow]{run['status']}[/yellow]: {run['reason']}")
         where = f"; outputs in {run['output_dir']}" if run.get("output_dir") else ""
         console.print(f"MLflow run {run.get('run_id')}{where}")
-    if report.get("sweep"):
+    if report.get("sweep", {}).get("training"):
+        console.print(_training_seeds(report["sweep"]["training"]))
+    elif report.get("sweep"):
         console.print(_sweep(report["sweep"]))
     if report.get("parent_run_id"):
         console.print(f"multirun parent run {report['parent_run_id']}")

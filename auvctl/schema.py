@@ -269,7 +269,7 @@ class DIISMCConfig(IntegralLawOptions):
     def check(self) -> Iterator[Violation]:
         yield from super().check()
         if not self.policy:
-            yield "policy", self.policy, "must be 'shipped', runs:/<run_id>/policy or a path"
+            yield "policy", self.policy, "must be 'shipped', 'paper_eq26', runs:/<run_id>/policy or a path"
 
 
 @dataclass
@@ -282,6 +282,11 @@ class SimConfig:
     position_limit: float = 5.0  # position-error norm [m] at which it stops as diverged
     eta0: list[float] = field(default_factory=lambda: [0.0] * 6)
     nu0: list[float] = field(default_factory=lambda: [0.0] * 6)
+    # Randomized start: each seed's initial state is eta0 + U(-eta0_spread, eta0_spread) and
+    # nu0 + U(-nu0_spread, nu0_spread), drawn from the seed (a stream of its own, apart from
+    # the noise's); all zero = every seed starts at eta0, nu0 (the paper).
+    eta0_spread: list[float] = field(default_factory=lambda: [0.0] * 6)
+    nu0_spread: list[float] = field(default_factory=lambda: [0.0] * 6)
 
     @property
     def n_steps(self) -> int:
@@ -299,6 +304,8 @@ class SimConfig:
         yield from _check_positive(self, "position_limit")
         yield from _check_list("eta0", self.eta0, 6, "must be finite", lambda a: True)
         yield from _check_list("nu0", self.nu0, 6, "must be finite", lambda a: True)
+        yield from _check_list("eta0_spread", self.eta0_spread, 6, "entries must be >= 0", lambda a: a >= 0)
+        yield from _check_list("nu0_spread", self.nu0_spread, 6, "entries must be >= 0", lambda a: a >= 0)
 
 
 @dataclass
@@ -407,22 +414,47 @@ class CompareConfig(ScenarioConfig):
 
 @dataclass
 class RewardConfig:
-    """Eq. 26 with the printed conditions corrected (spec 9): r_t = sum_i r_i + k t - penalty Omega,
-    r_i = 1 / (|e_i| + iota) where |e_i| < chi_i, else -kappa |e_i|, over the 12 reported channels.
-    The paper gives no values; these are ours (12 / iota bounds the per-step sum)."""
+    """Eq. 26 with the printed conditions corrected (spec 9), minus the costs of what the gains
+    do to the thrusters, per policy step:
+
+        r = sum_i r_i(e_i) + k t - penalty Omega - chattering * sum_k |u_p[k] - u_p[k-1]|
+            - effort_net * sum_k ||tau_k - g(eta_k)||^2 Ts - gain_rate * sum_j |a_j - a_j,prev|
+
+    with r_i = 1 / (|e_i| + iota) where |e_i| < chi_i, else -kappa |e_i|, over the 12 reported
+    channels at the end of the policy step; the sums over the control steps of that policy step
+    (the same chattering and net effort that Table 4's metrics add up over an episode), and the
+    action change in action units ([-1, 1] per gain). A weight of 0 turns a term off. The paper
+    gives no values; env/reward=paper (Eq. 26 alone) and env/reward=tradeoff are ours."""
 
     chi: Any = field(default_factory=lambda: [0.05] * 6 + [0.1] * 6)  # a number or 12 thresholds
     kappa: float = 10.0
     iota: float = 0.1
     time_bonus: float = 1.0  # k [1/s]
     penalty: float = 1000.0  # for Omega = 1: an error left its limit or the plant diverged
+    chattering: float = 0.0  # per newton of |u_p[k] - u_p[k-1]| summed over the thrusters
+    effort_net: float = 0.0  # per N^2 s of the thrust net of the hover wrench
+    gain_rate: float = 0.0  # per unit of |a_t - a_{t-1}| summed over the six actions
 
     def check(self) -> Iterator[Violation]:
         yield from _check_vector("chi", self.chi, 12, "must be > 0", lambda a: a > 0)
         yield from _check_positive(self, "iota")
-        for name in ("kappa", "time_bonus", "penalty"):
+        for name in ("kappa", "time_bonus", "penalty", "chattering", "effort_net", "gain_rate"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
-                yield name, getattr(self, name), "must be >= 0"
+                yield name, getattr(self, name), "must be >= 0 (a weight; 0 = off)"
+
+
+@dataclass
+class DomainRandomization:
+    """Training episodes that differ in more than their noise draw (the start is sim.eta0_spread
+    and sim.nu0_spread, drawn per episode as per evaluation seed)."""
+
+    noise_scale: list[float] = field(default_factory=lambda: [1.0, 1.0])  # [low, high]: x noise.std, process_std
+
+    def check(self) -> Iterator[Violation]:
+        bounds = self.noise_scale
+        if (len(bounds) != 2 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
+                or not 0 <= bounds[0] <= bounds[1]):
+            yield "noise_scale", bounds, "must be [low, high] with 0 <= low <= high"
 
 
 @dataclass
@@ -437,9 +469,11 @@ class EnvConfig:
     obs_scale_e: list[float] = field(default_factory=lambda: [0.1] * 6)  # [m, rad]
     obs_scale_e_dot: list[float] = field(default_factory=lambda: [0.5] * 6)  # [m/s, rad/s]
     reward: RewardConfig = field(default_factory=RewardConfig)
+    randomize: DomainRandomization = field(default_factory=DomainRandomization)
 
     def check(self) -> Iterator[Violation]:
-        if not (isinstance(self.policy_period, int) and self.policy_period >= 1):
+        if isinstance(self.policy_period, bool) or not (isinstance(self.policy_period, int)
+                                                        and self.policy_period >= 1):
             yield "policy_period", self.policy_period, "must be a whole number of control steps >= 1"
         yield from _check_list("action_low", self.action_low, 6, "must be finite", lambda a: True)
         yield from _check_list("action_high", self.action_high, 6, "must be finite", lambda a: True)

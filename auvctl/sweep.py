@@ -70,3 +70,30 @@ def summarise(results: list[dict[str, Any]], objective: Objective) -> dict[str, 
             "best_run_id": None if best is None else best["run_id"],
             "best_overrides": None if best is None else best["overrides"],
             "best_value": None if best is None else best["objective"]}
+
+
+# What a multirun of `auvctl train` (one job per training seed) reports over its seeds.
+TRAINING_STATISTICS = ("eval.pose_rms", "eval.mean_std_12", "final_return", "wall_time_s", "steps_per_s")
+
+
+def training_seeds(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Every training job's seed and final evaluation (a failed job too, its seed from its
+    overrides), and each statistic's mean and spread (population std) over the completed ones."""
+    rows = []
+    for r in results:
+        train = r.get("train") or {}
+        seed = train.get("seed")
+        if seed is None:  # a failed job has no result: its seed is what it was given
+            seed = next((o.partition("=")[2] for o in r.get("overrides", []) if o.startswith("seed=")), None)
+        rows.append({"job": r["job"], "seed": None if seed is None else int(seed), "run_id": r.get("run_id"),
+                     "status": r["status"], "policy": r.get("policy"),
+                     **{k: train.get(k) for k in TRAINING_STATISTICS}})
+    done = [row for row in rows if row["status"] == "completed"]
+    stats = {}
+    for key in TRAINING_STATISTICS:
+        values = [float(row[key]) for row in done if row[key] is not None and math.isfinite(row[key])]
+        if values:
+            mean = sum(values) / len(values)
+            spread = math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
+            stats[key] = {"mean": mean, "spread": spread, "min": min(values), "max": max(values), "n": len(values)}
+    return {"seeds": rows, "statistics": stats, "completed": len(done), "total": len(rows)}

@@ -25,6 +25,7 @@ def group_options() -> list[tuple[str, str]]:
 
 PRIMARY = ("simulate", "eval", "compare", "train", "tune", "front", "robustness")
 ONLY_IN = {"env": "train", "trainer": "train"}  # groups that one primary config alone has
+ONLY_IN_OPTION = {("experiment", "paper_training"): "train"}  # presets of one command's keys
 
 
 def test_the_tree_has_the_groups_of_the_engine():
@@ -36,15 +37,25 @@ def test_the_tree_has_the_groups_of_the_engine():
 @pytest.mark.parametrize(("group", "option"), group_options())
 def test_every_option_composes_and_builds(group, option):
     # `eval` has every shared group; compare places controller options under controllers.<name>.
-    cfg = compose_config(ONLY_IN.get(group, "eval"), [f"{group}={option}"])
+    only = ONLY_IN_OPTION.get((group, option), ONLY_IN.get(group))
+    cfg = compose_config(only or "eval", [f"{group}={option}"])
     scenario = Scenario.from_config(cfg)
-    if group in ONLY_IN:
+    if only:
         return
     build_controller(cfg.controller, scenario)  # diismc: the shipped policy loads
     if group == "controller":
         compose_config("compare", [f"+controller@controllers.extra={option}"])
     else:
         compose_config("compare", [f"{group}={option}"])
+
+
+@pytest.mark.parametrize("option", sorted(p.name.removesuffix(".yaml") for p in
+                                           resources.files("auvctl.conf").joinpath("env", "reward").iterdir()
+                                           if p.name.endswith(".yaml")))
+def test_every_reward_preset_composes_on_either_env(option):
+    for env in ("paper", "schedule"):
+        cfg = compose_config("train", [f"env={env}", f"env/reward={option}"])
+        assert cfg.env.policy_period >= 1 and cfg.env.reward.iota > 0
 
 
 @pytest.mark.parametrize("primary", PRIMARY)

@@ -14,7 +14,7 @@ from auvctl.rl import ENV_ID, TrackingEnv  # noqa: E402
 from auvctl.scenario.trajectory import Helix  # noqa: E402
 from auvctl.vehicle.kinematics import J  # noqa: E402
 
-SHORT = ("sim.duration=0.5",)
+SHORT = ("experiment=paper_training", "sim.duration=0.5")  # the paper's setting: the start on the helix
 
 
 @pytest.fixture(scope="module")

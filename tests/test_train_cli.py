@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 # Short episodes, a small buffer and batch: seconds, not minutes; the logic is the same.
 TINY = ["sim.duration=0.3", "trainer.warmup_steps=20", "trainer.batch_size=16", "trainer.buffer_size=2000",
@@ -45,7 +46,7 @@ def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(workdir):
     c = client(workdir)
     logged = c.get_run(run["run_id"])
     assert logged.info.status == "FINISHED"
-    assert logged.data.params["trainer.name"] == "ddpg" and logged.data.params["env.policy_period"] == "1"
+    assert logged.data.params["trainer.name"] == "ddpg" and logged.data.params["env.policy_period"] == "10"
     for key in ("return", "length", "termination", "mean_abs_error", "max_abs_error", "critic_loss", "actor_loss",
                 "noise_sigma"):
         assert [m.step for m in c.get_metric_history(run["run_id"], key)] == [0, 1, 2, 3], key
@@ -142,3 +143,26 @@ def test_resume_from_a_crafted_checkpoint_runs_nothing(workdir):
     empty = auvctl("train", "--resume", run_id, "--episodes", "4", cwd=workdir)
     assert empty.returncode == 2 and "not a readable checkpoint" in empty.stderr and "Traceback" not in empty.stderr
     assert client(workdir).get_run(run_id).info.status == "FINISHED"  # the run itself untouched
+
+
+def test_several_training_seeds_on_one_parent(workdir):
+    """--seeds 2: a job per seed (two processes), one parent with every seed and their mean and spread."""
+    done = auvctl("train", "--seeds", "2", "--episodes", "2", *TINY, ONE_EVAL, "--json", cwd=workdir)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    training = report["sweep"]["training"]
+    assert [row["seed"] for row in training["seeds"]] == [0, 1] and training["completed"] == 2
+    poses = [row["eval.pose_rms"] for row in training["seeds"]]
+    assert training["statistics"]["eval.pose_rms"]["mean"] == pytest.approx(np.mean(poses))
+    assert training["statistics"]["eval.pose_rms"]["spread"] == pytest.approx(np.std(poses))
+    c = client(workdir)
+    parent = c.get_run(report["parent_run_id"])
+    assert parent.info.status == "FINISHED"
+    assert parent.data.metrics["seeds.eval.pose_rms.mean"] == pytest.approx(np.mean(poses))
+    assert "tables/seeds.json" in {a.path for a in c.list_artifacts(parent.info.run_id, "tables")}
+    for row in training["seeds"]:
+        run = c.get_run(row["run_id"])
+        assert run.data.tags.get("mlflow.parentRunId") == parent.info.run_id and run.data.params["seed"] == str(
+            row["seed"])
+    bad = auvctl("train", "--seeds", "2", "--seed", "3", cwd=workdir)
+    assert bad.returncode == 2 and "--seeds" in bad.stderr and "Traceback" not in bad.stderr

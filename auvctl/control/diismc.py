@@ -221,19 +221,26 @@ def _check_policy(p: GainPolicy) -> None:
         raise PolicyError(f"policy period {p.policy_period} and dt {p.dt} must be positive")
 
 
-def shipped_policy_path() -> Path:
-    """The policy inside the package (``policy=shipped``), trained by ``auvctl train``."""
+# Policies inside the package, by the name ``policy=`` takes: the folder under auvctl/policies.
+SHIPPED_POLICIES = {
+    "shipped": "diismc",  # the default: a gain schedule (env=schedule, `make policy`)
+    "paper_eq26": "paper_eq26",  # trained on Eq. 26 alone as the paper does: a constant at a corner
+}
+
+
+def shipped_policy_path(name: str = "shipped") -> Path:
+    """A policy inside the package (``policy=shipped`` or ``policy=paper_eq26``), trained by ``auvctl train``."""
     from importlib import resources
 
-    return Path(str(resources.files("auvctl.policies") / "diismc" / POLICY_FILE))
+    return Path(str(resources.files("auvctl.policies") / SHIPPED_POLICIES[name] / POLICY_FILE))
 
 
 def load_policy(source: str, key: str = "controller.policy") -> GainPolicy:
-    """``shipped``, ``runs:/<run_id>/<path>`` (fetched from the tracking store) or a path;
+    """``shipped``, ``paper_eq26``, ``runs:/<run_id>/<path>`` (fetched from the tracking store) or a path;
     an unusable one raises :class:`ConfigError` naming ``key``."""
     try:
-        if source == "shipped":
-            path = shipped_policy_path()
+        if source in SHIPPED_POLICIES:
+            path = shipped_policy_path(source)
         elif source.startswith("runs:/"):
             from auvctl.tracking import download_artifacts
 

@@ -1,7 +1,9 @@
-"""Install a trained policy as the shipped one: ``python -m auvctl.policies REPORT.json``.
+"""Install a trained policy as a shipped one: ``python -m auvctl.policies REPORT.json [NAME]``.
 
-REPORT.json is what ``auvctl train --json`` printed; the policy, the run's resolved config
-and the run summary are copied into ``auvctl/policies/diismc/`` (``make policy`` does all).
+REPORT.json is what ``auvctl train --json`` printed (one run, or a multirun of seeds: then the
+run of seed 0, the default seed, never the best one); the policy, the run's resolved config and
+the run summary are copied into the folder of NAME (``shipped``, the default: auvctl/policies/diismc/;
+``paper_eq26``). ``make policy`` does all.
 """
 
 from __future__ import annotations
@@ -11,17 +13,22 @@ import shutil
 import sys
 from pathlib import Path
 
-from auvctl.control.diismc import GainPolicy, shipped_policy_path
+from auvctl.control.diismc import SHIPPED_POLICIES, GainPolicy, shipped_policy_path
 
 
-def main(report_path: str) -> None:
+def main(report_path: str, name: str = "shipped") -> None:
+    if name not in SHIPPED_POLICIES:
+        raise SystemExit(f"NAME={name!r}: must be one of {', '.join(SHIPPED_POLICIES)}")
     report = json.loads(Path(report_path).read_text())
-    (run,) = report["runs"]
+    runs = report["runs"]
+    run = runs[0] if len(runs) == 1 else next((r for r in runs if r.get("train", {}).get("seed") == 0), None)
+    if run is None:
+        raise SystemExit("the report has several runs and none of seed 0")
     if run["status"] != "completed":
         raise SystemExit(f"the training run {run.get('run_id')} did not complete: {run.get('reason')}")
     source = Path(run["policy_dir"])
     GainPolicy.load(source)  # refuses anything unusable before it replaces the shipped one
-    target = shipped_policy_path().parent
+    target = shipped_policy_path(name).parent
     target.mkdir(parents=True, exist_ok=True)
     shutil.copy2(source / "policy.npz", target / "policy.npz")
     shutil.copy2(source / "policy.json", target / "policy.json")
@@ -33,6 +40,6 @@ def main(report_path: str) -> None:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    if len(sys.argv) not in (2, 3):
         raise SystemExit(__doc__)
-    main(sys.argv[1])
+    main(*sys.argv[1:])

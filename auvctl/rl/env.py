@@ -16,8 +16,14 @@ lam1, mu, xi, lam, beta, a, each shared by the six DOFs.
 
 Reward (Eq. 26, conditions corrected): sum over the 12 reported channels (e, e_nu of the true
 state) of 1 / (|e_i| + iota) where |e_i| < chi_i, else -kappa |e_i|; plus k t; minus
-``penalty`` when the episode terminates. ``terminated``: a pose error beyond ``error_limits``
+``penalty`` when the episode terminates; minus the weighted costs of the policy step's
+chattering, net effort and action change (:class:`~auvctl.schema.RewardConfig`; all 0 in
+env/reward=paper, which is Eq. 26 alone). ``terminated``: a pose error beyond ``error_limits``
 or the plant diverged; ``truncated``: the episode's duration reached.
+
+Each episode starts where the scenario's randomized start puts the episode's seed
+(``sim.eta0_spread``, ``sim.nu0_spread``) and scales its noise by a factor drawn from
+``env.randomize.noise_scale``: domain randomization, seeded by ``reset(seed=...)``.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from auvctl.control.diismc import (
     tuning_observations_into,
 )
 from auvctl.control.tracking_error import tracking_errors_into
+from auvctl.metrics import CHATTERING, EFFORT_NET
 from auvctl.scenario.trajectory import helix_reference_into
 from auvctl.sim.kernel import RUNNING, advance_member, new_batch_state, new_traces
 from auvctl.vehicle.kinematics import N_TRIG, euler_trig_into
@@ -67,6 +74,9 @@ class TrackingEnv(gym.Env):
         r = env.reward
         self.chi = np.broadcast_to(np.asarray(r.chi, dtype=np.float64), (12,)).copy()
         self.kappa, self.iota, self.time_bonus, self.penalty = r.kappa, r.iota, r.time_bonus, r.penalty
+        self.weights = {"chattering": float(r.chattering), "effort_net": float(r.effort_net),
+                        "gain_rate": float(r.gain_rate)}
+        self.noise_scale = tuple(float(v) for v in env.randomize.noise_scale)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
         self._trig = np.empty(N_TRIG)
@@ -80,23 +90,32 @@ class TrackingEnv(gym.Env):
         super().reset(seed=seed)
         sc = self.scenario
         noise_seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._state = new_batch_state(sc.x0[None])
+        low, high = self.noise_scale
+        self.episode_noise_scale = float(self.np_random.uniform(low, high)) if high > low else low
+        self._state = new_batch_state(sc.initial_states([noise_seed]))  # x0, or the seed's randomized start
         self._traces = new_traces(1, sc.n_steps, True)
         draw = sc.noise.allocate(1, sc.n_steps)
         sc.noise.fill(noise_seed, draw.sensor[0], draw.process[0])
+        if self.episode_noise_scale != 1.0:  # the noise is linear in its std
+            draw.sensor[0] *= self.episode_noise_scale
+            draw.process[0] *= self.episode_noise_scale
         self._sensor, self._process = draw.sensor, draw.process
+        self._action_prev = None
         self._gains = self.controller.gains[None].copy()
         self._k = 0
         self._e_prev, self._e_dot_prev, self._obs = np.empty((1, 6)), np.empty((1, 6)), np.empty((1, OBS_SIZE))
         self._observe(True, 0, 0, np.ones(1, dtype=np.bool_))  # e(-h) = e(0)
         self.episode_return = 0.0
-        return self._obs[0].astype(np.float32), {"t": 0.0, "gains": self._gain_dict()}
+        return self._obs[0].astype(np.float32), {"t": 0.0, "gains": self._gain_dict(),
+                                                 "noise_scale": self.episode_noise_scale}
 
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         sc = self.scenario
+        action = np.clip(np.asarray(action, dtype=np.float64).reshape(6), -1.0, 1.0)
         gains = self.gains_from_action(action)
+        control_before = self._state.control_stats[0].copy()
         for row, value in zip(ACTION_ROWS, gains, strict=True):
             self._gains[0, row, :] = value
         k0, k1 = self._k, min(self._k + self.period, sc.n_steps)
@@ -115,11 +134,16 @@ class TrackingEnv(gym.Env):
         obs = self._obs[0].astype(np.float32)
         out_of_limits = bool(np.any(np.abs(true[:6]) > self.limits))
         terminated = diverged or out_of_limits
-        reward = self.reward(true, t, terminated)
+        spent = self._state.control_stats[0] - control_before
+        costs = self.costs(spent[CHATTERING], spent[EFFORT_NET],
+                           0.0 if self._action_prev is None else float(np.sum(np.abs(action - self._action_prev))))
+        self._action_prev = action
+        reward = self.reward(true, t, terminated) - sum(costs.values())
         truncated = not terminated and k1 >= sc.n_steps
         self.episode_return += reward
         info = {"t": t, "gains": self._gain_dict(), "mean_abs_error": float(np.mean(np.abs(true[:6]))),
-                "max_abs_error": float(np.max(np.abs(true[:6]))),
+                "max_abs_error": float(np.max(np.abs(true[:6]))), "chattering": float(spent[CHATTERING]),
+                "effort_net": float(spent[EFFORT_NET]), "costs": costs,
                 "termination": "diverged" if diverged else ("error_limit" if out_of_limits else "")}
         return obs, float(reward), terminated, truncated, info
 
@@ -134,6 +158,13 @@ class TrackingEnv(gym.Env):
         a = np.abs(errors)
         per_channel = np.where(a < self.chi, 1.0 / (a + self.iota), -self.kappa * a)
         return float(per_channel.sum() + self.time_bonus * t - (self.penalty if terminated else 0.0))
+
+    def costs(self, chattering: float, effort_net: float, action_change: float) -> dict[str, float]:
+        """The weighted costs of one policy step: its chattering sum |u_p[k] - u_p[k-1]| [N], its
+        net effort sum ||tau - g||^2 Ts [N^2 s] and the action's change sum |a - a_prev|."""
+        w = self.weights
+        return {"chattering": w["chattering"] * float(chattering), "effort_net": w["effort_net"] * float(effort_net),
+                "gain_rate": w["gain_rate"] * float(action_change)}
 
     def _observe(self, first: bool, k0: int, k1: int, running: np.ndarray) -> None:
         """Eq. 25 at sample k1 into self._obs, with the kernel DIISMC evaluates with."""

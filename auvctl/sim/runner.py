@@ -35,6 +35,7 @@ from auvctl.sim.plant import new_plant_scratch
 from auvctl.vehicle import AUV
 
 DEFAULT_CHUNK = 256  # members per kernel call: bounds the memory of pre-drawn noise
+INITIAL_STATE_STREAM = 0x5EED0  # the key of the randomized start's random stream
 
 
 @dataclass
@@ -91,6 +92,25 @@ class Scenario:
         return np.concatenate([np.asarray(self.sim.eta0, dtype=np.float64), np.asarray(self.sim.nu0, dtype=np.float64)])
 
     @property
+    def randomized_start(self) -> bool:
+        return bool(np.any(np.asarray(self.sim.eta0_spread) > 0) or np.any(np.asarray(self.sim.nu0_spread) > 0))
+
+    def initial_states(self, seeds: list[int] | np.ndarray) -> np.ndarray:
+        """(B, 12) initial states of the members with these seeds: x0 for every one, or, with a
+        randomized start, x0 plus a uniform offset within the spreads drawn from the seed."""
+        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+        x0 = np.repeat(self.x0[None], len(seeds), axis=0)
+        if not self.randomized_start:
+            return x0
+        spread = np.concatenate([np.asarray(self.sim.eta0_spread, dtype=np.float64),
+                                 np.asarray(self.sim.nu0_spread, dtype=np.float64)])
+        for b, seed in enumerate(seeds):
+            # A SeedSequence of (seed, key): independent of the noise stream default_rng(seed).
+            rng = np.random.default_rng([int(seed), INITIAL_STATE_STREAM])
+            x0[b] += rng.uniform(-1.0, 1.0, 12) * spread
+        return x0
+
+    @property
     def limits(self) -> tuple[float, float]:
         """(pitch limit [rad], position-error limit [m]) at which an episode stops as diverged."""
         p = self.params
@@ -116,7 +136,8 @@ def run_batch(
     """B members of one scenario and law that differ in noise seed, gains (B, 10, 6) or initial state (B, 12).
 
     B is the largest of the given batch sizes; a single seed, gain set or state is shared.
-    Member b with seed s equals ``run_episode`` with that seed, gains and state. Each member
+    Without ``x0`` each member starts at ``scenario.initial_states`` of its seed. Member b with
+    seed s equals ``run_episode`` with that seed, gains and state. Each member
     starts from a reset law (z = 0); ``controller`` itself is not changed.
     """
     if isinstance(controller, DIISMC) and gains is not None:
@@ -126,7 +147,9 @@ def run_batch(
     seeds_arr = _broadcast_members("seeds", np.asarray([0] if seeds is None else seeds, dtype=np.int64), n)
     gains_arr = _broadcast_members("gains", (controller.gains[None] if gains is None else
                                              np.asarray(gains, dtype=np.float64)).reshape(-1, N_GAIN_ROWS, 6), n)
-    x0_arr = _broadcast_members("x0", (scenario.x0[None] if x0 is None else np.asarray(x0, dtype=np.float64)), n)
+    if x0 is None:  # each seed's own start (all x0 unless the start is randomized)
+        x0 = scenario.initial_states(seeds_arr) if scenario.randomized_start else scenario.x0[None]
+    x0_arr = _broadcast_members("x0", np.asarray(x0, dtype=np.float64), n)
     buffers = scenario.noise.allocate(min(n, chunk), scenario.n_steps)
     results = [
         _run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record,
@@ -253,7 +276,7 @@ def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
 
 def _run_python_controller(scenario: Scenario, controller: Controller, seed: int) -> Episode:
     """The same closed loop as the compiled kernel, with the command from ``controller.command``."""
-    state = new_batch_state(scenario.x0[None])
+    state = new_batch_state(scenario.initial_states([seed]))
     traces = new_traces(1, scenario.n_steps, True)
     sensor, process = _draw_noise(scenario, np.array([seed]))
     ss, ps = new_sample_scratch(), new_plant_scratch()

@@ -9,3 +9,5 @@ pitch_limit_deg: 85.0
 position_limit: 5.0
 eta0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 nu0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+eta0_spread: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # per seed: eta0 + U(-spread, spread) (experiment=randomized_start)
+nu0_spread: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
