@@ -41,11 +41,12 @@ bench: install
 	$(BIN)/python benchmarks/bench_front.py
 	$(BIN)/python benchmarks/bench_train.py
 
-# Train the DIISMC policy at the paper's scale (200 episodes of 10 s; ~10-15 min on 2 cores)
-# with `auvctl train`, then install it, its config and run summary as the shipped policy.
+# Train the DIISMC gain schedule with the defaults (env=schedule: 200 episodes of 10 s, DDPG) for
+# training seeds 0, 1, 2 in parallel (~3-4 min on 2 cores), then install seed 0's policy (the
+# default seed, never the best one), its config and every seed's summary as the shipped policy.
 policy: install
 	mkdir -p runs/policy
-	cd runs/policy && ../../$(BIN)/auvctl train --json > train.json
+	cd runs/policy && ../../$(BIN)/auvctl train --seeds 3 --json > train.json
 	$(BIN)/python -m auvctl.policies runs/policy/train.json
 
 clean:

@@ -502,14 +502,14 @@ class TrainerConfig:
     target_noise: float = 0.0
     target_noise_clip: float = 0.5
     episodes: int = 200
-    warmup_steps: int = 1000
+    warmup_steps: int = 5000  # env steps (experiment=paper_training: 1000)
     noise_start: float = 0.2
     noise_end: float = 0.1
     updates_per_step: int = 1
     threads: int = 1
     checkpoint_every: int = 10  # episodes
     eval_every: int = 10  # episodes: the current actor as DIISMC on the evaluation scenario
-    eval_seeds: int = 2  # noise seeds of that evaluation
+    eval_seeds: int = 10  # noise seeds of that evaluation (those of auvctl eval)
     eval_experiment: str = "paper_table4"  # the experiment preset that defines it
 
     def check(self) -> Iterator[Violation]:

@@ -151,3 +151,25 @@ def test_run_batch_refuses_gains_for_diismc(scenario):
     controller = DIISMC(random_policy(), scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
     with pytest.raises(ValueError, match="policy"):
         run_batch(scenario, controller, gains=np.zeros((1, 9, 6)))
+
+
+def test_the_shipped_policy_is_a_schedule_and_paper_eq26_the_corner():
+    """The shipped policy (env=schedule) moves its gains; paper_eq26 (Eq. 26 alone) sits at one
+    corner of Table 3's box, as the paper's reward makes it (issue 12)."""
+    from auvctl.compose import compose_config
+    from auvctl.control import build_controller
+    from auvctl.sim import Scenario, run_episode
+
+    gains = {}
+    for name in ("shipped", "paper_eq26"):
+        cfg = compose_config("eval", ["experiment=paper_table4", "controller=diismc", f"policy={name}",
+                                      "sim.duration=4"])
+        sc = Scenario.from_config(cfg)
+        controller = build_controller(cfg.controller, sc)
+        gains[name] = run_episode(sc, controller, seed=0).gains
+        assert controller.period == (10 if name == "shipped" else 1)
+    corner = np.array([1.0, 5.0, 0.01, 10.0, 0.01, 0.5])
+    np.testing.assert_allclose(gains["paper_eq26"], np.broadcast_to(corner, gains["paper_eq26"].shape), atol=1e-6)
+    moved = np.ptp(gains["shipped"], axis=0) / (np.array([10.0, 5.0, 0.05, 10.0, 0.1, 0.5]) -
+                                                 np.array([1.0, 0.0, 0.01, 1.0, 0.01, 0.01]))
+    assert np.sum(moved > 0.5) >= 3, moved  # at least three gains sweep over half of their range

@@ -35,6 +35,10 @@ def main(report_path: str, name: str = "shipped") -> None:
     shutil.copy2(Path(run["output_dir"]) / ".hydra" / "config.yaml", target / "config.yaml")
     summary = {**run["train"], "command": " ".join(["auvctl train", *run["overrides"]]),
                "policy_source": run["policy"]}
+    training = report.get("sweep", {}).get("training")
+    if training:  # every training seed of the multirun, beside the one installed
+        summary["training_seeds"] = [{k: v for k, v in row.items() if k != "policy"} for row in training["seeds"]]
+        summary["training_statistics"] = training["statistics"]
     (target / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"installed {source} as {target}")
 

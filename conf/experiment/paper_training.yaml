@@ -7,3 +7,6 @@ defaults:
   - override /disturbance: none
   - override /sim: train
   - override /env: paper
+
+trainer:
+  warmup_steps: 1000   # the paper's scale: 1 of 200 episodes (the shipped paper_eq26 policy's setting)

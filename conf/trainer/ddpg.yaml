@@ -17,12 +17,12 @@ policy_delay: 1
 target_noise: 0.0
 target_noise_clip: 0.5
 episodes: 200
-warmup_steps: 1000          # uniform random actions first
+warmup_steps: 5000          # env steps of uniform random actions first (env=schedule: 50 episodes)
 noise_start: 0.2            # Gaussian exploration, decaying linearly to noise_end
 noise_end: 0.1
 updates_per_step: 1
 threads: 1                  # torch threads
 checkpoint_every: 10        # episodes
 eval_every: 10              # episodes: the current actor as DIISMC on the evaluation scenario
-eval_seeds: 2               # noise seeds of that evaluation
+eval_seeds: 10              # noise seeds of that evaluation (those of auvctl eval)
 eval_experiment: paper_table4

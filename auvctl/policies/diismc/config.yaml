@@ -56,42 +56,42 @@ trajectory:
   period: 20.0
   sink_rate: 0.1
 disturbance:
-  name: none
+  name: paper
   bias:
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
+  - 0.4
+  - 0.1
+  - 0.1
+  - 0.4
+  - 0.4
+  - 0.4
   sin_amplitude:
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
+  - 0.4
+  - 0.3
+  - 0.2
+  - 0.2
+  - 0.3
+  - 0.4
   sin_frequency:
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
+  - 0.18
+  - 0.12
+  - 0.18
+  - 0.06
+  - 0.25
+  - 0.18
   cos_amplitude:
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
+  - 0.2
+  - 0.2
+  - 0.3
+  - 0.3
+  - 0.2
+  - 0.3
   cos_frequency:
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
+  - 0.25
+  - 0.18
+  - 0.06
+  - 0.18
+  - 0.12
+  - 0.12
 noise:
   std: 0.001
   process_std: 0.0
@@ -114,6 +114,20 @@ sim:
   - 0.0
   - 0.0
   - 0.0
+  eta0_spread:
+  - 0.2
+  - 0.2
+  - 0.2
+  - 0.1
+  - 0.1
+  - 0.2
+  nu0_spread:
+  - 0.1
+  - 0.1
+  - 0.1
+  - 0.1
+  - 0.1
+  - 0.1
 compensation: feedforward
 policy: shipped
 seed: 0
@@ -121,9 +135,21 @@ mlflow:
   tracking_uri: null
   artifact_root: runs/artifacts
   experiment: auvctl
-  log_figures: true
+  log_figures: false
   log_timeseries: true
 controller:
+  boundary_layer: 1.0
+  switching: sign
+  width: 0.1
+  compensation: ${compensation}
+  observer_time_constant:
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.05
+  - 0.05
+  - 0.05
+  model: null
   name: iismc
   lam1: 5.0
   mu: 2.0
@@ -131,13 +157,8 @@ controller:
   lam: 10.0
   beta: 0.03
   a: 0.2
-  boundary_layer: 1.0
-  switching: sign
-  width: 0.1
-  compensation: ${compensation}
-  model: null
 env:
-  policy_period: 1
+  policy_period: 10
   action_low:
   - 1.0
   - 0.0
@@ -191,6 +212,13 @@ env:
     iota: 0.1
     time_bonus: 1.0
     penalty: 1000.0
+    chattering: 1.0
+    effort_net: 0.0
+    gain_rate: 0.0
+  randomize:
+    noise_scale:
+    - 0.5
+    - 2.0
 trainer:
   name: ddpg
   actor_hidden:
@@ -210,13 +238,13 @@ trainer:
   target_noise: 0.0
   target_noise_clip: 0.5
   episodes: 200
-  warmup_steps: 1000
+  warmup_steps: 5000
   noise_start: 0.2
   noise_end: 0.1
   updates_per_step: 1
   threads: 1
   checkpoint_every: 10
   eval_every: 10
-  eval_seeds: 2
+  eval_seeds: 10
   eval_experiment: paper_table4
 resume: null
