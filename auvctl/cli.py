@@ -804,6 +804,10 @@ def ui(
     from auvctl.tracking import tracking_uri as resolve
 
     uri = resolve(tracking_uri)
+    if uri.startswith("sqlite:///"):
+        from auvctl.tracking import create_store
+
+        create_store(uri)  # under the lock other commands create the store with, not in the server
     typer.echo(f"MLflow UI for {uri} at http://{host}:{port} (Ctrl-C stops it)", err=True)
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port)]
     os.execv(sys.executable, cmd)

@@ -72,6 +72,15 @@ def _store_lock(uri: str) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def create_store(uri: str) -> None:
+    """Create (or migrate) the store under its lock, for a process that opens it otherwise
+    unlocked (``auvctl ui``: MLflow's server creates a missing store as it starts)."""
+    import mlflow
+
+    with _store_lock(uri):
+        mlflow.MlflowClient(uri).search_experiments(max_results=1)
+
+
 def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
     """Create the store and the experiment once, safely; returns the experiment id."""
     import mlflow
@@ -391,7 +400,13 @@ def fetch_artifacts(uri: str, store: str) -> str:
 
     # MLflow's download bar is noise before a one-line answer (and in a log file).
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    path = _sqlite_path(store)
+    if path is not None and not path.is_file():  # opening it would create an empty store
+        raise PolicyError(f"cannot fetch {uri}: there is no store at {path} (nothing was tracked there yet)")
     try:
-        return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=store)
+        # Under the store's lock: opening a store that another command is creating (or
+        # migrating) at that moment would run MLflow's migrations twice and corrupt it.
+        with _store_lock(store):
+            return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=store)
     except (MlflowException, OSError) as exc:
         raise PolicyError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None

@@ -166,3 +166,21 @@ def test_bad_training_settings_are_one_line_errors(cli, override, key):
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and key in lines[0], result.output
+
+
+def test_training_under_the_observer_runs_the_observer():
+    """compensation=observer in training: the law compensates the observer's estimate, not tau_d."""
+    from auvctl.control.options import Compensation
+
+    fed = TrackingEnv((*SHORT, "env.randomize.noise_scale=[1.0,1.0]"))
+    observed = TrackingEnv((*SHORT, "env.randomize.noise_scale=[1.0,1.0]", "compensation=observer"))
+    assert observed.controller.compensation == Compensation.observer and fed.scenario.disturbance.params is not None
+    fed.reset(seed=1)
+    observed.reset(seed=1)
+    for _ in range(3):
+        _, r_fed, term_fed, _, _ = fed.step(ACTION_A)
+        _, r_obs, term_obs, _, _ = observed.step(ACTION_A)
+        assert np.isfinite(r_obs) and not term_obs and not term_fed
+    # the observer's estimate starts at zero and lags tau_d: the closed loops differ
+    assert not np.allclose(fed._state.x, observed._state.x)
+    assert np.any(observed._state.observer != 0)

@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 # Short episodes, a small buffer and batch: seconds, not minutes; the logic is the same.
-TINY = ["sim.duration=0.3", "trainer.warmup_steps=20", "trainer.batch_size=16", "trainer.buffer_size=2000",
+# A decision every control step: 30 env steps an episode, so updates start in the first one.
+TINY = ["sim.duration=0.3", "env.policy_period=1", "trainer.warmup_steps=20", "trainer.batch_size=16",
+        "trainer.buffer_size=2000",
         "trainer.checkpoint_every=2", "trainer.eval_every=4", "trainer.eval_seeds=1", "mlflow.log_figures=false"]
 ONE_EVAL = "trainer.eval_every=1000"  # only the final one
 
@@ -46,7 +48,7 @@ def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(workdir):
     c = client(workdir)
     logged = c.get_run(run["run_id"])
     assert logged.info.status == "FINISHED"
-    assert logged.data.params["trainer.name"] == "ddpg" and logged.data.params["env.policy_period"] == "10"
+    assert logged.data.params["trainer.name"] == "ddpg" and logged.data.params["env.policy_period"] == "1"
     for key in ("return", "length", "termination", "mean_abs_error", "max_abs_error", "critic_loss", "actor_loss",
                 "noise_sigma"):
         assert [m.step for m in c.get_metric_history(run["run_id"], key)] == [0, 1, 2, 3], key

@@ -88,7 +88,10 @@ def _progress():
 
     return Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[status]}"),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), transient=False,
-                    console=stderr_console())
+                    console=stderr_console(), auto_refresh=False)
+    # Drawn once an episode (0.1-2 s), not by rich's 10 Hz refresh thread: that thread takes the
+    # GIL from the training loop to re-render, and cost it ~35 % of its steps/s (measured
+    # in-process, the same Trainer with and without a live bar: 575 against 371 steps/s).
 
 
 def _checkpoint_path(run_id: str) -> Path:
@@ -224,7 +227,7 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
                     run.log_files([checkpoint], "checkpoints")
                 rate = (trainer.state.global_step - steps0) / max(time.perf_counter() - t0, 1e-9)
                 status = f"return {stats.episode_return:9.0f}  mean|e| {stats.mean_abs_error:.4f}  {rate:5.0f} steps/s"
-                bar.update(task, completed=ep + 1, status=status)
+                bar.update(task, completed=ep + 1, status=status, refresh=True)
                 if not bar.console.is_terminal and ((ep + 1) % LOG_EVERY == 0 or ep + 1 == episodes):
                     # a log file (cluster job, nohup) gets a line now and then instead of a bar
                     extra = f"  eval pose RMS {last_eval['eval.pose_rms']:.4f}" if last_eval else ""
