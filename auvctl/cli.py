@@ -217,13 +217,38 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
 
                     check_robustness(cfg)  # every plant of the grid exists and can hover
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
-            message = config_error_message(exc)
+            message = config_error_message(exc) or _null_parent_message(command, job, exc)
             if message is None:
                 raise
             where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
             raise BadInput(message + where) from exc
         configs.append(cfg)
     return configs
+
+
+def _null_parent_message(command: str, job: list[str], exc: BaseException) -> str | None:
+    """OmegaConf asserts (rather than raises a ConfigKeyError) when an override sets a key
+    inside a node that is null, e.g. controller.model.mass=11 while controller.model is null:
+    name that override and its null parent."""
+    if not (isinstance(exc, AssertionError) and "Unexpected type for root" in str(exc)):
+        return None
+    from omegaconf import OmegaConf
+
+    from auvctl.compose import compose_raw
+
+    for override in job:
+        key, sep, _ = override.partition("=")
+        if not sep or key.startswith(("+", "~", "hydra")) or "." not in key or "/" in key:
+            continue
+        parent = key.rpartition(".")[0]
+        try:
+            node = compose_raw(command, [o for o in job if o != override])
+        except Exception:  # noqa: BLE001 - another override is at fault: keep looking
+            continue
+        if OmegaConf.select(node, parent, default="missing") is None:
+            hint = " (e.g. +vehicle@controller.model=paper first)" if parent.endswith(".model") else ""
+            return f"{override}: {parent} is null, so it has no key {key.rpartition('.')[2]}: set {parent} itself{hint}"
+    return None
 
 
 def _controller_configs(command: str, cfg: Any) -> list[Any]:
@@ -803,6 +828,8 @@ def ui(
     """The MLflow UI on the local store (runs/mlflow.db) at http://HOST:PORT."""
     from auvctl.tracking import tracking_uri as resolve
 
+    if not 1 <= port <= 65535:
+        _fail(f"--port={port}: must be a TCP port in 1-65535", False, BadInput(str(port)))
     uri = resolve(tracking_uri)
     if uri.startswith("sqlite:///"):
         from auvctl.tracking import create_store

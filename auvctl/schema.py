@@ -24,6 +24,26 @@ from auvctl.errors import ConfigError
 
 Violation = tuple[str, Any, str]  # (field, value, rule)
 
+MAX_SEED = 2**32 - 1  # seeds feed numpy's int64 arrays and torch's manual_seed, with room for offsets
+MAX_EVAL_SEEDS = 1_000_000
+RECORDED_SAMPLE_BYTES = 3 * 72 * 8  # a recorded sample: 54 trace and 18 noise floats, ~3 copies on the way to MLflow
+TRANSITION_BYTES = (2 * 36 + 6 + 2) * 4  # a replay-buffer row: obs, next obs, action, reward, terminated (float32)
+
+
+def memory_bytes() -> int:
+    """This machine's physical memory."""
+    import os
+
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def _too_big(needed: float) -> str | None:
+    """None if ``needed`` bytes fit in half of this machine's memory, else the rule broken."""
+    have = memory_bytes()
+    if needed <= 0.5 * have:
+        return None
+    return f"needs ~{needed / 2**30:,.1f} GiB, more than half of this machine's {have / 2**30:.0f} GiB"
+
 
 def _vector(value: Any, width: int) -> np.ndarray | None:
     """``value`` as a float vector of ``width`` (a scalar broadcasts), or None if it is not one."""
@@ -299,6 +319,9 @@ class SimConfig:
             yield "duration", self.duration, "must be > 0"
         elif abs(self.duration / self.dt - self.n_steps) > 1e-6 * max(1, self.n_steps):
             yield "duration", self.duration, f"must be a whole number of steps dt={self.dt}"
+        elif (rule := _too_big(self.n_steps * RECORDED_SAMPLE_BYTES)) is not None:  # before any allocation
+            yield ("duration" if self.duration > 20 else "dt", self.duration if self.duration > 20 else self.dt,
+                   f"{self.n_steps:,} steps: a recorded episode {rule}")
         if not 0.0 < self.pitch_limit_deg < 90.0:
             yield "pitch_limit_deg", self.pitch_limit_deg, "must be in (0, 90) degrees"
         yield from _check_positive(self, "position_limit")
@@ -339,9 +362,14 @@ class EvalSettings:
         if np.isscalar(self.seeds):
             if isinstance(self.seeds, bool) or not (isinstance(self.seeds, int) and self.seeds >= 1):
                 yield "seeds", self.seeds, "must be a count >= 1 or a list of seeds >= 0"
-        elif not self.seeds or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0
+            elif self.seeds > MAX_EVAL_SEEDS:
+                yield "seeds", self.seeds, (f"must be at most {MAX_EVAL_SEEDS:,} (each is an episode: "
+                                            f"{self.seeds:,} would take days)")
+        elif not self.seeds or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= MAX_SEED
                                        for x in self.seeds):
-            yield "seeds", self.seeds, "must be a count >= 1 or a non-empty list of seeds >= 0"
+            yield "seeds", self.seeds, f"must be a count >= 1 or a non-empty list of seeds in [0, {MAX_SEED}]"
+        elif len(self.seeds) > MAX_EVAL_SEEDS:
+            yield "seeds", f"[{len(self.seeds)} seeds]", f"must list at most {MAX_EVAL_SEEDS:,} seeds"
         if self.transient_s is not None and not (math.isfinite(self.transient_s) and self.transient_s >= 0):
             yield "transient_s", self.transient_s, f"must be >= 0 s (or null: {DEFAULT_TRANSIENT_S:g} s)"
 
@@ -372,8 +400,8 @@ class ScenarioConfig:
     mlflow: MLflowConfig = field(default_factory=MLflowConfig)
 
     def check(self) -> Iterator[Violation]:
-        if self.seed < 0:
-            yield "seed", self.seed, "must be >= 0"
+        if not 0 <= self.seed <= MAX_SEED:
+            yield "seed", self.seed, f"must be in [0, {MAX_SEED}]"
 
 
 @dataclass
@@ -515,6 +543,8 @@ class TrainerConfig:
     def check(self) -> Iterator[Violation]:
         yield from _check_positive(self, "lr_actor", "lr_critic", "tau", "batch_size", "buffer_size", "episodes",
                                    "policy_delay", "threads", "checkpoint_every", "eval_every", "eval_seeds")
+        if self.buffer_size > 0 and (rule := _too_big(self.buffer_size * TRANSITION_BYTES)) is not None:
+            yield "buffer_size", self.buffer_size, f"the replay buffer {rule}"
         if not 0.0 <= self.gamma < 1.0:
             yield "gamma", self.gamma, "must be in [0, 1)"
         if self.tau > 1.0:

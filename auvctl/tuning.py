@@ -72,6 +72,10 @@ def check_tuning(cfg: Any) -> None:
         study = optuna.load_study(study_name=name, storage=url)
     except KeyError:
         return
+    except Exception as exc:  # noqa: BLE001 - sqlalchemy's and optuna's own: a URL nothing can open
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ConfigError("tune.storage", url, f"cannot be opened as an Optuna storage ({type(exc).__name__}: "
+                          f"{first})") from None
     direction = cfg.tune.direction.value
     if study.direction.name.lower() != direction:
         raise ConfigError("tune.direction", direction, f"must match the stored study {name!r} "

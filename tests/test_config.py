@@ -105,7 +105,7 @@ INVALID = [
     ("noise.std=-0.1", "noise.std", ">= 0"),
     ("trajectory.radius=0", "trajectory.radius", "must be > 0"),
     ("trajectory.period=-20", "trajectory.period", "must be > 0"),
-    ("seed=-1", "seed", "must be >= 0"),
+    ("seed=-1", "seed", "must be in [0, 4294967295]"),
 ]
 
 

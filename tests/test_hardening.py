@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 UNKNOWN = "0123456789abcdef0123456789abcdef"
 
 
@@ -66,3 +68,35 @@ def test_concurrent_starts_on_a_fresh_folder_leave_a_sound_store(tmp_path):
         assert not [t for t in tables if t.startswith("_alembic_tmp")], tables
         again = _start(folder, "simulate", *short)  # the store still works
         assert again.wait(timeout=300) == 0, again.stderr.read()
+
+
+
+@pytest.mark.parametrize("args, key", [
+    (("simulate", "controller.model.mass=11"), "controller.model"),
+    (("simulate", "seed=99999999999999999999999"), "seed"),
+    (("eval", "eval.seeds=1000000000"), "eval.seeds"),
+    (("eval", "eval.seeds=[0,-1]"), "eval.seeds"),
+    (("simulate", "sim.dt=1e-9"), "sim.dt"),
+    (("simulate", "sim.duration=1e9"), "sim.duration"),
+    (("train", "trainer.buffer_size=1000000000000"), "trainer.buffer_size"),
+    (("tune", "tune.storage=junk://x", "--trials", "1"), "tune.storage"),
+    (("ui", "--port", "-1"), "--port"),
+    (("ui", "--port", "99999"), "--port"),
+])
+def test_bad_input_is_one_line_naming_the_key(cli, workdir, args, key):
+    """Refused before anything is allocated or any run or store is created (issue 16, item 5)."""
+    result = cli(*args)
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.output, result.output
+    assert not (workdir / "runs" / "mlflow.db").exists()
+
+
+def test_a_junk_optuna_store_is_named(cli, workdir):
+    (workdir / "runs").mkdir(exist_ok=True)
+    (workdir / "runs" / "optuna.db").write_bytes(b"not a database" * 100)
+    try:
+        result = cli("tune", "--trials", "1")
+    finally:
+        (workdir / "runs" / "optuna.db").unlink()
+    assert result.exit_code == 2 and "tune.storage" in result.output and "optuna.db" in result.output, result.output
