@@ -77,8 +77,11 @@ def create_store(uri: str) -> None:
     unlocked (``auvctl ui``: MLflow's server creates a missing store as it starts)."""
     import mlflow
 
+    path = _sqlite_path(uri)
     with _store_lock(uri):
-        mlflow.MlflowClient(uri).search_experiments(max_results=1)
+        # By its absolute path: MLflow caches a store per URI for the process's life, and a
+        # relative one cached here would follow this process into another working folder.
+        mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path else uri).search_experiments(max_results=1)
 
 
 def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
@@ -406,7 +409,8 @@ def fetch_artifacts(uri: str, store: str) -> str:
     try:
         # Under the store's lock: opening a store that another command is creating (or
         # migrating) at that moment would run MLflow's migrations twice and corrupt it.
-        with _store_lock(store):
-            return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=store)
+        with _store_lock(store):  # an absolute URI: see create_store
+            absolute = f"sqlite:///{path.resolve()}" if path is not None else store
+            return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=absolute)
     except (MlflowException, OSError) as exc:
         raise PolicyError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None
