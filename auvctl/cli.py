@@ -24,7 +24,9 @@ from typing import Any
 
 import typer
 
-from auvctl.sweep import OBJECTIVES, SWEEP_COMMANDS, Objective
+from auvctl.app.registry import COMMANDS, FIGURE_COMMANDS, SWEEP_COMMANDS
+from auvctl.schema import OBJECTIVES
+from auvctl.sweep import Objective
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -55,8 +57,6 @@ class BadInput(Exception):
 HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--resolve": False, "--info": True,
                "-i": True}
 INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
-FIGURE_COMMANDS = ("simulate", "eval", "compare")  # the commands that draw figures (in the figure server)
-CONFIG_COMMANDS = ("simulate", "eval", "compare", "train", "tune", "front", "robustness")  # a primary config each
 # Set by auvctl, which reads the jobs' results from these folders.
 RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
 
@@ -189,7 +189,7 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
-    from auvctl.tracking import configured_store
+    from auvctl.tracking import configured_store, download_artifacts
 
     configs = []
     for job in jobs:
@@ -197,25 +197,10 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
             cfg = compose_config(command, job)
             scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
             with configured_store(cfg.mlflow.tracking_uri):  # where runs:/ policies and runs are
-                for controller in _controller_configs(command, cfg):
-                    build_controller(controller, scenario)  # its own model; a DIISMC policy that loads
-                if command == "train":
-                    from auvctl.rl.session import check_training
-
-                    check_training(cfg)  # the evaluation scenario matches; a resumed run exists
-                if command == "tune":
-                    from auvctl.tuning import check_tuning
-
-                    check_tuning(cfg)  # a stored study of that name was made with these settings
-                if command == "front":
-                    from auvctl.front import check_front
-
-                    check_front(cfg, scenario)  # the references build; a stored front of that name
-                    # matches; the trials to save exist
-                if command == "robustness":
-                    from auvctl.robustness import check_robustness
-
-                    check_robustness(cfg)  # every plant of the grid exists and can hover
+                for controller in COMMANDS[command].controllers(cfg):
+                    # its own model; a DIISMC policy that loads
+                    build_controller(controller, scenario, download_artifacts)
+                COMMANDS[command].run_checks(cfg, scenario)
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc) or _null_parent_message(command, job, exc)
             if message is None:
@@ -251,12 +236,6 @@ def _null_parent_message(command: str, job: list[str], exc: BaseException) -> st
     return None
 
 
-def _controller_configs(command: str, cfg: Any) -> list[Any]:
-    if command in ("compare", "robustness"):
-        return list(cfg.controllers.values())
-    return [] if command == "train" else [cfg.controller]  # (front: check_front builds its references)
-
-
 # --- running -------------------------------------------------------------------------------
 
 
@@ -265,7 +244,7 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
     import hydra
     from hydra.core.hydra_config import HydraConfig
 
-    from auvctl.jobs import run_job
+    from auvctl.app.registry import run_job
     from auvctl.schema import register_configs
 
     register_configs()
@@ -280,7 +259,7 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         except Exception as exc:  # noqa: BLE001 - a failing job is reported, the sweep goes on
             from auvctl import tracking
 
-            if tracking.interrupted:  # an interrupt that surfaced as another exception: stop
+            if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
                 raise KeyboardInterrupt from exc
             if debug:
                 traceback.print_exc()
@@ -351,7 +330,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     from auvctl import tracking
     from auvctl.tracking import tracking_process
 
-    tracking.interrupted = False
+    tracking.INTERRUPT.requested = False
     # Ctrl-C and kill both end the runs as KILLED, even when the KeyboardInterrupt surfaces as
     # another exception (OmegaConf, interrupted mid-composition, raises AttributeError).
     previous_int = signal.signal(signal.SIGINT, _interrupt) if _default_sigint() else None
@@ -388,7 +367,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     except Exception as exc:  # noqa: BLE001 - reported in one line unless --debug
         from auvctl.tracking import TrackingError
 
-        if tracking.interrupted:  # what an interrupt turned into
+        if tracking.INTERRUPT.requested:  # what an interrupt turned into
             typer.echo("interrupted: runs ended as KILLED", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         if isinstance(exc, TrackingError):
@@ -401,7 +380,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         signal.signal(signal.SIGTERM, previous_term)
         if previous_int is not None:
             signal.signal(signal.SIGINT, previous_int)
-        tracking.interrupted = False  # every run of this command has ended by now
+        tracking.INTERRUPT.requested = False  # every run of this command has ended by now
     report = {
         "command": command,
         "status": _overall(results),
@@ -425,7 +404,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
 def _interrupt(signum: int, frame: Any) -> None:
     from auvctl import tracking
 
-    tracking.interrupted = True
+    tracking.INTERRUPT.requested = True
     raise KeyboardInterrupt(f"signal {signum}")
 
 
@@ -480,7 +459,7 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
         finally:
             _stop_parallel_workers()
         results = _collect_results(sweep_dir, jobs)
-        summary = _log_sweep_summary(parent, results, objective, training=command == "train")
+        summary = _log_sweep_summary(parent, results, objective, training=COMMANDS[command].training)
     return results, parent.run_id, summary
 
 
@@ -773,7 +752,7 @@ def train(
     """Train the DDPG gain tuner of DIISMC (conf/train.yaml); the policy is an artifact of the run [OVERRIDES]."""
     resume = resume or next((a.partition("=")[2] for a in ctx.args if a.startswith("resume=")), None)
     if resume:
-        from auvctl.rl.session import RESUME_OVERRIDES
+        from auvctl.training import RESUME_OVERRIDES
 
         extra = [a for a in ctx.args if not a.startswith("-") and not a.startswith(RESUME_OVERRIDES)]
         if extra or seed is not None or trainer is not None:
@@ -807,8 +786,8 @@ def config_show(
     try:
         overrides, _ = merge_options(ctx.args, {})
         overrides = with_local_configs(overrides)
-        if command not in CONFIG_COMMANDS:
-            raise BadInput(f"--command={command!r}: must be one of {', '.join(CONFIG_COMMANDS)}")
+        if command not in COMMANDS:
+            raise BadInput(f"--command={command!r}: must be one of {', '.join(COMMANDS)}")
         from omegaconf import OmegaConf
 
         check_jobs(command, [overrides])

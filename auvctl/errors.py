@@ -13,3 +13,7 @@ class ConfigError(ValueError):
         self.value = value
         self.rule = rule
         super().__init__(f"{key}={value!r}: {rule}")
+
+
+class ArtifactError(ValueError):
+    """A ``runs:/`` artifact that cannot be fetched: no store there, no such run or file."""

@@ -42,6 +42,7 @@ from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
 from auvctl.sim import Scenario
+from auvctl.tracking import download_artifacts
 
 SAVED_PREFIX = "front_"
 STATISTICS = ("pose_rms", "mean_std_12", "effort", "effort_net", "chattering")  # kept for every trial
@@ -143,7 +144,7 @@ def check_front(cfg: Any, scenario: Scenario | None = None) -> None:
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:
-            build_controller(ctrl, scenario)
+            build_controller(ctrl, scenario, download_artifacts)
         except ConfigError as exc:  # named as the references' key, not the searched controller's
             key = exc.key.replace("controller.", f"references.{ref_name}.", 1) if exc.key.startswith(
                 "controller.") else exc.key
@@ -224,7 +225,7 @@ def trial_outcome(ev: Evaluation, objectives: list[str]) -> tuple[list[float] | 
 def evaluate_gain_batch(cfg: Any, scenario: Scenario, params: list[dict[str, float]],
                         seeds: list[int]) -> list[Evaluation]:
     """Each gain set on ``controller`` over ``seeds``, all in one batched engine call."""
-    controllers = [build_controller(dataclasses.replace(cfg.controller, **p), scenario) for p in params]
+    controllers = [build_controller(dataclasses.replace(cfg.controller, **p), scenario) for p in params]  # fixed gains
     return evaluate_gain_sets(scenario, controllers, [seeds] * len(controllers), cfg.controller.name, record=False)
 
 
@@ -282,7 +283,7 @@ def reference_label(name: str, ctrl: Any) -> str:
 
 
 def evaluate_references(cfg: Any, scenario: Scenario, seeds: list[int]) -> dict[str, tuple[Any, Evaluation]]:
-    return {name: (ctrl, evaluate(scenario, build_controller(ctrl, scenario), seeds, name))
+    return {name: (ctrl, evaluate(scenario, build_controller(ctrl, scenario, download_artifacts), seeds, name))
             for name, ctrl in reference_configs(cfg).items()}
 
 

@@ -8,7 +8,6 @@ with the reason) or KILLED (Ctrl-C).
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -22,7 +21,14 @@ from auvctl.control.tracking_error import CHANNELS
 from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
 from auvctl.schema import validate
 from auvctl.sim import Scenario
-from auvctl.tracking import PARENT_ENV, configured_store, flatten, open_experiment, open_run, tracking_uri
+from auvctl.tracking import (
+    PARENT_ENV,
+    download_artifacts,
+    flatten,
+    open_experiment,
+    open_run,
+    tracking_uri,
+)
 
 if TYPE_CHECKING:
     from auvctl.tracking import Run  # or its RemoteRun twin: the same methods
@@ -168,7 +174,7 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     """`simulate` (one seed) or `eval` (eval.seeds): one controller, one MLflow run."""
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
-    controller = build_controller(cfg.controller, scenario)
+    controller = build_controller(cfg.controller, scenario, download_artifacts)
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
     name = cfg.controller.name
     with_spread = command == "eval"
@@ -249,7 +255,7 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     scenario = Scenario.from_config(cfg)
     seeds = cfg.eval.seed_list()
     evaluations, error = _attempt(lambda: {
-        name: evaluate(scenario, build_controller(ctrl_cfg, scenario), seeds, name)
+        name: evaluate(scenario, build_controller(ctrl_cfg, scenario, download_artifacts), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
     with _figures(cfg, episodes) as log_figures:
@@ -319,12 +325,14 @@ def _evaluate_jobs(scenario: Scenario, controller_cfgs: list[Any], seed_lists: l
     from auvctl.evaluation import evaluate_gain_sets
 
     if all(c == controller_cfgs[0] for c in controller_cfgs) and all(s == seed_lists[0] for s in seed_lists):
-        shared = evaluate(scenario, build_controller(controller_cfgs[0], scenario), seed_lists[0], name)
+        controller = build_controller(controller_cfgs[0], scenario, download_artifacts)
+        shared = evaluate(scenario, controller, seed_lists[0], name)
         return [shared] * len(controller_cfgs)
     if not _fixed_gain(controller_cfgs[0]):  # the same DIISMC over each job's own seeds
-        controller = build_controller(controller_cfgs[0], scenario)
+        controller = build_controller(controller_cfgs[0], scenario, download_artifacts)
         return [evaluate(scenario, controller, seeds, name) for seeds in seed_lists]
-    return evaluate_gain_sets(scenario, [build_controller(c, scenario) for c in controller_cfgs], seed_lists, name)
+    controllers = [build_controller(c, scenario) for c in controller_cfgs]  # fixed gains: no policy to fetch
+    return evaluate_gain_sets(scenario, controllers, seed_lists, name)
 
 
 def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
@@ -372,51 +380,3 @@ def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]
                 result = _log_compare(run, command, evaluations, prepared)
         results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "output_dir": None, **result})
     return results
-
-
-def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    """`tune`: see :mod:`auvctl.tuning` (optuna loads only here)."""
-    from auvctl.tuning import tune_job as run_tuning
-
-    return run_tuning(command, cfg_node, overrides)
-
-
-def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    """`train`: see :mod:`auvctl.rl.session` (torch loads only here)."""
-    from auvctl.rl.session import train_job as run_training
-
-    return run_training(command, cfg_node, overrides)
-
-
-def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    """`front`: see :mod:`auvctl.front` (optuna loads only here)."""
-    from auvctl.front import front_job as run_front
-
-    return run_front(command, cfg_node, overrides)
-
-
-def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    """`robustness`: see :mod:`auvctl.robustness`."""
-    from auvctl.robustness import robustness_job as run_grid
-
-    return run_grid(command, cfg_node, overrides)
-
-
-JOBS: dict[str, Callable[[str, Any, list[str]], dict[str, Any]]] = {
-    "simulate": single_controller_job,
-    "eval": single_controller_job,
-    "compare": compare_job,
-    "train": train_job,
-    "tune": tune_job,
-    "front": front_job,
-    "robustness": robustness_job,
-}
-
-
-def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    """Run ``command`` on a composed config; exceptions propagate after the runs are ended."""
-    t0 = time.perf_counter()
-    with configured_store(cfg_node.mlflow.tracking_uri):  # runs:/ URIs resolve in the job's store
-        result = JOBS[command](command, cfg_node, overrides)
-    result["wall_time_s"] = time.perf_counter() - t0
-    return result

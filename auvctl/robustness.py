@@ -26,13 +26,15 @@ import numpy as np
 import pandas as pd
 
 from auvctl.control import build_controller
-from auvctl.control.options import Compensation
 from auvctl.errors import ConfigError
 from auvctl.evaluation import json_number
 from auvctl.metrics import CHATTERING, EFFORT, EFFORT_NET, error_metric_arrays
+from auvctl.options import Compensation
 from auvctl.scenario.noise import NoiseModel
+from auvctl.schema import build_vehicle
 from auvctl.sim import Scenario, run_batch
 from auvctl.sim.episode import BatchResult
+from auvctl.tracking import download_artifacts
 from auvctl.vehicle import AUV
 
 AXES = ("controller", "compensation", "noise_scale", "mismatch", "saturation")
@@ -81,11 +83,11 @@ def plants(cfg: Any) -> dict[tuple[float, bool], AUV]:
             if key == "thrusters.max_thrust" and saturated:
                 raise ConfigError("robustness.max_thrust", r.max_thrust, f"at mismatch {mismatch:+g}: {rule}")
             raise ConfigError("robustness.mismatch", mismatch, f"makes vehicle.{key}={value!r}, which {rule}")
-        out[(float(mismatch), bool(saturated))] = AUV.from_config(vehicle, validate=False)
+        out[(float(mismatch), bool(saturated))] = build_vehicle(vehicle, checked=False)
     return out
 
 
-def check_robustness(cfg: Any) -> None:
+def check_robustness(cfg: Any, scenario: Any = None) -> None:
     """Before any run: every plant of the grid exists (raises ConfigError otherwise)."""
     plants(cfg)
 
@@ -130,7 +132,7 @@ def run_grid(cfg: Any, on_cell: Callable[[int, int, dict[str, Any]], None] | Non
         if key not in controllers:  # the law computes with the nominal model (or its own) in every cell
             ctrl_cfg = dataclasses.replace(cfg.controllers[cell.controller],
                                            compensation=Compensation[cell.compensation])
-            controllers[key] = build_controller(ctrl_cfg, nominal)
+            controllers[key] = build_controller(ctrl_cfg, nominal, download_artifacts)
         scenario = dataclasses.replace(nominal, plant=variants[(cell.mismatch, cell.saturation)],
                                        noise=noise[cell.noise_scale])
         t0 = time.perf_counter()

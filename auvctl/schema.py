@@ -14,16 +14,22 @@ import math
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from omegaconf import MISSING
 
-from auvctl.control.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 from auvctl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from auvctl.vehicle import AUV
+from auvctl.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 
 Violation = tuple[str, Any, str]  # (field, value, rule)
 
+# Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep, a
+# tuning study, a front or a robustness grid can rank by.
+OBJECTIVES = ("mean_std_12", "pose_rms", "effort", "effort_net", "chattering")
 MAX_SEED = 2**32 - 1  # seeds feed numpy's int64 arrays and torch's manual_seed, with room for offsets
 MAX_EVAL_SEEDS = 1_000_000
 RECORDED_SAMPLE_BYTES = 3 * 72 * 8  # a recorded sample: 54 trace and 18 noise floats, ~3 copies on the way to MLflow
@@ -164,7 +170,7 @@ class VehicleConfig:
         """Rules on the assembled model: M positive definite, saturation above what hover needs."""
         from auvctl.vehicle import AUV
 
-        auv = AUV.from_config(self, validate=False)
+        auv = AUV(self)
         if not np.all(np.linalg.eigvalsh(auv.mass_matrix()) > 0):
             yield "added_mass", self.added_mass, "the mass matrix M = M_RB + M_A must be positive definite"
         hover = auv.hover_thrust()
@@ -583,7 +589,7 @@ class TuneSettings:
     """Optuna's search of a controller's gains (`auvctl tune`); one trial = one evaluation over
     ``eval.seeds``, each searched gain shared by the six DOFs (as the DIISMC policy sets them)."""
 
-    objective: str = "mean_std_12"  # a statistic of the evaluation (auvctl.sweep.OBJECTIVES)
+    objective: str = "mean_std_12"  # a statistic of the evaluation (OBJECTIVES)
     direction: Direction = Direction.minimize
     study: str | None = None  # the Optuna study's name; null: tune_<controller>_<objective>
     storage: str = "sqlite:///runs/optuna.db"  # where the study lives: the same command resumes it
@@ -592,8 +598,6 @@ class TuneSettings:
     output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
 
     def check(self) -> Iterator[Violation]:
-        from auvctl.sweep import OBJECTIVES
-
         if self.objective not in OBJECTIVES:
             yield "objective", self.objective, f"must be one of {', '.join(OBJECTIVES)}"
         if self.sampler_seed < 0:
@@ -734,11 +738,9 @@ class RobustnessSettings:
     mismatch: list[float] = field(default_factory=lambda: [-0.2, 0.0, 0.2])
     saturation: list[bool] = field(default_factory=lambda: [False, True])  # unlimited, or limited to max_thrust
     max_thrust: float = 35.0  # per-thruster limit [N] where saturation is on (hover needs 17.6 N nominally)
-    metric: str = "mean_std_12"  # the headline statistic of the report (auvctl.sweep.OBJECTIVES)
+    metric: str = "mean_std_12"  # the headline statistic of the report (OBJECTIVES)
 
     def check(self) -> Iterator[Violation]:
-        from auvctl.sweep import OBJECTIVES
-
         for name in ("compensation", "noise_scale", "mismatch", "saturation"):
             values = getattr(self, name)
             if not values:
@@ -784,6 +786,23 @@ def validate(obj: Any, prefix: str = "") -> None:
     """Raise :class:`ConfigError` for the first rule ``obj`` breaks."""
     for key, value, rule in violations(obj, prefix):
         raise ConfigError(key, value, rule)
+
+
+def build_vehicle(config: Any = None, checked: bool = True, key: str = "vehicle") -> AUV:
+    """The :class:`~auvctl.vehicle.AUV` of a VehicleConfig, or of a DictConfig/dict of one (None:
+    Table 2's); invalid values raise ConfigError naming ``key.<field>`` (``checked=False``: the
+    caller has checked them)."""
+    from omegaconf import OmegaConf
+
+    from auvctl.vehicle import AUV
+
+    if config is None:
+        config = VehicleConfig()
+    elif not isinstance(config, VehicleConfig):
+        config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(VehicleConfig), config))
+    if checked:
+        validate(config, f"{key}.")
+    return AUV(config)
 
 
 def register_configs() -> None:

@@ -12,9 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-# Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep can rank by.
-OBJECTIVES = ("mean_std_12", "pose_rms", "effort", "effort_net", "chattering")
-SWEEP_COMMANDS = ("simulate", "eval", "compare")
+from auvctl.schema import OBJECTIVES
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ def search_space(cfg: Any) -> dict[str, tuple[float, float]]:
             if hasattr(cfg.controller, name)}
 
 
-def check_tuning(cfg: Any) -> None:
+def check_tuning(cfg: Any, scenario: Any = None) -> None:
     """Before any run: a stored study of this name was made with this config's settings and
     direction (ConfigError naming tune.study otherwise). Creates nothing."""
     import optuna

@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvctl.schema import build_vehicle
 from auvctl.vehicle import AUV
 
 
 @pytest.fixture(scope="session")
 def auv() -> AUV:
-    return AUV.paper()
+    return build_vehicle()
 
 
 @pytest.fixture()

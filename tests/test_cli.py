@@ -276,7 +276,7 @@ def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(c
     from auvctl import tracking
 
     def interrupted_mid_write(record, run):
-        monkeypatch.setattr(tracking, "interrupted", True)  # what the CLI's SIGINT handler records
+        monkeypatch.setattr(tracking.INTERRUPT, "requested", True)  # what the CLI's SIGINT handler records
         raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
 
     monkeypatch.setattr(auvctl.jobs.RunRecord, "write", interrupted_mid_write)

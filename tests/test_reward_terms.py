@@ -170,7 +170,7 @@ def test_bad_training_settings_are_one_line_errors(cli, override, key):
 
 def test_training_under_the_observer_runs_the_observer():
     """compensation=observer in training: the law compensates the observer's estimate, not tau_d."""
-    from auvctl.control.options import Compensation
+    from auvctl.options import Compensation
 
     fed = TrackingEnv((*SHORT, "env.randomize.noise_scale=[1.0,1.0]"))
     observed = TrackingEnv((*SHORT, "env.randomize.noise_scale=[1.0,1.0]", "compensation=observer"))

@@ -14,8 +14,8 @@ from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import evaluate
 from auvctl.robustness import grid, plant_config, plants, run_grid
+from auvctl.schema import build_vehicle
 from auvctl.sim import Scenario, run_batch
-from auvctl.vehicle import AUV
 
 SMALL = ["~controller@controllers.smc", "~controller@controllers.diismc", "baseline=iismc",
          "robustness.compensation=[feedforward,none]",
@@ -33,13 +33,13 @@ def test_the_grid_crosses_every_axis_in_report_order():
 
 def test_a_mismatched_plant_scales_mass_inertia_added_mass_and_damping_only():
     cfg = compose_config("robustness", [])
-    nominal, heavy = AUV.from_config(cfg.vehicle), AUV.from_config(plant_config(cfg.vehicle, 0.2, None))
+    nominal, heavy = build_vehicle(cfg.vehicle), build_vehicle(plant_config(cfg.vehicle, 0.2, None))
     np.testing.assert_allclose(heavy.mass_matrix(), 1.2 * nominal.mass_matrix(), rtol=1e-12)
     np.testing.assert_allclose(heavy.model.linear_damping, 1.2 * nominal.model.linear_damping, rtol=1e-12)
     np.testing.assert_allclose(heavy.model.quadratic_damping, 1.2 * nominal.model.quadratic_damping, rtol=1e-12)
     assert heavy.model.weight == pytest.approx(1.2 * nominal.model.weight)
     assert heavy.model.buoyancy == pytest.approx(nominal.model.buoyancy)  # the same hull
-    limited = AUV.from_config(plant_config(cfg.vehicle, 0.0, 35.0))
+    limited = build_vehicle(plant_config(cfg.vehicle, 0.0, 35.0))
     assert np.all(limited.thrust_limit == 35.0) and np.all(np.isinf(nominal.thrust_limit))
     assert cfg.vehicle.mass == 10.0  # the composed config is not touched
 

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from auvctl import tracking
-from auvctl.tracking_process import RemoteRun
+from auvctl.tracking.process import RemoteRun
 
 
 @pytest.fixture(scope="module")

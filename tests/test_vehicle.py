@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from auvctl.schema import VehicleConfig
+from auvctl.schema import VehicleConfig, build_vehicle
 from auvctl.vehicle import AUV
 from auvctl.vehicle.kinematics import J, J_dot
 from auvctl.vehicle.kinetics import skew
@@ -158,8 +158,8 @@ def test_from_config_accepts_dictconfig_and_validates():
 
     from auvctl.errors import ConfigError
 
-    auv = AUV.from_config(OmegaConf.create({"mass": 12.0}))
+    auv = build_vehicle(OmegaConf.create({"mass": 12.0}))
     assert auv.mass_matrix()[0, 0] == pytest.approx(12.0 + 11.68)
-    assert AUV.from_config({"name": "x"}).weight == pytest.approx(98.1)
+    assert build_vehicle({"name": "x"}).weight == pytest.approx(98.1)
     with pytest.raises(ConfigError, match=r"vehicle\.mass=-1\.0: must be > 0"):
-        AUV.from_config({"mass": -1.0})
+        build_vehicle({"mass": -1.0})

@@ -5,44 +5,45 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from auvctl.control.base import Controller
-from auvctl.control.options import Compensation, Switching
 from auvctl.control.sliding_mode import IISMC, SMC, SlidingModeController
+from auvctl.options import Compensation, Switching
 
 if TYPE_CHECKING:
+    from auvctl.control.policy import Fetch
     from auvctl.sim.runner import Scenario
 
 __all__ = ["IISMC", "SMC", "Compensation", "Controller", "SlidingModeController", "Switching", "build_controller"]
 
 
-def _smc(cfg: Any, model, dt: float, disturbance) -> SMC:
+def _smc(cfg: Any, model, dt: float, disturbance, fetch: Fetch | None) -> SMC:
     return SMC(model, dt, lam1=cfg.lam1, xi=cfg.xi, lam=cfg.lam, switching=cfg.switching, width=cfg.width,
                compensation=cfg.compensation, disturbance=disturbance,
                observer_time_constant=cfg.observer_time_constant)
 
 
-def _iismc(cfg: Any, model, dt: float, disturbance) -> IISMC:
+def _iismc(cfg: Any, model, dt: float, disturbance, fetch: Fetch | None) -> IISMC:
     return IISMC(model, dt, lam1=cfg.lam1, mu=cfg.mu, xi=cfg.xi, lam=cfg.lam, beta=cfg.beta, a=cfg.a,
                  boundary_layer=cfg.boundary_layer, switching=cfg.switching, width=cfg.width,
                  compensation=cfg.compensation, disturbance=disturbance,
                  observer_time_constant=cfg.observer_time_constant)
 
 
-def _diismc(cfg: Any, model, dt: float, disturbance) -> Controller:
+def _diismc(cfg: Any, model, dt: float, disturbance, fetch: Fetch | None) -> Controller:
     from auvctl.control.diismc import DIISMC, load_policy
 
-    return DIISMC(load_policy(cfg.policy), model, dt, boundary_layer=cfg.boundary_layer, switching=cfg.switching,
-                  width=cfg.width, compensation=cfg.compensation, disturbance=disturbance,
+    return DIISMC(load_policy(cfg.policy, fetch=fetch), model, dt, boundary_layer=cfg.boundary_layer,
+                  switching=cfg.switching, width=cfg.width, compensation=cfg.compensation, disturbance=disturbance,
                   observer_time_constant=cfg.observer_time_constant)
 
 
-def build_controller(cfg: Any, scenario: Scenario) -> Controller:
-    """The controller a controller config describes, computing with its own model (the plant's if null)."""
-    from auvctl.schema import DIISMCConfig, IISMCConfig, SMCConfig
-    from auvctl.vehicle import AUV
+def build_controller(cfg: Any, scenario: Scenario, fetch: Fetch | None = None) -> Controller:
+    """The controller a controller config describes, computing with its own model (the plant's if
+    null); ``fetch`` resolves a DIISMC's ``runs:/`` policy (see :func:`~auvctl.control.policy.load_policy`)."""
+    from auvctl.schema import DIISMCConfig, IISMCConfig, SMCConfig, build_vehicle
 
     builders = {SMCConfig: _smc, IISMCConfig: _iismc, DIISMCConfig: _diismc}
     build = builders.get(type(cfg))
     if build is None:
         raise TypeError(f"no controller is registered for config type {type(cfg).__name__}")
-    model = scenario.plant.model if cfg.model is None else AUV.from_config(cfg.model, key="controller.model").model
-    return build(cfg, model, scenario.dt, scenario.disturbance)
+    model = scenario.plant.model if cfg.model is None else build_vehicle(cfg.model, key="controller.model").model
+    return build(cfg, model, scenario.dt, scenario.disturbance, fetch)

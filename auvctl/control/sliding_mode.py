@@ -32,9 +32,9 @@ from auvctl.control.observer import (
     observer_sample_into,
     observer_update_into,
 )
-from auvctl.control.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import inline_njit
+from auvctl.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
 from auvctl.scenario.disturbance import (
     DisturbanceParams,
     SinusoidalDisturbance,

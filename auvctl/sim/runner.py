@@ -16,7 +16,7 @@ from auvctl.errors import ConfigError
 from auvctl.scenario.disturbance import SinusoidalDisturbance
 from auvctl.scenario.noise import NoiseDraw, NoiseModel
 from auvctl.scenario.trajectory import Helix, Reference
-from auvctl.schema import DEFAULT_TRANSIENT_S, SimConfig, SimulateConfig
+from auvctl.schema import DEFAULT_TRANSIENT_S, SimConfig, SimulateConfig, build_vehicle
 from auvctl.sim.episode import BatchResult, Episode, outcome_text
 from auvctl.sim.kernel import (
     RUNNING,
@@ -51,7 +51,7 @@ class Scenario:
 
     @classmethod
     def from_config(cls, cfg: SimulateConfig) -> Scenario:
-        plant = AUV.from_config(cfg.vehicle)
+        plant = build_vehicle(cfg.vehicle)
         trajectory = Helix(cfg.trajectory.radius, cfg.trajectory.period, cfg.trajectory.sink_rate)
         if abs(trajectory.pitch) >= math.radians(cfg.sim.pitch_limit_deg):
             raise ConfigError("trajectory.sink_rate", cfg.trajectory.sink_rate,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -50,7 +50,8 @@ def _accel_batch(model: VehicleModel, etas: np.ndarray, nus: np.ndarray, taus: n
 
 
 class AUV:
-    """A vehicle built from a :class:`~auvctl.schema.VehicleConfig` (Table 2 by default).
+    """A vehicle built from a :class:`~auvctl.schema.VehicleConfig` (any object with its fields;
+    :func:`auvctl.schema.build_vehicle` builds one from a config, checking its rules first).
 
     Array methods take (6,) or (B, 6) and return (6,)/(6, 6) or (B, 6)/(B, 6, 6).
     """
@@ -75,28 +76,6 @@ class AUV:
         self.thrust_matrix_inv = np.linalg.inv(self.thrust_matrix)
         limit = math.inf if th.max_thrust is None else float(th.max_thrust)
         self.thrust_limit = np.full(6, limit)
-
-    @classmethod
-    def from_config(cls, config: Any, validate: bool = True, key: str = "vehicle") -> AUV:
-        """Build from a VehicleConfig or a DictConfig/dict of one; invalid values raise ConfigError
-        naming ``key.<field>``."""
-        from omegaconf import OmegaConf
-
-        from auvctl.schema import VehicleConfig
-        from auvctl.schema import validate as check
-
-        if not isinstance(config, VehicleConfig):
-            config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(VehicleConfig), config))
-        if validate:
-            check(config, f"{key}.")
-        return cls(config)
-
-    @classmethod
-    def paper(cls) -> AUV:
-        """The vehicle of the paper's Table 2 with spec 2's thruster assumptions."""
-        from auvctl.schema import VehicleConfig
-
-        return cls(VehicleConfig())
 
     @property
     def weight(self) -> float:

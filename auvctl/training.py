@@ -105,12 +105,12 @@ def _find_checkpoint(run_id: str) -> Path:
     local = _checkpoint_path(run_id)
     if local.is_file():
         return local
-    from auvctl.control.diismc import PolicyError
+    from auvctl.errors import ArtifactError
     from auvctl.tracking import download_artifacts
 
     try:
         fetched = download_artifacts(f"runs:/{run_id}/checkpoints/checkpoint.pt")
-    except PolicyError as exc:
+    except ArtifactError as exc:
         raise ConfigError("--resume", run_id, f"has no checkpoint to resume from ({exc})") from None
     return fetched
 
@@ -126,7 +126,7 @@ def _resume_from(trainer: Any, run_id: str) -> None:
         raise ConfigError("--resume", run_id, f"cannot be resumed: {exc}") from None
 
 
-def check_training(cfg: Any) -> None:
+def check_training(cfg: Any, scenario: Any = None) -> None:
     """What a train job would refuse only later: an evaluation scenario at another dt, a
     --resume run that is not a training run of this store or whose checkpoint is not one
     (ConfigError)."""
@@ -149,13 +149,12 @@ def stored_config(run_id: str) -> Any:
     """A training run's own config (its config.yaml artifact); ConfigError if there is none."""
     from omegaconf import OmegaConf
 
-    from auvctl.control.diismc import PolicyError
-    from auvctl.errors import ConfigError
+    from auvctl.errors import ArtifactError, ConfigError
     from auvctl.tracking import download_artifacts
 
     try:
         stored = OmegaConf.load(download_artifacts(f"runs:/{run_id}/config.yaml"))
-    except PolicyError as exc:
+    except ArtifactError as exc:
         raise ConfigError("--resume", run_id, f"is not a training run of this store ({exc})") from None
     if "trainer" not in stored or "env" not in stored:
         raise ConfigError("--resume", run_id, "is not a training run (its config has no trainer)")

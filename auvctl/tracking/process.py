@@ -23,8 +23,8 @@ from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from typing import Any
 
-from auvctl import tracking
-from auvctl.tracking import TrackingError, outcome
+from auvctl.tracking.run import Run, outcome
+from auvctl.tracking.store import TrackingError, fetch_artifacts, prepare_store
 
 
 class _Terminated(BaseException):
@@ -67,7 +67,7 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
             try:
                 if failure is not None:
                     raise failure
-                answer = (True, _dispatch(tracking, runs, op, args))
+                answer = (True, _dispatch(runs, op, args))
             except Exception as exc:  # noqa: BLE001 - every error goes back to the caller
                 answer = (False, _portable(exc))
             conn.send(answer)  # OSError (the parent died meanwhile) leaves through the finally
@@ -81,13 +81,13 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
                 pass
 
 
-def _dispatch(tracking: Any, runs: dict[str, Any], op: str, args: tuple) -> Any:
+def _dispatch(runs: dict[str, Any], op: str, args: tuple) -> Any:
     if op == "prepare_store":
-        return tracking.prepare_store(*args)
+        return prepare_store(*args)
     if op == "download_artifacts":
-        return tracking.fetch_artifacts(*args)
+        return fetch_artifacts(*args)
     if op == "open":
-        run = tracking.Run(*args)
+        run = Run(*args)
         runs[run.run_id] = run
         return run.run_id, run.info.experiment_id
     run_id, *rest = args

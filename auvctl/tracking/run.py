@@ -1,102 +1,18 @@
-"""MLflow tracking: the store, runs that always end, and what a run logs.
-
-``mlflow`` is imported only here and only when a run command runs (it costs ~2 s).
-The default store is embedded: ``sqlite:///runs/mlflow.db`` with artifacts under
-``runs/artifacts``. Two processes creating a fresh sqlite store at once corrupt it, so the
-store is created once, under a file lock, before any job starts.
-"""
+"""A run that is never left RUNNING, and what it logs."""
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import functools
 import json
-import os
 import shutil
 import subprocess
 import tempfile
-import urllib.error
-import urllib.request
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import auvctl
-
-DEFAULT_URI = "sqlite:///runs/mlflow.db"
-PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
-PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
-REACH_TIMEOUT_S = 5.0
-
-
-class TrackingError(RuntimeError):
-    """The tracking store cannot be used (unreachable server, unwritable path)."""
-
-
-def tracking_uri(configured: str | None) -> str:
-    """The URI runs go to: the config's, else $MLFLOW_TRACKING_URI, else the local sqlite store."""
-    return configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_URI
-
-
-def check_reachable(uri: str) -> None:
-    """Fail fast (within REACH_TIMEOUT_S) when a remote tracking server does not answer."""
-    if not uri.startswith(("http://", "https://")):
-        return
-    try:
-        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=REACH_TIMEOUT_S) as response:
-            response.read(64)
-    except (urllib.error.URLError, OSError, ValueError) as exc:
-        reason = getattr(exc, "reason", exc)
-        raise TrackingError(f"tracking server {uri} is unreachable ({reason}); "
-                            "start it (`mlflow server`) or set mlflow.tracking_uri / MLFLOW_TRACKING_URI") from None
-
-
-def _sqlite_path(uri: str) -> Path | None:
-    return Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
-
-
-@contextmanager
-def _store_lock(uri: str) -> Iterator[None]:
-    path = _sqlite_path(uri)
-    if path is None:
-        yield
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.parent / ".mlflow.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-
-
-def create_store(uri: str) -> None:
-    """Create (or migrate) the store under its lock, for a process that opens it otherwise
-    unlocked (``auvctl ui``: MLflow's server creates a missing store as it starts)."""
-    import mlflow
-
-    path = _sqlite_path(uri)
-    with _store_lock(uri):
-        # By its absolute path: MLflow caches a store per URI for the process's life, and a
-        # relative one cached here would follow this process into another working folder.
-        mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path else uri).search_experiments(max_results=1)
-
-
-def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
-    """Create the store and the experiment once, safely; returns the experiment id."""
-    import mlflow
-
-    check_reachable(uri)
-    with _store_lock(uri):
-        mlflow.set_tracking_uri(uri)
-        client = mlflow.MlflowClient(uri)
-        found = client.get_experiment_by_name(experiment)
-        if found is not None:
-            return found.experiment_id
-        location = Path(artifact_root).resolve().as_uri() if _sqlite_path(uri) is not None else None
-        return client.create_experiment(experiment, artifact_location=location)
 
 
 @functools.cache
@@ -122,14 +38,21 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-interrupted = False  # set by the CLI's SIGINT/SIGTERM handler: whatever fails next is the interrupt
+class Interrupt:
+    """Set by the CLI's SIGINT/SIGTERM handler (a plain attribute: a signal handler must not
+    take a lock): whatever fails next is the interrupt."""
+
+    requested = False
+
+
+INTERRUPT = Interrupt()
 
 
 def outcome(exc_type: type[BaseException] | None, exc: BaseException | None) -> tuple[str | None, str]:
     """How a ``with`` block left a run: (None, ''), ('killed', 'interrupted') or ('failed', reason)."""
     if exc_type is None:
         return None, ""
-    if issubclass(exc_type, KeyboardInterrupt) or interrupted:
+    if issubclass(exc_type, KeyboardInterrupt) or INTERRUPT.requested:
         return "killed", "interrupted"
     return "failed", f"{exc_type.__name__}: {exc}"
 
@@ -313,104 +236,3 @@ class _Staged:
 
 
 # --- where the MLflow calls are made --------------------------------------------------------
-
-_process: Any = None  # a TrackingProcess while a CLI run command holds one (auvctl.tracking_process)
-
-
-@contextmanager
-def tracking_process() -> Iterator[None]:
-    """Make this block's MLflow calls in a forked process that starts loading MLflow now.
-
-    In-process instead where ``fork`` does not exist, or with ``AUVCTL_TRACKING_PROCESS=0``.
-    """
-    global _process
-    import multiprocessing
-
-    if os.environ.get(PROCESS_ENV, "1") == "0" or "fork" not in multiprocessing.get_all_start_methods():
-        yield
-        return
-    from auvctl.tracking_process import TrackingProcess
-
-    previous, _process = _process, TrackingProcess()
-    try:
-        yield
-    finally:
-        worker, _process = _process, previous
-        worker.close()
-
-
-def forget_tracking_process() -> None:
-    """In a forked child (a figure renderer): drop this copy of the pipe, so that the tracking
-    process sees the pipe close when the CLI process dies, not when the child ends too."""
-    global _process
-    if _process is not None:
-        _process.detach()
-        _process = None
-
-
-def expect_experiment(uri: str, experiment: str, artifact_root: str) -> None:
-    """Have the tracking process open the store now, while the CLI still composes and
-    simulates; :func:`open_experiment` with the same arguments collects the answer."""
-    if _process is not None:
-        _process.send_ahead("prepare_store", uri, experiment, artifact_root)
-
-
-def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
-    """:func:`prepare_store`, in the tracking process when there is one."""
-    if _process is not None:
-        return _process.call("prepare_store", uri, experiment, artifact_root)
-    return prepare_store(uri, experiment, artifact_root)
-
-
-def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
-             resume_run_id: str | None = None, staged: bool = False) -> Any:
-    """A :class:`Run`, or its :class:`~auvctl.tracking_process.RemoteRun` twin in the tracking process."""
-    if _process is not None:
-        from auvctl.tracking_process import RemoteRun
-
-        return RemoteRun(_process, experiment_id, name, tags, parent_run_id, resume_run_id, staged)
-    return Run(experiment_id, name, tags, parent_run_id, resume_run_id, staged)
-
-
-_configured_store: str | None = None  # the running command's mlflow.tracking_uri
-
-
-@contextmanager
-def configured_store(uri: str | None) -> Iterator[None]:
-    """Resolve ``runs:/`` URIs in this block against ``uri`` (a config's mlflow.tracking_uri)."""
-    global _configured_store
-    previous, _configured_store = _configured_store, uri
-    try:
-        yield
-    finally:
-        _configured_store = previous
-
-
-def download_artifacts(uri: str) -> Path:
-    """A ``runs:/<run_id>/<path>`` artifact as a local path, from the command's store (see
-    :func:`configured_store` and :func:`tracking_uri`); PolicyError when it cannot be fetched."""
-    store = tracking_uri(_configured_store)
-    if _process is not None:
-        return Path(_process.call("download_artifacts", uri, store))
-    return Path(fetch_artifacts(uri, store))
-
-
-def fetch_artifacts(uri: str, store: str) -> str:
-    import mlflow
-    from mlflow.exceptions import MlflowException
-
-    from auvctl.control.diismc import PolicyError
-
-    # MLflow's download bar is noise before a one-line answer (and in a log file).
-    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
-    path = _sqlite_path(store)
-    if path is not None and not path.is_file():  # opening it would create an empty store
-        raise PolicyError(f"cannot fetch {uri}: there is no store at {path} (nothing was tracked there yet)")
-    try:
-        # Under the store's lock: opening a store that another command is creating (or
-        # migrating) at that moment would run MLflow's migrations twice and corrupt it.
-        with _store_lock(store):  # an absolute URI: see create_store
-            absolute = f"sqlite:///{path.resolve()}" if path is not None else store
-            return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=absolute)
-    except (MlflowException, OSError) as exc:
-        raise PolicyError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None

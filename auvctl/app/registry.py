@@ -1,0 +1,89 @@
+"""The run commands, each declared once: its primary config, its job, the checks it makes
+before any run, and what it takes part in (figures, sweeps).
+
+Jobs and checks are named ``"module:function"`` and imported when the command runs, so
+``auvctl --help`` loads none of them and torch or optuna load only for the command that
+needs them. Adding a command is one entry here, its config ``conf/<name>.yaml`` and a verb
+in :mod:`auvctl.cli`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+Job = Callable[[str, Any, list[str]], dict[str, Any]]  # (command, composed DictConfig, overrides) -> result
+
+
+def _resolve(ref: str) -> Callable[..., Any]:
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _controller(cfg: Any) -> list[Any]:
+    return [cfg.controller]
+
+
+def _controllers(cfg: Any) -> list[Any]:
+    return list(cfg.controllers.values())
+
+
+def _none(cfg: Any) -> list[Any]:
+    return []
+
+
+@dataclass(frozen=True)
+class Command:
+    """One run command. ``controllers`` gives the controller configs its checks build (each with its
+    own model; a DIISMC's policy loaded); ``check`` (``"module:function"`` taking the config and its
+    scenario) refuses what the job would refuse only later."""
+
+    name: str
+    job: str  # "module:function", a Job
+    controllers: Callable[[Any], list[Any]] = _controller
+    check: str | None = None
+    figures: bool = False  # draws figures (in the figure server, forked before numpy loads)
+    sweepable: bool = False  # `auvctl sweep --command` takes it
+    training: bool = False  # a multirun of it reports the training seeds (sweep.training_seeds)
+
+    @property
+    def config(self) -> str:
+        """Its primary config, ``conf/<name>.yaml``."""
+        return self.name
+
+    def run_job(self, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+        return _resolve(self.job)(self.name, cfg_node, overrides)
+
+    def run_checks(self, cfg: Any, scenario: Any) -> None:
+        if self.check is not None:
+            _resolve(self.check)(cfg, scenario)
+
+
+COMMANDS: dict[str, Command] = {c.name: c for c in (
+    Command("simulate", "auvctl.jobs:single_controller_job", figures=True, sweepable=True),
+    Command("eval", "auvctl.jobs:single_controller_job", figures=True, sweepable=True),
+    Command("compare", "auvctl.jobs:compare_job", controllers=_controllers, figures=True, sweepable=True),
+    Command("train", "auvctl.training:train_job", controllers=_none, check="auvctl.training:check_training",
+            training=True),
+    Command("tune", "auvctl.tuning:tune_job", check="auvctl.tuning:check_tuning"),
+    Command("front", "auvctl.front:front_job", controllers=_none,  # check_front builds its references
+            check="auvctl.front:check_front"),
+    Command("robustness", "auvctl.robustness:robustness_job", controllers=_controllers,
+            check="auvctl.robustness:check_robustness"),
+)}
+SWEEP_COMMANDS = tuple(name for name, c in COMMANDS.items() if c.sweepable)
+FIGURE_COMMANDS = tuple(name for name, c in COMMANDS.items() if c.figures)
+
+
+def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """Run ``command`` on a composed config; exceptions propagate after the runs are ended."""
+    from auvctl.tracking import configured_store
+
+    t0 = time.perf_counter()
+    with configured_store(cfg_node.mlflow.tracking_uri):  # runs:/ URIs resolve in the job's store
+        result = COMMANDS[command].run_job(cfg_node, overrides)
+    result["wall_time_s"] = time.perf_counter() - t0
+    return result

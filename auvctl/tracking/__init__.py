@@ -1,0 +1,116 @@
+"""MLflow tracking: the store, runs that always end, and what a run logs.
+
+``mlflow`` is imported only here and only when a run command runs (it costs ~2 s).
+The default store is embedded: ``sqlite:///runs/mlflow.db`` with artifacts under
+``runs/artifacts``. Two processes creating a fresh sqlite store at once corrupt it, so the
+store is created once, under a file lock, before any job starts.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from auvctl.tracking.run import INTERRUPT, LOGGED_ARTIFACTS_TAG, Run, flatten, git_commit, outcome
+from auvctl.tracking.store import (
+    DEFAULT_URI,
+    REACH_TIMEOUT_S,
+    TrackingError,
+    check_reachable,
+    create_store,
+    fetch_artifacts,
+    prepare_store,
+    tracking_uri,
+)
+
+__all__ = ["DEFAULT_URI", "INTERRUPT", "LOGGED_ARTIFACTS_TAG", "PARENT_ENV", "PROCESS_ENV", "REACH_TIMEOUT_S", "Run",
+           "TrackingError", "check_reachable", "configured_store", "create_store", "download_artifacts",
+           "expect_experiment", "fetch_artifacts", "flatten", "forget_tracking_process", "git_commit",
+           "open_experiment", "open_run", "outcome", "prepare_store", "tracking_process", "tracking_uri"]
+
+PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
+PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
+
+
+_process: Any = None  # a TrackingProcess while a CLI run command holds one (auvctl.tracking.process)
+
+
+@contextmanager
+def tracking_process() -> Iterator[None]:
+    """Make this block's MLflow calls in a forked process that starts loading MLflow now.
+
+    In-process instead where ``fork`` does not exist, or with ``AUVCTL_TRACKING_PROCESS=0``.
+    """
+    global _process
+    import multiprocessing
+
+    if os.environ.get(PROCESS_ENV, "1") == "0" or "fork" not in multiprocessing.get_all_start_methods():
+        yield
+        return
+    from auvctl.tracking.process import TrackingProcess
+
+    previous, _process = _process, TrackingProcess()
+    try:
+        yield
+    finally:
+        worker, _process = _process, previous
+        worker.close()
+
+
+def forget_tracking_process() -> None:
+    """In a forked child (a figure renderer): drop this copy of the pipe, so that the tracking
+    process sees the pipe close when the CLI process dies, not when the child ends too."""
+    global _process
+    if _process is not None:
+        _process.detach()
+        _process = None
+
+
+def expect_experiment(uri: str, experiment: str, artifact_root: str) -> None:
+    """Have the tracking process open the store now, while the CLI still composes and
+    simulates; :func:`open_experiment` with the same arguments collects the answer."""
+    if _process is not None:
+        _process.send_ahead("prepare_store", uri, experiment, artifact_root)
+
+
+def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:
+    """:func:`prepare_store`, in the tracking process when there is one."""
+    if _process is not None:
+        return _process.call("prepare_store", uri, experiment, artifact_root)
+    return prepare_store(uri, experiment, artifact_root)
+
+
+def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
+             resume_run_id: str | None = None, staged: bool = False) -> Any:
+    """A :class:`Run`, or its :class:`~auvctl.tracking.process.RemoteRun` twin in the tracking process."""
+    if _process is not None:
+        from auvctl.tracking.process import RemoteRun
+
+        return RemoteRun(_process, experiment_id, name, tags, parent_run_id, resume_run_id, staged)
+    return Run(experiment_id, name, tags, parent_run_id, resume_run_id, staged)
+
+
+_configured_store: str | None = None  # the running command's mlflow.tracking_uri
+
+
+@contextmanager
+def configured_store(uri: str | None) -> Iterator[None]:
+    """Resolve ``runs:/`` URIs in this block against ``uri`` (a config's mlflow.tracking_uri)."""
+    global _configured_store
+    previous, _configured_store = _configured_store, uri
+    try:
+        yield
+    finally:
+        _configured_store = previous
+
+
+def download_artifacts(uri: str) -> Path:
+    """A ``runs:/<run_id>/<path>`` artifact as a local path, from the command's store (see
+    :func:`configured_store` and :func:`tracking_uri`); ArtifactError when it cannot be fetched."""
+    store = tracking_uri(_configured_store)
+    if _process is not None:
+        return Path(_process.call("download_artifacts", uri, store))
+    return Path(fetch_artifacts(uri, store))

@@ -1,0 +1,103 @@
+"""The tracking store: where runs go, reaching it, and creating it once under a lock."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from auvctl.errors import ArtifactError
+
+DEFAULT_URI = "sqlite:///runs/mlflow.db"
+REACH_TIMEOUT_S = 5.0
+
+
+class TrackingError(RuntimeError):
+    """The tracking store cannot be used (unreachable server, unwritable path)."""
+
+
+def tracking_uri(configured: str | None) -> str:
+    """The URI runs go to: the config's, else $MLFLOW_TRACKING_URI, else the local sqlite store."""
+    return configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_URI
+
+
+def check_reachable(uri: str) -> None:
+    """Fail fast (within REACH_TIMEOUT_S) when a remote tracking server does not answer."""
+    if not uri.startswith(("http://", "https://")):
+        return
+    try:
+        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=REACH_TIMEOUT_S) as response:
+            response.read(64)
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", exc)
+        raise TrackingError(f"tracking server {uri} is unreachable ({reason}); "
+                            "start it (`mlflow server`) or set mlflow.tracking_uri / MLFLOW_TRACKING_URI") from None
+
+
+def _sqlite_path(uri: str) -> Path | None:
+    return Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
+
+
+@contextmanager
+def _store_lock(uri: str) -> Iterator[None]:
+    path = _sqlite_path(uri)
+    if path is None:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.parent / ".mlflow.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def create_store(uri: str) -> None:
+    """Create (or migrate) the store under its lock, for a process that opens it otherwise
+    unlocked (``auvctl ui``: MLflow's server creates a missing store as it starts)."""
+    import mlflow
+
+    path = _sqlite_path(uri)
+    with _store_lock(uri):
+        # By its absolute path: MLflow caches a store per URI for the process's life, and a
+        # relative one cached here would follow this process into another working folder.
+        mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path else uri).search_experiments(max_results=1)
+
+
+def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
+    """Create the store and the experiment once, safely; returns the experiment id."""
+    import mlflow
+
+    check_reachable(uri)
+    with _store_lock(uri):
+        mlflow.set_tracking_uri(uri)
+        client = mlflow.MlflowClient(uri)
+        found = client.get_experiment_by_name(experiment)
+        if found is not None:
+            return found.experiment_id
+        location = Path(artifact_root).resolve().as_uri() if _sqlite_path(uri) is not None else None
+        return client.create_experiment(experiment, artifact_location=location)
+
+
+def fetch_artifacts(uri: str, store: str) -> str:
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    # MLflow's download bar is noise before a one-line answer (and in a log file).
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    path = _sqlite_path(store)
+    if path is not None and not path.is_file():  # opening it would create an empty store
+        raise ArtifactError(f"cannot fetch {uri}: there is no store at {path} (nothing was tracked there yet)")
+    try:
+        # Under the store's lock: opening a store that another command is creating (or
+        # migrating) at that moment would run MLflow's migrations twice and corrupt it.
+        with _store_lock(store):  # an absolute URI: see create_store
+            absolute = f"sqlite:///{path.resolve()}" if path is not None else store
+            return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=absolute)
+    except (MlflowException, OSError) as exc:
+        raise ArtifactError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None

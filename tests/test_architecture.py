@@ -1,0 +1,136 @@
+"""The import direction: the library never reaches up into the application, and no module
+imports itself back through others (no cycles, at any depth)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import auvctl
+
+PACKAGE = Path(auvctl.__file__).parent
+# The library: the model, the scenario, the controllers, the simulator, the learner.
+LIBRARY = ("auvctl.vehicle", "auvctl.scenario", "auvctl.control", "auvctl.sim", "auvctl.rl")
+# What the library must not import: runs, figures, reports and the commands.
+APPLICATION = ("auvctl.app", "auvctl.cli", "auvctl.tracking", "auvctl.figures", "auvctl.report", "auvctl.jobs",
+               "auvctl.sweep", "auvctl.tuning", "auvctl.front", "auvctl.robustness", "auvctl.training")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _within(name: str, prefixes: tuple[str, ...]) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+
+def _type_checking_only(tree: ast.AST) -> set[int]:
+    """Nodes under ``if TYPE_CHECKING:``: annotations, not imports that run."""
+    skipped = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skipped.update(id(sub) for sub in ast.walk(node))
+    return skipped
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the auvctl modules it imports, at module level or inside functions."""
+    files = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        tree = ast.parse(path.read_text())
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        skipped = _type_checking_only(tree)
+        targets: set[str] = set()
+        for node in ast.walk(tree):
+            if id(node) in skipped:
+                continue
+            if isinstance(node, ast.Import):
+                targets.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(up + ([node.module] if node.module else []))
+                targets.add(base)
+                targets.update(f"{base}.{a.name}" for a in node.names)  # `from pkg import module`
+        graph[name] = {t for t in targets if t in files and t != name and t != "auvctl"}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_walk_sees_imports_inside_functions_and_skips_type_checking_blocks():
+    graph = import_graph()
+    assert "auvctl.tracking.process" in graph["auvctl.tracking"]  # imported inside tracking_process()
+    assert "auvctl.sim.runner" not in graph["auvctl.control"]  # only under TYPE_CHECKING there
+    assert "auvctl.control.sliding_mode" in graph["auvctl.sim.kernel"]
+
+
+def test_cycles_are_found_on_a_known_graph():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": set()}
+    assert cycles(graph) == [["a", "b", "c"]]
+
+
+def test_no_module_imports_itself_back():
+    assert cycles(import_graph()) == []
+
+
+def test_no_subpackage_or_top_level_module_imports_itself_back():
+    """The same at the level of the drawn house: a room is a top-level module or a subpackage."""
+    def room(name: str) -> str:
+        return ".".join(name.split(".")[:2])
+
+    rooms: dict[str, set[str]] = {}
+    for module, targets in import_graph().items():
+        rooms.setdefault(room(module), set()).update(room(t) for t in targets if room(t) != room(module))
+    assert cycles(rooms) == []
+
+
+def test_the_library_never_imports_the_application():
+    upward = sorted((module, target) for module, targets in import_graph().items() if _within(module, LIBRARY)
+                    for target in targets if _within(target, APPLICATION))
+    assert upward == []
+
+
+def test_every_subpackage_ships():
+    """pyproject lists its packages by hand (conf/ ships as auvctl.conf): a new one must be there."""
+    import tomllib
+
+    listed = set(tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {_module_name(p.parent / "__init__.py") for p in PACKAGE.rglob("__init__.py")}
+    assert found - listed == set()
