@@ -7,7 +7,7 @@ PIP_FLAGS ?= --disable-pip-version-check
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench policy clean
+.PHONY: install demo test test-fast lint bench policy clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,13 @@ demo: install
 
 test: install
 	$(BIN)/python -m pytest -q
+
+# The inner loop: the model's physics, the integrator, scenarios, metrics, every config option
+# and the import direction (~50 s here); `make test` runs everything.
+FAST_TESTS := tests/test_vehicle.py tests/test_integrator.py tests/test_scenario.py tests/test_metrics.py \
+	tests/test_config.py tests/test_architecture.py
+test-fast: install
+	$(BIN)/python -m pytest -q $(FAST_TESTS)
 
 lint: install
 	$(BIN)/ruff check auvctl tests benchmarks

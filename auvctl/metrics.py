@@ -1,4 +1,4 @@
-"""Table-4 statistics of tracking errors and control metrics (spec 8).
+"""Table-4 statistics of tracking errors and control metrics (model.md §10).
 
 Error statistics are accumulated online, sample by sample, by the compiled simulation loop
 (so a 1,000-member batch needs no stored time series); :func:`error_metrics` turns the
@@ -36,7 +36,7 @@ METRIC_COLUMNS = ("std", "min", "max", "rmse", "iae", "max_abs")
 
 @inline_njit
 def accumulate_error_into(stats: np.ndarray, n_before: int, channel: int, value: float) -> None:
-    """Add one sample to a channel's accumulator: Welford mean/M2, bounds, sums (spec 8)."""
+    """Add one sample to a channel's accumulator: Welford mean/M2, bounds, sums (model.md §10)."""
     a = abs(value)
     if n_before == 0:
         stats[channel, MEAN] = value
@@ -96,7 +96,7 @@ def control_metrics(stats: np.ndarray) -> dict[str, float]:
 
 
 def pose_rms(metrics: pd.DataFrame) -> float:
-    """RMS of the six pose-error RMSEs, metres and radians mixed as in spec 8: one absolute figure."""
+    """RMS of the six pose-error RMSEs, metres and radians mixed as in model.md §10: one absolute figure."""
     return float(np.sqrt(np.mean(metrics.loc[list(POSE_CHANNELS), "rmse"].to_numpy() ** 2)))
 
 
@@ -133,7 +133,7 @@ def chattering_windows(control_stats: np.ndarray) -> dict[str, float]:
 
 
 def mean_std(metrics: pd.DataFrame) -> float:
-    """The mean of the 12 channels' standard deviations (spec 8)."""
+    """The mean of the 12 channels' standard deviations (model.md §10)."""
     return float(metrics["std"].mean())
 
 
@@ -143,7 +143,7 @@ def improvement(
     """Per channel: baseline, candidate, % improvement (baseline - candidate) / baseline.
 
     ``below_floor`` flags channels whose baseline is under ``floor``: there the relative
-    figure explodes and means little (spec 8).
+    figure explodes and means little (model.md §10).
     """
     import pandas as pd
 

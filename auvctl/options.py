@@ -6,7 +6,7 @@ from enum import IntEnum
 
 
 class Switching(IntEnum):
-    """Switching function sw(s): sign (sgn(0) = 0), sat(s / w) or tanh(s / w) (spec 6)."""
+    """Switching function sw(s): sign (sgn(0) = 0), sat(s / w) or tanh(s / w) (model.md §6.4)."""
 
     sign = 0
     sat = 1
@@ -14,7 +14,7 @@ class Switching(IntEnum):
 
 
 class Compensation(IntEnum):
-    """What the control law knows of tau_d (spec 4): nothing, the true value (the paper's Eq. 15),
+    """What the control law knows of tau_d (model.md §6.5): nothing, the true value (the paper's Eq. 15),
     or a disturbance observer's estimate (:mod:`auvctl.control.observer`)."""
 
     none = 0

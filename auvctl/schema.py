@@ -101,7 +101,7 @@ class InertiaConfig:
     ixz: float = 0.0
 
     def matrix(self) -> np.ndarray:
-        """I_g, the products of inertia entering with a minus sign (spec 1)."""
+        """I_g, the products of inertia entering with a minus sign (model.md §1.3)."""
         return np.array([[self.ixx, -self.ixy, -self.ixz],
                          [-self.ixy, self.iyy, -self.iyz],
                          [-self.ixz, -self.iyz, self.izz]], dtype=np.float64)
@@ -119,7 +119,7 @@ class InertiaConfig:
 
 @dataclass
 class ThrusterConfig:
-    """Six-thruster layout of spec 2; alpha and the arms are assumptions (the paper gives none)."""
+    """Six-thruster layout of model.md §2; alpha and the arms are assumptions (the paper gives none)."""
 
     alpha_deg: float = 45.0  # tilt of T1, T2, T5, T6 from the body z-axis
     l1: float = 0.10  # lateral arm of the tilted thrusters [m]
@@ -138,7 +138,7 @@ class ThrusterConfig:
 
 @dataclass
 class VehicleConfig:
-    """Rigid body, hydrodynamics and thrusters (spec 1-2); all magnitudes positive, SI units."""
+    """Rigid body, hydrodynamics and thrusters (model.md §1-2); all magnitudes positive, SI units."""
 
     name: str = "paper"
     mass: float = 10.0  # [kg]
@@ -182,7 +182,7 @@ class VehicleConfig:
 
 @dataclass
 class HelixConfig:
-    """The helix of Eq. 27 (spec 3)."""
+    """The helix of Eq. 27 (model.md §3)."""
 
     radius: float = 2.0  # R [m]
     period: float = 20.0  # T2 [s]
@@ -212,7 +212,7 @@ class DisturbanceConfig:
 
 @dataclass
 class NoiseConfig:
-    """Gaussian noise (spec 4): on the measured [eta, nu] (12 channels) and added to tau_d (6)."""
+    """Gaussian noise (model.md §4): on the measured [eta, nu] (12 channels) and added to tau_d (6)."""
 
     std: Any = 0.001  # sensor noise std, a number or 12 numbers
     process_std: Any = 0.0  # process noise std on tau_d [N, N m], a number or 6 numbers
@@ -284,7 +284,7 @@ class IISMCConfig(IntegralLawOptions):
 
 @dataclass
 class DIISMCConfig(IntegralLawOptions):
-    """IISMC whose (lam1, mu, xi, lam, beta, a) a trained policy sets online (spec 6, 9).
+    """IISMC whose (lam1, mu, xi, lam, beta, a) a trained policy sets online (model.md §7).
 
     ``policy``: ``shipped`` (the policy inside the package, trained by ``auvctl train`` at the
     paper's scale), ``runs:/<run_id>/policy`` (a training run's artifact) or a file path."""
@@ -300,7 +300,7 @@ class DIISMCConfig(IntegralLawOptions):
 
 @dataclass
 class SimConfig:
-    """Fixed-step simulation and its divergence limits (spec 7)."""
+    """Fixed-step simulation and its divergence limits (model.md §9)."""
 
     dt: float = 0.01  # Ts [s]
     duration: float = 20.0  # [s]; evaluation 20 s, training 10 s
@@ -448,7 +448,7 @@ class CompareConfig(ScenarioConfig):
 
 @dataclass
 class RewardConfig:
-    """Eq. 26 with the printed conditions corrected (spec 9), minus the costs of what the gains
+    """Eq. 26 with the printed conditions corrected (model.md §8.2), minus the costs of what the gains
     do to the thrusters, per policy step:
 
         r = sum_i r_i(e_i) + k t - penalty Omega - chattering * sum_k |u_p[k] - u_p[k-1]|
@@ -493,7 +493,7 @@ class DomainRandomization:
 
 @dataclass
 class EnvConfig:
-    """The DIISMC tuning environment (spec 9): observation Eq. 25, action onto Table 3's ranges."""
+    """The DIISMC tuning environment (model.md §8.1): observation Eq. 25, action onto Table 3's ranges."""
 
     policy_period: int = 1  # control steps per policy step (h = policy_period * dt)
     # Table 3's DIISMC ranges, in the action order lam1, mu, xi, lam, beta, a.

@@ -127,10 +127,14 @@ def test_the_library_never_imports_the_application():
     assert upward == []
 
 
-def test_every_subpackage_ships():
-    """pyproject lists its packages by hand (conf/ ships as auvctl.conf): a new one must be there."""
+def test_every_package_and_data_folder_ships():
+    """pyproject lists its packages by hand (conf/ ships as auvctl.conf): a new folder must be there."""
     import tomllib
 
-    listed = set(tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
-    found = {_module_name(p.parent / "__init__.py") for p in PACKAGE.rglob("__init__.py")}
+    root = PACKAGE.parent
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    folders = [p for p in PACKAGE.rglob("*") if p.is_dir() and p.name != "__pycache__"]
+    found = {_module_name(p / "__init__.py") for p in [PACKAGE, *folders]}
+    found |= {".".join(("auvctl", *p.relative_to(root).parts)) for p in [root / "conf", *(root / "conf").rglob("*")]
+              if p.is_dir() and p.name != "__pycache__"}
     assert found - listed == set()

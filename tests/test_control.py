@@ -1,4 +1,4 @@
-"""Closed-loop properties of SMC and IISMC (spec 6-7) and the episode runner."""
+"""Closed-loop properties of SMC and IISMC (model.md §6, §9) and the episode runner."""
 
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def test_smc_reaching_phase_and_first_order_lag():
         s = 10.0 * e + 5.0 * e_dot
         moving = np.abs(s[0]) > 0.1  # x, z, theta, psi start off the surface; y, phi start on it
         np.testing.assert_array_equal(moving, [True, False, True, False, True, True])
-        ideal = np.maximum(np.abs(s[0]) - xi * duration, 0.0)  # z reaches s = 0 at 16.7 s; x, theta, psi never (spec 6)
+        ideal = np.maximum(np.abs(s[0]) - xi * duration, 0.0)  # z: s = 0 at 16.7 s; x, theta, psi never
         final_deviation.append(np.abs(np.abs(s[-1]) - ideal)[moving])
         assert np.all(np.abs(s[:, ~moving]) < 2e-3)  # those stay on it
         bound = np.abs(e[0]) * np.exp(-2.0 * ep.t[:, None]) + np.maximum.accumulate(np.abs(s), axis=0) / 10.0

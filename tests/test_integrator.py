@@ -1,4 +1,4 @@
-"""RK4 order of convergence and the uncontrolled vehicle's terminal rise speed (spec 1, 7)."""
+"""RK4 order of convergence and the uncontrolled vehicle's terminal rise speed (model.md §1, §9)."""
 
 from __future__ import annotations
 

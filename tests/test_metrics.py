@@ -1,4 +1,4 @@
-"""Table-4 statistics (spec 8): online accumulators equal the textbook formulas."""
+"""Table-4 statistics (model.md §10): online accumulators equal the textbook formulas."""
 
 from __future__ import annotations
 

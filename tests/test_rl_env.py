@@ -1,4 +1,4 @@
-"""The DIISMC tuning environment (spec 9): API, observation, reward, termination."""
+"""The DIISMC tuning environment (model.md §8): API, observation, reward, termination."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Reference trajectory, disturbance and noise (spec 3-4)."""
+"""Reference trajectory, disturbance and noise (model.md §3-4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Physics properties of the vehicle model (spec 1-2)."""
+"""Physics properties of the vehicle model (model.md §1-2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""DIISMC: IISMC whose six parameters a trained policy sets online (spec 6 and 9).
+"""DIISMC: IISMC whose six parameters a trained policy sets online (model.md §7).
 
 Every ``policy_period`` control steps the policy reads the observation of Eq. 25 (36 values,
 from the *measured* state, scaled to order one) and returns an action in [-1, 1]^6, mapped

@@ -1,6 +1,6 @@
 """A disturbance observer for ``compensation=observer``: tau_d estimated from the measured
 motion, the controller's model and the applied thrust (auvctl's addition; the paper's law is
-handed the true tau_d, spec 4).
+handed the true tau_d, model.md §6.5).
 
 Generalized-momentum observer (De Luca and Mattone 2003; the nonlinear disturbance observer
 of Chen et al. 2000 for a fully actuated vehicle). With p = M nu, Eq. 2 reads

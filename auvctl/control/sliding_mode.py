@@ -1,4 +1,4 @@
-"""Sliding-mode computed-torque controllers: SMC and IISMC (spec 6, paper Eqs. 4-15).
+"""Sliding-mode computed-torque controllers: SMC and IISMC (model.md §6, paper Eqs. 4-15).
 
 Both laws are one generalized integral sliding-mode law with per-DOF gains,
 
@@ -79,7 +79,7 @@ def new_control_scratch() -> ControlScratch:
 
 @inline_njit
 def switching_function(s: float, width: float, kind: int) -> float:
-    """sw(s): sign(s) with sign(0) = 0, sat(s / width) or tanh(s / width) (spec 6)."""
+    """sw(s): sign(s) with sign(0) = 0, sat(s / width) or tanh(s / width) (model.md §6.4)."""
     if kind == 0:
         if s > 0.0:
             return 1.0
@@ -101,7 +101,7 @@ def integral_error_function(e: float, beta: float) -> float:
 
 @inline_njit
 def reaching_magnitude(abs_s: float, power: float, layer: float) -> float:
-    """m(|s|) = |s|^a outside the boundary layer, Phi^(a-1) |s| inside (paper Eq. 13, spec 6).
+    """m(|s|) = |s|^a outside the boundary layer, Phi^(a-1) |s| inside (paper Eq. 13, model.md §6).
 
     The two branches meet at |s| = Phi, so the reaching law is continuous. Phi = 0 leaves
     only the outer branch, and a = 0 there gives the constant-rate law of SMC.
@@ -171,7 +171,7 @@ def computed_torque_into(
 def disturbance_estimate_into(
     t: float, compensation: int, disturbance: DisturbanceParams, observed: np.ndarray, out: np.ndarray,
 ) -> None:
-    """tau_d_hat per ``compensation`` (spec 4): zero; the true Eq. 28 value at t_k (process
+    """tau_d_hat per ``compensation`` (model.md §6.5): zero; the true Eq. 28 value at t_k (process
     noise is never fed forward); or ``observed``, the observer's estimate at this sample."""
     if compensation == FEEDFORWARD:
         disturbance_into(t, disturbance, out)

@@ -1,4 +1,4 @@
-"""Tracking errors (spec 5, paper Eq. 5): e, e_dot in NED and the body-frame velocity error e_nu."""
+"""Tracking errors (model.md §5, paper Eq. 5): e, e_dot in NED and the body-frame velocity error e_nu."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ CHANNELS: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w"
 
 @inline_njit
 def wrap_into_pi(a: float) -> float:
-    """Wrap an angle to [-pi, pi): (a + pi) mod 2 pi - pi (spec 5)."""
+    """Wrap an angle to [-pi, pi): (a + pi) mod 2 pi - pi (model.md §5)."""
     # numba's float % follows Python: the result takes the sign of the divisor.
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 

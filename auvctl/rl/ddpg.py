@@ -1,4 +1,4 @@
-"""DDPG and TD3 from one agent (spec 9, paper Sec. 3.3-3.4 and Table 1), CleanRL style.
+"""DDPG and TD3 from one agent (model.md §8, paper Sec. 3.3-3.4 and Table 1), CleanRL style.
 
 Actor 36 -> 128 -> 64 -> 6 (ReLU, tanh out: actions in [-1, 1]); critic: state -> 128
 (ReLU), the action concatenated at the second layer, -> 64 (ReLU) -> 1. Adam for both.

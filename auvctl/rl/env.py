@@ -1,4 +1,4 @@
-"""The DIISMC tuning environment: a DDPG agent sets IISMC's six parameters online (spec 9).
+"""The DIISMC tuning environment: a DDPG agent sets IISMC's six parameters online (model.md §8).
 
 One policy step holds the action's gains for ``env.policy_period`` control steps of the
 compiled closed loop (the integral state z persists across gain changes). Observation

@@ -1,5 +1,5 @@
 """The training loop of the gain tuner: warm-up, exploration noise, one update per env step,
-and checkpoints that resume exactly (spec 9).
+and checkpoints that resume exactly (model.md §8).
 
 A checkpoint, written at episode boundaries, holds everything the next episode depends on:
 networks, targets, optimisers, the replay buffer, the numpy and torch RNG states and the

@@ -1,1 +1,1 @@
-"""The tracking task: reference trajectory, environmental disturbance and noise (spec 3-4)."""
+"""The tracking task: reference trajectory, environmental disturbance and noise (model.md §3-4)."""

@@ -1,4 +1,4 @@
-"""Environmental disturbance tau_d(t) (spec 4, paper Eq. 28)."""
+"""Environmental disturbance tau_d(t) (model.md §4, paper Eq. 28)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ class DisturbanceParams(NamedTuple):
 
 @inline_njit
 def disturbance_into(t: float, params: DisturbanceParams, out: np.ndarray) -> None:
-    """tau_d(t) of Eq. 28, added to the thrust: M nu_dot + ... = tau_p + tau_d (spec 4)."""
+    """tau_d(t) of Eq. 28, added to the thrust: M nu_dot + ... = tau_p + tau_d (model.md §4)."""
     for i in range(6):
         out[i] = (
             params.bias[i]

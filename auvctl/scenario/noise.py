@@ -1,4 +1,4 @@
-"""Seeded Gaussian sensor noise on the measured state and process noise on tau_d (spec 4)."""
+"""Seeded Gaussian sensor noise on the measured state and process noise on tau_d (model.md §4)."""
 
 from __future__ import annotations
 

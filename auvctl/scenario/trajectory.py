@@ -1,4 +1,4 @@
-"""Helix reference trajectory with analytic derivatives (spec 3, paper Eq. 27)."""
+"""Helix reference trajectory with analytic derivatives (model.md §3, paper Eq. 27)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ class Reference(NamedTuple):
 
 @inline_njit
 def helix_pitch(params: HelixParams) -> float:
-    """theta_d = atan2(z_d', sqrt(x_d'^2 + y_d'^2)), constant on a helix (spec 3, sign as printed)."""
+    """theta_d = atan2(z_d', sqrt(x_d'^2 + y_d'^2)), constant on a helix (model.md §3, sign as printed)."""
     return math.atan2(params.sink_rate, params.radius * abs(params.omega))
 
 
@@ -37,7 +37,7 @@ def helix_pitch(params: HelixParams) -> float:
 def helix_reference_into(
     t: float, params: HelixParams, eta_d: np.ndarray, eta_d_dot: np.ndarray, eta_d_ddot: np.ndarray
 ) -> None:
-    """eta_d(t) and its first two derivatives, analytic (spec 3, Eq. 27).
+    """eta_d(t) and its first two derivatives, analytic (model.md §3, Eq. 27).
 
     psi_d = atan2(y_d', x_d') = -w t (wrapped by atan2, never unwrapped against a previous sample);
     psi_d_dot = (x' y'' - y' x'') / (x'^2 + y'^2) = -w; theta_d, phi_d constant; so their
@@ -75,7 +75,7 @@ def _helix_batch(
 
 
 class Helix:
-    """The paper's helix: radius R, period T2, sink rate v_z (spec 3)."""
+    """The paper's helix: radius R, period T2, sink rate v_z (model.md §3)."""
 
     def __init__(self, radius: float, period: float, sink_rate: float) -> None:
         self.params = HelixParams(float(radius), 2.0 * math.pi / float(period), float(sink_rate))

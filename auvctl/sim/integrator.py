@@ -1,4 +1,4 @@
-"""Fixed-step classic Runge-Kutta 4 for the plant, input held over the step (spec 7)."""
+"""Fixed-step classic Runge-Kutta 4 for the plant, input held over the step (model.md §9)."""
 
 from __future__ import annotations
 

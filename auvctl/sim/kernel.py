@@ -1,4 +1,4 @@
-"""The compiled closed-loop step (spec 7), shared by the batched sliding-mode kernel and the
+"""The compiled closed-loop step (model.md §9), shared by the batched sliding-mode kernel and the
 generic loop that drives a Python controller.
 
 At each sample k (t_k = k Ts, never accumulated): check the state, evaluate the reference,

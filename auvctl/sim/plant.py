@@ -1,4 +1,4 @@
-"""The plant: vehicle plus environment, as the pure function x_dot = f(t, x, tau, params) (spec 1, 4).
+"""The plant: vehicle plus environment, as the pure function x_dot = f(t, x, tau, params) (model.md §1, §4).
 
 The state is x = [eta, nu] (12). ``tau_ext`` is the force held over the step (thrust plus
 process noise); the Eq. 28 disturbance is evaluated at the time the derivative is asked for,

@@ -1,4 +1,4 @@
-"""The 6-DOF AUV (spec 1-2): model matrices, restoring forces, thrusters, batched evaluation."""
+"""The 6-DOF AUV (model.md §1-2): model matrices, restoring forces, thrusters, batched evaluation."""
 
 from __future__ import annotations
 

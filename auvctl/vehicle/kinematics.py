@@ -1,4 +1,4 @@
-"""Kinematics of the 6-DOF vehicle: eta_dot = J(eta) nu (spec 1, paper Eq. 1).
+"""Kinematics of the 6-DOF vehicle: eta_dot = J(eta) nu (model.md §1.2, paper Eq. 1).
 
 ``eta = [x, y, z, phi, theta, psi]`` (NED position, zyx Euler angles) and
 ``nu = [u, v, w, p, q, r]`` (body-fixed velocities).
@@ -36,7 +36,7 @@ def euler_trig_into(eta: np.ndarray, out: np.ndarray) -> None:
 
 @inline_njit
 def rotation_into(trig: np.ndarray, out: np.ndarray) -> None:
-    """R_zyx(phi, theta, psi), body to NED (spec 1, Fossen Eq. 2.18)."""
+    """R_zyx(phi, theta, psi), body to NED (model.md §1.2, Fossen Eq. 2.18)."""
     cph, sph, cth, sth, cps, sps = trig[CPH], trig[SPH], trig[CTH], trig[STH], trig[CPS], trig[SPS]
     out[0, 0] = cps * cth
     out[0, 1] = -sps * cph + cps * sth * sph
@@ -51,7 +51,7 @@ def rotation_into(trig: np.ndarray, out: np.ndarray) -> None:
 
 @inline_njit
 def euler_rate_into(trig: np.ndarray, out: np.ndarray) -> None:
-    """T_zyx(phi, theta): body rates to Euler-angle rates (spec 1). Singular at theta = +-pi/2."""
+    """T_zyx(phi, theta): body rates to Euler-angle rates (model.md §1.2). Singular at theta = +-pi/2."""
     cph, sph, cth, tth = trig[CPH], trig[SPH], trig[CTH], trig[TTH]
     out[0, 0] = 1.0
     out[0, 1] = sph * tth
@@ -66,7 +66,7 @@ def euler_rate_into(trig: np.ndarray, out: np.ndarray) -> None:
 
 @inline_njit
 def j_into(trig: np.ndarray, out: np.ndarray) -> None:
-    """J(eta) = blockdiag(R_zyx, T_zyx) (spec 1, paper Eq. 1)."""
+    """J(eta) = blockdiag(R_zyx, T_zyx) (model.md §1.2, paper Eq. 1)."""
     out[:, :] = 0.0
     rotation_into(trig, out[0:3, 0:3])
     euler_rate_into(trig, out[3:6, 3:6])
@@ -88,7 +88,7 @@ def eta_dot_into(trig: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
 
 @inline_njit
 def j_inverse_apply_into(trig: np.ndarray, vec: np.ndarray, out: np.ndarray) -> None:
-    """out = J(eta)^-1 vec, using R^-1 = R^T and the closed-form T_zyx^-1 (spec 1)."""
+    """out = J(eta)^-1 vec, using R^-1 = R^T and the closed-form T_zyx^-1 (model.md §1.2)."""
     cph, sph, cth, sth, cps, sps = trig[CPH], trig[SPH], trig[CTH], trig[STH], trig[CPS], trig[SPS]
     # R^T vec[0:3]: rows of R^T are the columns of R.
     v0, v1, v2 = vec[0], vec[1], vec[2]
@@ -104,7 +104,7 @@ def j_inverse_apply_into(trig: np.ndarray, vec: np.ndarray, out: np.ndarray) -> 
 
 @inline_njit
 def j_dot_into(trig: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
-    """J_dot(eta, nu) = blockdiag(R S(nu2), dT/dphi phi_dot + dT/dtheta theta_dot) (spec 1).
+    """J_dot(eta, nu) = blockdiag(R S(nu2), dT/dphi phi_dot + dT/dtheta theta_dot) (model.md §1.2).
 
     phi_dot and theta_dot come from T_zyx nu2, not from p and q.
     """
@@ -173,5 +173,5 @@ def J_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Wrap to [-pi, pi): ``(a + pi) mod 2 pi - pi`` (spec 5)."""
+    """Wrap to [-pi, pi): ``(a + pi) mod 2 pi - pi`` (model.md §5)."""
     return np.mod(np.asarray(a) + np.pi, 2.0 * np.pi) - np.pi

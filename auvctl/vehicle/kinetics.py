@@ -1,4 +1,4 @@
-"""Kinetics: M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau (spec 1, paper Eq. 2).
+"""Kinetics: M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau (model.md §1.7, paper Eq. 2).
 
 ``VehicleModel`` carries the numbers a compiled kernel needs (M and its inverse, damping,
 weight, buoyancy, centres). The ``*_into`` functions are numba kernels for one vehicle that
@@ -34,7 +34,7 @@ def skew(a: np.ndarray) -> np.ndarray:
 
 
 def rigid_body_mass_matrix(mass: float, r_g: np.ndarray, inertia_cg: np.ndarray) -> np.ndarray:
-    """M_RB = [[m I3, -m S(r_g)], [m S(r_g), I_o]], I_o = I_g - m S(r_g)^2 (spec 1, Fossen Eq. 3.44)."""
+    """M_RB = [[m I3, -m S(r_g)], [m S(r_g), I_o]], I_o = I_g - m S(r_g)^2 (model.md §1.3, Fossen Eq. 3.44)."""
     s = skew(np.asarray(r_g, dtype=np.float64))
     m_rb = np.zeros((6, 6))
     m_rb[:3, :3] = mass * np.eye(3)
@@ -45,13 +45,13 @@ def rigid_body_mass_matrix(mass: float, r_g: np.ndarray, inertia_cg: np.ndarray)
 
 
 def added_mass_matrix(added_mass: np.ndarray) -> np.ndarray:
-    """M_A = diag(X_u_dot, ..., N_r_dot) from the positive magnitudes of Table 2 (spec 1)."""
+    """M_A = diag(X_u_dot, ..., N_r_dot) from the positive magnitudes of Table 2 (model.md §1.3)."""
     return np.diag(np.asarray(added_mass, dtype=np.float64))
 
 
 @inline_njit
 def momentum_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
-    """p = M nu, the generalized momentum (spec 1)."""
+    """p = M nu, the generalized momentum (model.md §1.3)."""
     for i in range(6):
         acc = 0.0
         for j in range(6):
@@ -61,7 +61,7 @@ def momentum_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> N
 
 @inline_njit
 def coriolis_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
-    """C(nu) in Kirchhoff form from the total M (spec 1, Fossen Eq. 3.46).
+    """C(nu) in Kirchhoff form from the total M (model.md §1.4, Fossen Eq. 3.46).
 
     With p = M nu split into p1 (force) and p2 (moment):
     C = [[0, -S(p1)], [-S(p1), -S(p2)]], so that nu^T C(nu) nu = 0 for every nu.
@@ -91,7 +91,7 @@ def _neg_skew_into(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
 
 @inline_njit
 def coriolis_force_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
-    """C(nu) nu = [w x p1; v x p1 + w x p2] with p = M nu, v = nu[0:3], w = nu[3:6] (spec 1)."""
+    """C(nu) nu = [w x p1; v x p1 + w x p2] with p = M nu, v = nu[0:3], w = nu[3:6] (model.md §1.4)."""
     p0 = p1 = p2 = p3 = p4 = p5 = 0.0
     for j in range(6):
         n = nu[j]
@@ -112,7 +112,7 @@ def coriolis_force_into(mass_matrix: np.ndarray, nu: np.ndarray, out: np.ndarray
 
 @inline_njit
 def damping_force_into(linear: np.ndarray, quadratic: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
-    """D(nu) nu with D = diag(linear) + diag(quadratic |nu|) (spec 1, Remark 1)."""
+    """D(nu) nu with D = diag(linear) + diag(quadratic |nu|) (model.md §1.5, Remark 1)."""
     for i in range(6):
         out[i] = (linear[i] + quadratic[i] * abs(nu[i])) * nu[i]
 
@@ -121,7 +121,7 @@ def damping_force_into(linear: np.ndarray, quadratic: np.ndarray, nu: np.ndarray
 def restoring_into(
     weight: float, buoyancy: float, r_g: np.ndarray, r_b: np.ndarray, trig: np.ndarray, out: np.ndarray
 ) -> None:
-    """g(eta), Fossen's restoring vector for W = m g and B = rho g Delta (spec 1, Fossen Eq. 4.6).
+    """g(eta), Fossen's restoring vector for W = m g and B = rho g Delta (model.md §1.6, Fossen Eq. 4.6).
 
     ``trig`` is the Euler-angle trig vector of eta (``kinematics.euler_trig_into``).
     """

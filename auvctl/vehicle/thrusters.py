@@ -1,4 +1,4 @@
-"""Thruster configuration matrix T_p and allocation (spec 2, paper Eq. 3)."""
+"""Thruster configuration matrix T_p and allocation (model.md §2, paper Eq. 3)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ TILTED = (0, 1, 4, 5)  # T1, T2, T5, T6
 
 
 def thruster_matrix(alpha: float, l1: float, l2: float, l4: float, full_geometry: bool = False) -> np.ndarray:
-    """T_p built from the thruster geometry: column i is [d_i; r_i x d_i] (spec 2, Eq. 3).
+    """T_p built from the thruster geometry: column i is [d_i; r_i x d_i] (model.md §2, Eq. 3).
 
     The paper's matrix drops the yaw moment x_i F_y of the tilted thrusters (+-l2 sin(alpha));
     that is the default, for reproduction. ``full_geometry=True`` keeps it.
@@ -43,7 +43,7 @@ def allocate_into(
     u_p: np.ndarray,
     tau_p: np.ndarray,
 ) -> None:
-    """u_p = sat(T_p^-1 tau_cmd), tau_p = T_p u_p (spec 2). ``thrust_limit`` is inf when off."""
+    """u_p = sat(T_p^-1 tau_cmd), tau_p = T_p u_p (model.md §2). ``thrust_limit`` is inf when off."""
     for i in range(6):
         acc = 0.0
         for j in range(6):

@@ -1,4 +1,4 @@
-# DIISMC (spec 6, 9): the IISMC law of controller/iismc.yaml whose six parameters
+# DIISMC (model.md §7): the IISMC law of controller/iismc.yaml whose six parameters
 # (lam1, mu, xi, lam, beta, a) a trained policy sets every policy period, from Eq. 25's
 # observation of the measured state. The policy file carries its observation scales, action
 # ranges (Table 3's DIISMC ranges) and policy period.

@@ -1,4 +1,4 @@
-# The DIISMC tuning environment (spec 9). Observation Eq. 25 (36 values) scaled by the fixed
+# The DIISMC tuning environment (model.md §8). Observation Eq. 25 (36 values) scaled by the fixed
 # scales below; action: 6 values in [-1, 1] onto Table 3's ranges (lam1, mu, xi, lam, beta, a);
 # the reward and the decision period from env/reward (paper: Eq. 26 every control step;
 # tradeoff: Eq. 26 less the chattering the gains cause, every 10 steps).

@@ -1,4 +1,4 @@
-# Gaussian noise (spec 4; the paper gives no size). Seeded by the root `seed`.
+# Gaussian noise (model.md §4; the paper gives no size). Seeded by the root `seed`.
 defaults:
   - /schema/noise@_here_: noise
   - _self_

@@ -1,4 +1,4 @@
-# DDPG with Table 1's hyper-parameters (spec 9); the paper trains 200 episodes of 10 s.
+# DDPG with Table 1's hyper-parameters (model.md §8); the paper trains 200 episodes of 10 s.
 defaults:
   - /schema/trainer@_here_: trainer
   - _self_

@@ -1,5 +1,5 @@
 # The AUV of Zhang et al. 2026, Table 2 (SI units; every hydrodynamic number a positive magnitude).
-# Thruster tilt and arms are not given by the paper: spec 2's assumptions.
+# Thruster tilt and arms are not given by the paper: model.md §2's assumptions.
 defaults:
   - /schema/vehicle@_here_: vehicle
   - _self_
