@@ -25,7 +25,7 @@ from typing import Any
 import typer
 
 from auvctl.app.registry import COMMANDS, FIGURE_COMMANDS, SWEEP_COMMANDS
-from auvctl.schema import OBJECTIVES
+from auvctl.options import OBJECTIVES
 from auvctl.sweep import Objective
 
 EXIT_BAD_INPUT = 2
@@ -189,18 +189,17 @@ def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
-    from auvctl.tracking import configured_store, download_artifacts
+    from auvctl.tracking import artifact_fetcher
 
     configs = []
     for job in jobs:
         try:
             cfg = compose_config(command, job)
             scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
-            with configured_store(cfg.mlflow.tracking_uri):  # where runs:/ policies and runs are
-                for controller in COMMANDS[command].controllers(cfg):
-                    # its own model; a DIISMC policy that loads
-                    build_controller(controller, scenario, download_artifacts)
-                COMMANDS[command].run_checks(cfg, scenario)
+            fetch = artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies and runs are
+            for controller in COMMANDS[command].controllers(cfg):
+                build_controller(controller, scenario, fetch)  # its own model; a DIISMC policy that loads
+            COMMANDS[command].run_checks(cfg, scenario)
         except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
             message = config_error_message(exc) or _null_parent_message(command, job, exc)
             if message is None:

@@ -42,7 +42,7 @@ from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
 from auvctl.sim import Scenario
-from auvctl.tracking import download_artifacts
+from auvctl.tracking import artifact_fetcher
 
 SAVED_PREFIX = "front_"
 STATISTICS = ("pose_rms", "mean_std_12", "effort", "effort_net", "chattering")  # kept for every trial
@@ -144,7 +144,7 @@ def check_front(cfg: Any, scenario: Scenario | None = None) -> None:
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:
-            build_controller(ctrl, scenario, download_artifacts)
+            build_controller(ctrl, scenario, artifact_fetcher(cfg.mlflow.tracking_uri))
         except ConfigError as exc:  # named as the references' key, not the searched controller's
             key = exc.key.replace("controller.", f"references.{ref_name}.", 1) if exc.key.startswith(
                 "controller.") else exc.key
@@ -283,7 +283,8 @@ def reference_label(name: str, ctrl: Any) -> str:
 
 
 def evaluate_references(cfg: Any, scenario: Scenario, seeds: list[int]) -> dict[str, tuple[Any, Evaluation]]:
-    return {name: (ctrl, evaluate(scenario, build_controller(ctrl, scenario, download_artifacts), seeds, name))
+    fetch = artifact_fetcher(cfg.mlflow.tracking_uri)
+    return {name: (ctrl, evaluate(scenario, build_controller(ctrl, scenario, fetch), seeds, name))
             for name, ctrl in reference_configs(cfg).items()}
 
 

@@ -23,7 +23,7 @@ from auvctl.schema import validate
 from auvctl.sim import Scenario
 from auvctl.tracking import (
     PARENT_ENV,
-    download_artifacts,
+    artifact_fetcher,
     flatten,
     open_experiment,
     open_run,
@@ -174,7 +174,7 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     """`simulate` (one seed) or `eval` (eval.seeds): one controller, one MLflow run."""
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
-    controller = build_controller(cfg.controller, scenario, download_artifacts)
+    controller = build_controller(cfg.controller, scenario, artifact_fetcher(cfg.mlflow.tracking_uri))
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
     name = cfg.controller.name
     with_spread = command == "eval"
@@ -253,9 +253,9 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     """`compare`: one run with a child per controller; the figures draw all on the same axes."""
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
-    seeds = cfg.eval.seed_list()
+    seeds, fetch = cfg.eval.seed_list(), artifact_fetcher(cfg.mlflow.tracking_uri)
     evaluations, error = _attempt(lambda: {
-        name: evaluate(scenario, build_controller(ctrl_cfg, scenario, download_artifacts), seeds, name)
+        name: evaluate(scenario, build_controller(ctrl_cfg, scenario, fetch), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
     with _figures(cfg, episodes) as log_figures:
@@ -318,18 +318,18 @@ def batchable(command: str, configs: list[Any]) -> bool:
     return all(rest(cfg) == first for cfg in configs[1:])
 
 
-def _evaluate_jobs(scenario: Scenario, controller_cfgs: list[Any], seed_lists: list[list[int]],
-                   name: str) -> list[Evaluation]:
+def _evaluate_jobs(scenario: Scenario, controller_cfgs: list[Any], seed_lists: list[list[int]], name: str,
+                   fetch: Callable[[str], Any]) -> list[Evaluation]:
     """One controller name across the jobs: a single evaluation shared when its config and seeds
     are the same everywhere, else one batched call over the jobs' gain sets (fixed-gain laws)."""
     from auvctl.evaluation import evaluate_gain_sets
 
     if all(c == controller_cfgs[0] for c in controller_cfgs) and all(s == seed_lists[0] for s in seed_lists):
-        controller = build_controller(controller_cfgs[0], scenario, download_artifacts)
+        controller = build_controller(controller_cfgs[0], scenario, fetch)
         shared = evaluate(scenario, controller, seed_lists[0], name)
         return [shared] * len(controller_cfgs)
     if not _fixed_gain(controller_cfgs[0]):  # the same DIISMC over each job's own seeds
-        controller = build_controller(controller_cfgs[0], scenario, download_artifacts)
+        controller = build_controller(controller_cfgs[0], scenario, fetch)
         return [evaluate(scenario, controller, seeds, name) for seeds in seed_lists]
     controllers = [build_controller(c, scenario) for c in controller_cfgs]  # fixed gains: no policy to fetch
     return evaluate_gain_sets(scenario, controllers, seed_lists, name)
@@ -345,12 +345,13 @@ def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]
     scenario = Scenario.from_config(configs[0])
     seed_lists = [cfg.eval.seed_list() for cfg in configs]
     names = [configs[0].controller.name] if command == "eval" else list(configs[0].controllers)
+    fetch = artifact_fetcher(configs[0].mlflow.tracking_uri)  # (the jobs of one multirun share a store)
 
     def evaluate_all() -> list[dict[str, Evaluation]]:
         per_job: list[dict[str, Evaluation]] = [{} for _ in configs]
         for name in names:
             nodes = [cfg.controller if command == "eval" else cfg.controllers[name] for cfg in configs]
-            for evaluations, ev in zip(per_job, _evaluate_jobs(scenario, nodes, seed_lists, name), strict=True):
+            for evaluations, ev in zip(per_job, _evaluate_jobs(scenario, nodes, seed_lists, name, fetch), strict=True):
                 evaluations[name] = ev
         return per_job
 

@@ -1,4 +1,5 @@
-"""Controller options shared by configs and kernels (kept free of numba so configs load fast)."""
+"""Names shared by configs, kernels and the command line: controller options and the statistics
+things are ranked by (kept free of numpy and numba, so that `auvctl --help` loads neither)."""
 
 from __future__ import annotations
 
@@ -26,3 +27,7 @@ class Compensation(IntEnum):
 # carries the sensor noise on nu times M / T: the translations (M 22-54 kg) filter for 0.5 s,
 # the rotations (0.15-1.7 kg m^2), whose unknown moments tumble the vehicle, for 0.05 s.
 OBSERVER_TIME_CONSTANT = (0.5, 0.5, 0.5, 0.05, 0.05, 0.05)
+
+# Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep, a
+# tuning study, a front or a robustness grid can rank by.
+OBJECTIVES = ("mean_std_12", "pose_rms", "effort", "effort_net", "chattering")

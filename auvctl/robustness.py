@@ -34,7 +34,7 @@ from auvctl.scenario.noise import NoiseModel
 from auvctl.schema import build_vehicle
 from auvctl.sim import Scenario, run_batch
 from auvctl.sim.episode import BatchResult
-from auvctl.tracking import download_artifacts
+from auvctl.tracking import artifact_fetcher
 from auvctl.vehicle import AUV
 
 AXES = ("controller", "compensation", "noise_scale", "mismatch", "saturation")
@@ -132,7 +132,7 @@ def run_grid(cfg: Any, on_cell: Callable[[int, int, dict[str, Any]], None] | Non
         if key not in controllers:  # the law computes with the nominal model (or its own) in every cell
             ctrl_cfg = dataclasses.replace(cfg.controllers[cell.controller],
                                            compensation=Compensation[cell.compensation])
-            controllers[key] = build_controller(ctrl_cfg, nominal, download_artifacts)
+            controllers[key] = build_controller(ctrl_cfg, nominal, artifact_fetcher(cfg.mlflow.tracking_uri))
         scenario = dataclasses.replace(nominal, plant=variants[(cell.mismatch, cell.saturation)],
                                        noise=noise[cell.noise_scale])
         t0 = time.perf_counter()

@@ -23,13 +23,10 @@ from auvctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from auvctl.vehicle import AUV
-from auvctl.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
+from auvctl.options import OBJECTIVES, OBSERVER_TIME_CONSTANT, Compensation, Switching
 
 Violation = tuple[str, Any, str]  # (field, value, rule)
 
-# Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep, a
-# tuning study, a front or a robustness grid can rank by.
-OBJECTIVES = ("mean_std_12", "pose_rms", "effort", "effort_net", "chattering")
 MAX_SEED = 2**32 - 1  # seeds feed numpy's int64 arrays and torch's manual_seed, with room for offsets
 MAX_EVAL_SEEDS = 1_000_000
 RECORDED_SAMPLE_BYTES = 3 * 72 * 8  # a recorded sample: 54 trace and 18 noise floats, ~3 copies on the way to MLflow
@@ -572,6 +569,12 @@ class TrainConfig(ScenarioConfig):
     env: EnvConfig = field(default_factory=EnvConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     resume: str | None = None  # a training run's id: continue it from its last checkpoint
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        name = getattr(self.controller, "name", None)
+        if name == "diismc":
+            yield "controller", name, "diismc's gains come from a policy already: train the iismc law's"
 
 
 class Direction(enum.Enum):

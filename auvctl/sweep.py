@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from auvctl.schema import OBJECTIVES
+from auvctl.options import OBJECTIVES
 
 
 @dataclass(frozen=True)

@@ -98,7 +98,7 @@ def _checkpoint_path(run_id: str) -> Path:
     return CHECKPOINTS / run_id / "checkpoint.pt"
 
 
-def _find_checkpoint(run_id: str) -> Path:
+def _find_checkpoint(run_id: str, store: str | None) -> Path:
     """The run's last checkpoint: on disk if it is there, else its artifact."""
     from auvctl.errors import ConfigError
 
@@ -109,19 +109,19 @@ def _find_checkpoint(run_id: str) -> Path:
     from auvctl.tracking import download_artifacts
 
     try:
-        fetched = download_artifacts(f"runs:/{run_id}/checkpoints/checkpoint.pt")
+        fetched = download_artifacts(f"runs:/{run_id}/checkpoints/checkpoint.pt", store)
     except ArtifactError as exc:
         raise ConfigError("--resume", run_id, f"has no checkpoint to resume from ({exc})") from None
     return fetched
 
 
-def _resume_from(trainer: Any, run_id: str) -> None:
+def _resume_from(trainer: Any, run_id: str, store: str | None) -> None:
     """Load the run's last checkpoint; one that is not a usable checkpoint is bad input."""
     from auvctl.errors import ConfigError
     from auvctl.rl.train import CheckpointError
 
     try:
-        trainer.load(_find_checkpoint(run_id))
+        trainer.load(_find_checkpoint(run_id, store))
     except CheckpointError as exc:
         raise ConfigError("--resume", run_id, f"cannot be resumed: {exc}") from None
 
@@ -135,9 +135,9 @@ def check_training(cfg: Any, scenario: Any = None) -> None:
 
     Evaluator(cfg)
     if cfg.resume:
-        stored_config(cfg.resume)
+        stored_config(cfg.resume, cfg.mlflow.tracking_uri)
         try:  # read with the weights-only unpickler: a crafted file is refused here, before any run
-            read_checkpoint(_find_checkpoint(cfg.resume))
+            read_checkpoint(_find_checkpoint(cfg.resume, cfg.mlflow.tracking_uri))
         except CheckpointError as exc:
             raise ConfigError("--resume", cfg.resume, f"cannot be resumed: {exc}") from None
 
@@ -145,7 +145,7 @@ def check_training(cfg: Any, scenario: Any = None) -> None:
 RESUME_OVERRIDES = ("trainer.episodes=", "resume=", "mlflow.")  # what --resume may change
 
 
-def stored_config(run_id: str) -> Any:
+def stored_config(run_id: str, store: str | None) -> Any:
     """A training run's own config (its config.yaml artifact); ConfigError if there is none."""
     from omegaconf import OmegaConf
 
@@ -153,7 +153,7 @@ def stored_config(run_id: str) -> Any:
     from auvctl.tracking import download_artifacts
 
     try:
-        stored = OmegaConf.load(download_artifacts(f"runs:/{run_id}/config.yaml"))
+        stored = OmegaConf.load(download_artifacts(f"runs:/{run_id}/config.yaml", store))
     except ArtifactError as exc:
         raise ConfigError("--resume", run_id, f"is not a training run of this store ({exc})") from None
     if "trainer" not in stored or "env" not in stored:
@@ -168,7 +168,7 @@ def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:
     from auvctl.schema import IISMCConfig, TrainConfig
 
     run_id = cfg_node.resume
-    stored = stored_config(run_id)
+    stored = stored_config(run_id, cfg_node.mlflow.tracking_uri)
     controller = stored.pop("controller")
     merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored)
     merged.controller = OmegaConf.merge(OmegaConf.structured(IISMCConfig), controller)
@@ -198,7 +198,7 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     if resume:
-        _resume_from(trainer, resume)
+        _resume_from(trainer, resume, cfg.mlflow.tracking_uri)
     tags = {"command": command, "overrides": " ".join(overrides), "controller": "diismc",
             "trainer": cfg.trainer.name}
     t0 = time.perf_counter()

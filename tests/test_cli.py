@@ -180,7 +180,8 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300, **kwargs) -> subprocess
 def test_help_imports_no_heavy_module(tmp_path):
     code = ("import sys\nfrom auvctl.cli import app\ntry:\n    app(['--help'], prog_name='auvctl')\n"
             "except SystemExit:\n    pass\n"
-            "print('HEAVY', [m for m in ('mlflow', 'torch', 'pandas', 'numba', 'hydra') if m in sys.modules])")
+            "heavy = ('mlflow', 'torch', 'pandas', 'numba', 'hydra', 'numpy', 'omegaconf')\n"
+            "print('HEAVY', [m for m in heavy if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True)
     assert "HEAVY []" in out.stdout
     assert "simulate" in out.stdout and "compare" in out.stdout

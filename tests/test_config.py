@@ -187,3 +187,9 @@ def test_the_slurm_preset_has_the_plugins_fields():
     plugin = pytest.importorskip("hydra_plugins.hydra_submitit_launcher.config")
     preset = OmegaConf.load(resources.files("auvctl.conf").joinpath("hydra/launcher/slurm.yaml"))
     assert set(preset) == {f.name for f in dataclasses.fields(plugin.SlurmQueueConf)}
+
+
+def test_train_refuses_a_law_whose_gains_a_policy_already_sets():
+    with pytest.raises(ConfigError) as info:
+        compose_config("train", ["controller=diismc"])
+    assert info.value.key == "controller" and "iismc" in info.value.rule

@@ -226,3 +226,16 @@ def test_a_staged_run_whose_writes_fail_is_not_finished(store, tmp_path, monkeyp
         run.end(None)
     logged = client(store).get_run(run.run_id)
     assert logged.info.status == "FAILED" and "disk full" in logged.data.tags["reason"]
+
+
+def test_a_fetcher_reads_the_store_it_was_given_and_creates_none(tmp_path, monkeypatch):
+    from auvctl.errors import ArtifactError
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    fetch = tracking.artifact_fetcher(f"sqlite:///{tmp_path}/elsewhere/mlflow.db")
+    with pytest.raises(ArtifactError, match="no store at .*elsewhere"):
+        fetch("runs:/0123/policy")
+    with pytest.raises(ArtifactError, match="no store at runs/mlflow.db"):  # None: the default store
+        tracking.artifact_fetcher(None)("runs:/0123/policy")
+    assert list(tmp_path.iterdir()) == []

@@ -49,11 +49,6 @@ class Command:
     sweepable: bool = False  # `auvctl sweep --command` takes it
     training: bool = False  # a multirun of it reports the training seeds (sweep.training_seeds)
 
-    @property
-    def config(self) -> str:
-        """Its primary config, ``conf/<name>.yaml``."""
-        return self.name
-
     def run_job(self, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
         return _resolve(self.job)(self.name, cfg_node, overrides)
 
@@ -69,8 +64,7 @@ COMMANDS: dict[str, Command] = {c.name: c for c in (
     Command("train", "auvctl.training:train_job", controllers=_none, check="auvctl.training:check_training",
             training=True),
     Command("tune", "auvctl.tuning:tune_job", check="auvctl.tuning:check_tuning"),
-    Command("front", "auvctl.front:front_job", controllers=_none,  # check_front builds its references
-            check="auvctl.front:check_front"),
+    Command("front", "auvctl.front:front_job", check="auvctl.front:check_front"),  # (and its references)
     Command("robustness", "auvctl.robustness:robustness_job", controllers=_controllers,
             check="auvctl.robustness:check_robustness"),
 )}
@@ -80,10 +74,7 @@ FIGURE_COMMANDS = tuple(name for name, c in COMMANDS.items() if c.figures)
 
 def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """Run ``command`` on a composed config; exceptions propagate after the runs are ended."""
-    from auvctl.tracking import configured_store
-
     t0 = time.perf_counter()
-    with configured_store(cfg_node.mlflow.tracking_uri):  # runs:/ URIs resolve in the job's store
-        result = COMMANDS[command].run_job(cfg_node, overrides)
+    result = COMMANDS[command].run_job(cfg_node, overrides)
     result["wall_time_s"] = time.perf_counter() - t0
     return result

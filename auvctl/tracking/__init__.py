@@ -8,8 +8,9 @@ store is created once, under a file lock, before any job starts.
 
 from __future__ import annotations
 
+import functools
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from auvctl.tracking.store import (
 )
 
 __all__ = ["DEFAULT_URI", "INTERRUPT", "LOGGED_ARTIFACTS_TAG", "PARENT_ENV", "PROCESS_ENV", "REACH_TIMEOUT_S", "Run",
-           "TrackingError", "check_reachable", "configured_store", "create_store", "download_artifacts",
+           "TrackingError", "artifact_fetcher", "check_reachable", "create_store", "download_artifacts",
            "expect_experiment", "fetch_artifacts", "flatten", "forget_tracking_process", "git_commit",
            "open_experiment", "open_run", "outcome", "prepare_store", "tracking_process", "tracking_uri"]
 
@@ -93,24 +94,15 @@ def open_run(experiment_id: str, name: str, tags: Mapping[str, str], parent_run_
     return Run(experiment_id, name, tags, parent_run_id, resume_run_id, staged)
 
 
-_configured_store: str | None = None  # the running command's mlflow.tracking_uri
-
-
-@contextmanager
-def configured_store(uri: str | None) -> Iterator[None]:
-    """Resolve ``runs:/`` URIs in this block against ``uri`` (a config's mlflow.tracking_uri)."""
-    global _configured_store
-    previous, _configured_store = _configured_store, uri
-    try:
-        yield
-    finally:
-        _configured_store = previous
-
-
-def download_artifacts(uri: str) -> Path:
-    """A ``runs:/<run_id>/<path>`` artifact as a local path, from the command's store (see
-    :func:`configured_store` and :func:`tracking_uri`); ArtifactError when it cannot be fetched."""
-    store = tracking_uri(_configured_store)
+def download_artifacts(uri: str, store: str | None) -> Path:
+    """A ``runs:/<run_id>/<path>`` artifact as a local path, from ``store`` (a config's
+    mlflow.tracking_uri; see :func:`tracking_uri`); ArtifactError when it cannot be fetched."""
+    store = tracking_uri(store)
     if _process is not None:
         return Path(_process.call("download_artifacts", uri, store))
     return Path(fetch_artifacts(uri, store))
+
+
+def artifact_fetcher(store: str | None) -> Callable[[str], Path]:
+    """``runs:/`` URI -> local path from ``store``: what the library's ``fetch=`` takes."""
+    return functools.partial(download_artifacts, store=store)
