@@ -138,3 +138,12 @@ def test_every_package_and_data_folder_ships():
     found |= {".".join(("auvctl", *p.relative_to(root).parts)) for p in [root / "conf", *(root / "conf").rglob("*")]
               if p.is_dir() and p.name != "__pycache__"}
     assert found - listed == set()
+
+
+def test_every_registered_command_has_its_config_its_job_and_its_check():
+    from auvctl.app.registry import COMMANDS, _resolve
+
+    for name, command in COMMANDS.items():
+        assert (PACKAGE.parent / "conf" / f"{name}.yaml").is_file(), name
+        assert callable(_resolve(command.job)), command.job
+        assert command.check is None or callable(_resolve(command.check)), command.check
