@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -19,9 +19,6 @@ from auvctl.vehicle.kinetics import (
     rigid_body_mass_matrix,
 )
 from auvctl.vehicle.thrusters import thruster_matrix
-
-if TYPE_CHECKING:
-    from auvctl.schema import VehicleConfig
 
 __all__ = ["AUV", "VehicleModel"]
 
@@ -56,7 +53,7 @@ class AUV:
     Array methods take (6,) or (B, 6) and return (6,)/(6, 6) or (B, 6)/(B, 6, 6).
     """
 
-    def __init__(self, config: VehicleConfig) -> None:
+    def __init__(self, config: Any) -> None:  # a VehicleConfig, read by field: vehicle never imports schema
         self.config = config
         r_g = np.asarray(config.r_g, dtype=np.float64)
         r_b = np.asarray(config.r_b, dtype=np.float64)
