@@ -14,6 +14,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 import uuid
@@ -243,7 +244,6 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
     import hydra
     from hydra.core.hydra_config import HydraConfig
 
-    from auvctl.app.registry import run_job
     from auvctl.schema import register_configs
 
     register_configs()
@@ -253,21 +253,20 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         hc = HydraConfig.get()
         overrides = list(hc.overrides.task)
         out = Path(hc.runtime.output_dir)
+        _watch_parent()
         try:
-            result = run_job(command, cfg, overrides)
-        except Exception as exc:  # noqa: BLE001 - a failing job is reported, the sweep goes on
-            from auvctl import tracking
-
-            if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
-                raise KeyboardInterrupt from exc
-            if debug:
-                traceback.print_exc()
-            result = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}", "controllers": {},
-                      "run_id": getattr(exc, "run_id", None)}
+            result = _job_result(command, cfg, overrides, debug)
+        finally:
+            _exit_if_orphaned()
         result["job"] = hc.job.num if hc.mode.name == "MULTIRUN" else 0
         result["overrides"] = overrides
         result["output_dir"] = str(out)
-        (out / "result.json").write_text(json.dumps(result, indent=1))
+        try:
+            (out / "result.json").write_text(json.dumps(result, indent=1))
+        except OSError as exc:  # a full disk: the report says the job wrote no result
+            (out / "result.json").unlink(missing_ok=True)
+            result["reason"] = f"{result.get('reason') or ''}; its result.json: {exc}".lstrip("; ")
+            result["status"] = "failed"
         _progress(result)
 
     from hydra.core.global_hydra import GlobalHydra
@@ -281,6 +280,58 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
     finally:
         sys.argv = saved
         GlobalHydra.instance().clear()
+
+
+def _job_result(command: str, cfg: Any, overrides: list[str], debug: bool) -> dict[str, Any]:
+    """The job's result; a failing job is reported, and the sweep goes on."""
+    from auvctl.app.registry import run_job
+
+    try:
+        return run_job(command, cfg, overrides)
+    except Exception as exc:  # noqa: BLE001
+        from auvctl import tracking
+
+        if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
+            raise KeyboardInterrupt from exc
+        if debug:
+            traceback.print_exc()
+        lines = [line for line in str(exc).splitlines() if line.strip()] or [""]
+        return {"status": "failed", "reason": f"{type(exc).__name__}: {lines[0]}", "controllers": {},
+                "run_id": getattr(exc, "run_id", None)}
+
+
+MAIN_PID_ENV = "AUVCTL_MAIN_PID"  # the auvctl process a multirun's local worker processes belong to
+# per worker process: its watch on the auvctl process started, and that process found gone
+_watching, _parent_gone = threading.Event(), threading.Event()
+
+
+def _watch_parent() -> None:
+    """In a job's worker process whose parent is the auvctl process (hydra/launcher=joblib,
+    submitit_local): signals end the job's run as KILLED, as they do in the auvctl process, and
+    when that parent dies (kill -9) the worker interrupts its job and exits (``_parent_gone``)
+    instead of running the rest of the sweep for nobody."""
+    main = os.environ.get(MAIN_PID_ENV, "")
+    if _watching.is_set() or not main.isdigit() or int(main) == os.getpid() or os.getppid() != int(main):
+        return  # watching already, the auvctl process itself, or a worker elsewhere (Ray, SLURM)
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _interrupt)
+
+    def watch() -> None:
+        while os.getppid() == int(main):
+            time.sleep(0.5)
+        _parent_gone.set()
+        os.kill(os.getpid(), signal.SIGTERM)  # the job's run ends KILLED, then task() exits
+        time.sleep(30)
+        os._exit(EXIT_INTERRUPTED)  # a job deaf to the interrupt: leave anyway
+
+    _watching.set()
+    threading.Thread(target=watch, name="auvctl-parent-watch", daemon=True).start()
+
+
+def _exit_if_orphaned() -> None:
+    """(A module function: Hydra's task is pickled to joblib's workers, a lock it named would not be.)"""
+    if _parent_gone.is_set():  # the job's run has ended (KILLED); nobody is left to hand a job
+        os._exit(EXIT_INTERRUPTED)
 
 
 @contextmanager
@@ -334,6 +385,11 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     # another exception (OmegaConf, interrupted mid-composition, raises AttributeError).
     previous_int = signal.signal(signal.SIGINT, _interrupt) if _default_sigint() else None
     previous_term = signal.signal(signal.SIGTERM, _interrupt)
+    previous_hup = signal.signal(signal.SIGHUP, _interrupt)  # the terminal closed
+    os.environ[MAIN_PID_ENV] = str(os.getpid())  # a job whose parent this is watches it (_watch_parent)
+    # MLflow's own log lines ("Creating initial MLflow database tables...", an SQL error's
+    # traceback) are not for a user: auvctl reports what fails in one line of its own
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "CRITICAL")
     try:
         overrides, flags = merge_options(args, options)
         overrides = with_local_configs(overrides)
@@ -347,6 +403,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         import pandas  # noqa: F401
         with tracking_process(), _figure_server(command):
             configs = check_jobs(command, jobs)
+            uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
+            tracking.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
             objective = objective or Objective()
             _check_objective(command, objective, configs)
             launcher = _launcher(command, jobs[0]) if multirun else "basic"
@@ -356,6 +414,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             else:
                 results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug, jobs,
                                                       objective)
+            _say_orphans_ended(uri)
         global _ran
         _ran = True
     except BadInput as exc:
@@ -377,6 +436,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         raise typer.Exit(1) from None
     finally:
         signal.signal(signal.SIGTERM, previous_term)
+        signal.signal(signal.SIGHUP, previous_hup)
         if previous_int is not None:
             signal.signal(signal.SIGINT, previous_int)
         tracking.INTERRUPT.requested = False  # every run of this command has ended by now
@@ -398,6 +458,20 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         print_report(report)
     if any(r["status"] == "failed" for r in results):
         raise typer.Exit(1)
+
+
+def _say_orphans_ended(uri: str) -> None:
+    """One line for the runs that processes killed before they could end them left RUNNING
+    (see auvctl.tracking.owner), now ended as KILLED; best effort, never the command's failure."""
+    from auvctl import tracking
+
+    try:
+        ended = tracking.end_orphaned_runs(uri)
+    except Exception:  # noqa: BLE001 - a store that fails here failed the command already
+        return
+    if ended:
+        typer.echo(f"auvctl: ended {len(ended)} run(s) left RUNNING by auvctl processes that are gone (killed, or "
+                   f"the store was full), as KILLED: {', '.join(ended)}", err=True)
 
 
 def _interrupt(signum: int, frame: Any) -> None:
@@ -522,9 +596,9 @@ def _collect_results(folder: Path, jobs: list[list[str]] | None, single: bool = 
     paths = [folder / "result.json"] if single else [folder / str(i) / "result.json" for i in range(len(jobs))]
     results = []
     for job, path in enumerate(paths):
-        if path.is_file():
+        try:
             results.append(json.loads(path.read_text()))
-        else:
+        except (OSError, ValueError):  # none, or cut short (a full disk, a job killed mid-write)
             overrides = [] if single else [o for o in jobs[job] if not o.startswith("hydra.")]  # as Hydra shows them
             results.append({"job": job, "overrides": overrides, "status": "failed", "controllers": {},
                             "reason": f"the job wrote no result ({path})"})

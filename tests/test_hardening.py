@@ -3,10 +3,13 @@ would run code, is in tests/test_train.py and tests/test_train_cli.py.)"""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -100,3 +103,217 @@ def test_a_junk_optuna_store_is_named(cli, workdir):
     finally:
         (workdir / "runs" / "optuna.db").unlink()
     assert result.exit_code == 2 and "tune.storage" in result.output and "optuna.db" in result.output, result.output
+
+
+# --- item 3: no run left RUNNING, whatever ends the command -----------------------------------
+
+TRAIN = ("train", "trainer.episodes=500", "trainer.eval_every=100000", "trainer.checkpoint_every=100000",
+         "mlflow.log_figures=false")
+# a multirun in joblib's worker processes whose jobs' runs stay open while they work (an eval
+# job's run opens only once its simulations are done)
+SWEEP = (*TRAIN, "--seeds", "2", "hydra.launcher.n_jobs=2")
+
+
+def _runs(db: Path) -> dict[str, str]:
+    """run id -> status, read from the sqlite store directly (no MLflow in the test process)."""
+    if not db.is_file():
+        return {}
+    with sqlite3.connect(db, timeout=30) as con:
+        return dict(con.execute("SELECT run_uuid, status FROM runs").fetchall())
+
+
+def _wait(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.25)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def _start_session(folder: Path, *args: str) -> subprocess.Popen:
+    """As a terminal would: its own process group, SIGINT at its default."""
+    return subprocess.Popen([sys.executable, "-m", "auvctl", *args], cwd=folder, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def test_owner_of_a_run(tmp_path):
+    from auvctl.tracking.owner import is_gone, owner
+
+    host, pid, started = owner().rsplit(":", 2)
+    assert int(pid) == os.getpid() and not is_gone(owner())
+    done = subprocess.Popen([sys.executable, "-c", "pass"])
+    done.wait()
+    assert is_gone(f"{host}:{done.pid}:{started}")  # exited (and reaped)
+    assert is_gone(f"{host}:{pid}:{int(started) + 1}")  # the pid now names another process
+    assert not is_gone(f"another-host:{done.pid}:{started}")  # not ours to judge
+    assert not is_gone("junk")
+
+
+def test_a_killed_process_group_leaves_its_run_to_the_next_command(tmp_path):
+    """kill -9 of auvctl and its tracking process together: nobody can end the run, so the next
+    command on the store finds its owner gone, ends it KILLED and says so in one line."""
+    db = tmp_path / "runs" / "mlflow.db"
+    proc = _start_session(tmp_path, *TRAIN)
+    try:
+        (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    time.sleep(0.5)
+    assert _runs(db)[run_id] == "RUNNING"  # nothing could end it
+    after = _start(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
+    _, err = after.communicate(timeout=300)
+    assert after.returncode == 0, err
+    said = [line for line in err.splitlines() if run_id in line]
+    assert len(said) == 1 and "KILLED" in said[0], err
+    assert _runs(db)[run_id] == "KILLED"
+
+
+def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
+    db = tmp_path / "runs" / "mlflow.db"
+    proc = _start_session(tmp_path, *TRAIN)
+    try:
+        (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
+        (tracker,) = [c for c in _children(proc.pid)
+                      if Path(f"/proc/{c}/comm").read_text().strip() == "auvctl-tracking"]
+        os.kill(tracker, signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1 and err.count("tracking process ended unexpectedly") == 1, err
+    assert "Traceback" not in err and "INFO" not in err, err
+    assert _runs(db)[run_id] == "FAILED"
+
+
+def test_the_terminal_closing_ends_the_run_killed(tmp_path):
+    """SIGHUP to the group, as when the terminal closes."""
+    db = tmp_path / "runs" / "mlflow.db"
+    proc = _start_session(tmp_path, *TRAIN)
+    try:
+        (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGHUP)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert _runs(db)[run_id] == "KILLED"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_a_parallel_multiruns_main_process_ends_every_run(tmp_path, sig):
+    """To the main pid only (not its group): joblib SIGKILLs its workers, whose runs the parent
+    then ends as KILLED with itself."""
+    db = tmp_path / "runs" / "mlflow.db"
+    proc = _start_session(tmp_path, *SWEEP)
+    try:
+        _wait(lambda: list(_runs(db).values()).count("RUNNING") >= 3, 180, "the parent and two jobs' runs")
+        time.sleep(1.0)
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    statuses = _runs(db)
+    assert len(statuses) >= 3 and set(statuses.values()) == {"KILLED"}, statuses
+
+
+def test_kill_9_of_a_parallel_multiruns_main_process_stops_its_workers(tmp_path):
+    """The workers see their parent gone: each ends its job's run KILLED and exits at once,
+    instead of running the rest of the sweep for nobody; the tracking process ends the parent."""
+    db = tmp_path / "runs" / "mlflow.db"
+    proc = _start_session(tmp_path, *SWEEP)
+    try:
+        _wait(lambda: list(_runs(db).values()).count("RUNNING") >= 3, 180, "the parent and two jobs' runs")
+        descendants = _children(proc.pid)
+        descendants += [g for c in descendants for g in _children(c)]
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        _wait(lambda: not any(_alive(p) for p in descendants), 40, "the workers to exit")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    try:
+        statuses = _wait(lambda: (s := _runs(db)) and "RUNNING" not in s.values() and s, 30, "no run RUNNING")
+    except AssertionError:
+        raise AssertionError((_runs(db), proc.stderr.read()[-3000:])) from None
+    assert len(statuses) >= 3 and set(statuses.values()) == {"KILLED"}, statuses
+
+
+def _fill_up(folder: Path, *args: str, limit_bytes: int) -> subprocess.CompletedProcess:
+    """Run auvctl with every file it writes capped at ``limit_bytes`` (RLIMIT_FSIZE: a full disk
+    for the files that grow, the store among them)."""
+    import resource
+
+    def cap():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the cap fails instead of killing
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return subprocess.run([sys.executable, "-m", "auvctl", *args], cwd=folder, env=_env(), preexec_fn=cap,
+                          capture_output=True, text=True, timeout=300)
+
+
+def _mount_tiny_tmpfs(folder: Path, size: str) -> bool:
+    folder.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True)
+    return done.returncode == 0
+
+
+def test_a_store_that_cannot_grow_is_one_line_and_no_run_stays_running(tmp_path):
+    first = _start(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
+    assert first.wait(timeout=300) == 0
+    db = tmp_path / "runs" / "mlflow.db"
+    done = _fill_up(tmp_path, "compare", "--seeds", "2", limit_bytes=db.stat().st_size + 4096)
+    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+    assert len([line for line in done.stderr.splitlines() if line.strip()]) == 1, done.stderr
+    after = _start(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
+    assert after.wait(timeout=300) == 0
+    assert "RUNNING" not in _runs(db).values(), _runs(db)
+
+
+def test_a_full_disk_is_one_line_and_the_next_command_ends_what_it_left(tmp_path):
+    """A 2.2 MB tmpfs as the working folder (root only: elsewhere the RLIMIT_FSIZE test above
+    stands in): the runs cannot even be marked ended; the next command, given room, ends them."""
+    tiny = tmp_path / "tiny"
+    if not _mount_tiny_tmpfs(tiny, "2200k"):
+        pytest.skip("mounting a tmpfs needs root")
+    try:
+        compare = _start(tiny, "compare", "--seeds", "2")
+        _, err = compare.communicate(timeout=300)
+        assert compare.returncode == 1 and "Traceback" not in err, err
+        assert len([line for line in err.splitlines() if line.strip()]) == 1, err
+        left = [r for r, s in _runs(tiny / "runs" / "mlflow.db").items() if s == "RUNNING"]
+        subprocess.run(["mount", "-o", "remount,size=64m", str(tiny)], check=True)
+        after = _start(tiny, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
+        _, err = after.communicate(timeout=300)
+        assert after.returncode == 0, err
+        assert all(run_id in err for run_id in left), err
+        assert "RUNNING" not in _runs(tiny / "runs" / "mlflow.db").values()
+    finally:
+        subprocess.run(["umount", "-l", str(tiny)], capture_output=True)

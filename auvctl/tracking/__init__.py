@@ -22,6 +22,7 @@ from auvctl.tracking.store import (
     TrackingError,
     check_reachable,
     create_store,
+    end_orphans,
     fetch_artifacts,
     prepare_store,
     tracking_uri,
@@ -29,8 +30,9 @@ from auvctl.tracking.store import (
 
 __all__ = ["DEFAULT_URI", "INTERRUPT", "LOGGED_ARTIFACTS_TAG", "PARENT_ENV", "PROCESS_ENV", "REACH_TIMEOUT_S", "Run",
            "TrackingError", "artifact_fetcher", "check_reachable", "create_store", "download_artifacts",
-           "expect_experiment", "fetch_artifacts", "flatten", "forget_tracking_process", "git_commit",
-           "open_experiment", "open_run", "outcome", "prepare_store", "tracking_process", "tracking_uri"]
+           "end_orphaned_runs", "expect_experiment", "expect_orphans", "fetch_artifacts", "flatten",
+           "forget_tracking_process", "git_commit", "open_experiment", "open_run", "outcome", "prepare_store",
+           "tracking_process", "tracking_uri"]
 
 PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
 PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
@@ -75,6 +77,21 @@ def expect_experiment(uri: str, experiment: str, artifact_root: str) -> None:
     simulates; :func:`open_experiment` with the same arguments collects the answer."""
     if _process is not None:
         _process.send_ahead("prepare_store", uri, experiment, artifact_root)
+
+
+def expect_orphans(uri: str) -> None:
+    """Have the tracking process look for runs left RUNNING by dead processes now;
+    :func:`end_orphaned_runs` collects the answer."""
+    if _process is not None:
+        _process.send_ahead("end_orphans", uri)
+
+
+def end_orphaned_runs(uri: str) -> list[str]:
+    """End as KILLED the runs of the store at ``uri`` left RUNNING by processes that are gone
+    (killed before they could end them); their ids. See :mod:`auvctl.tracking.owner`."""
+    if _process is not None:
+        return _process.call("end_orphans", uri)
+    return end_orphans(uri)
 
 
 def open_experiment(uri: str, experiment: str, artifact_root: str) -> str:

@@ -24,7 +24,10 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from auvctl.tracking.run import Run, outcome
-from auvctl.tracking.store import TrackingError, fetch_artifacts, prepare_store
+from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, prepare_store
+
+
+PROCESS_NAME = "auvctl-tracking"
 
 
 class _Terminated(BaseException):
@@ -43,7 +46,13 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
     mid-call, or one whose opening the parent never saw (Ctrl-C while it waited for it).
     """
     parents_end.close()  # else this process keeps the pipe open and never sees the parent die
+    try:  # named, for ps and top (Linux)
+        with open("/proc/self/comm", "w") as comm:
+            comm.write(PROCESS_NAME)
+    except OSError:
+        pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it ends the runs
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # so is the terminal closing
     signal.signal(signal.SIGTERM, _on_sigterm)
     runs: dict[str, Any] = {}
     reason = "the auvctl process was killed"
@@ -86,6 +95,8 @@ def _dispatch(runs: dict[str, Any], op: str, args: tuple) -> Any:
         return prepare_store(*args)
     if op == "download_artifacts":
         return fetch_artifacts(*args)
+    if op == "end_orphans":
+        return end_orphans(*args)
     if op == "open":
         run = Run(*args)
         runs[run.run_id] = run
@@ -119,7 +130,7 @@ class TrackingProcess:
     def __init__(self) -> None:
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child, self._conn), name="auvctl-tracking", daemon=True)
+        self._process = ctx.Process(target=_serve, args=(child, self._conn), name=PROCESS_NAME, daemon=True)
         self._process.start()
         child.close()
         self.used = False
@@ -128,6 +139,8 @@ class TrackingProcess:
         self._outstanding: deque[Any] = deque()
         self._ahead: dict[tuple, tuple[bool, Any]] = {}  # answers of calls sent ahead, by key
         self._ahead_ops: set[str] = set()
+        self._store: str | None = None  # the URI the runs go to (prepare_store's first argument)
+        self._open: set[str] = set()  # the runs the worker holds: this process ends them if it dies
 
     def _send(self, op: str, args: tuple, key: Any) -> None:
         with _signals_held():  # a message cut in half by Ctrl-C would desynchronise the pipe
@@ -156,11 +169,33 @@ class TrackingProcess:
                     self._send(op, args, key)
                 answer = self._receive(key)
         except (EOFError, OSError) as exc:
-            raise TrackingError(f"the tracking process ended unexpectedly ({exc})") from None
+            self._end_orphaned()
+            raise TrackingError(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
         ok, value = answer
         if not ok:
             raise value
+        if op == "prepare_store":
+            self._store = args[0]
+        elif op == "open":
+            self._open.add(value[0])
+        elif op == "end":
+            self._open.discard(args[0])
         return value
+
+    def _end_orphaned(self) -> None:
+        """The worker died (kill -9, the OOM killer) holding runs: end them as FAILED from here."""
+        runs, self._open = self._open, set()
+        if not runs or self._store is None:
+            return
+        try:
+            import mlflow
+
+            client = mlflow.MlflowClient(self._store)
+            for run_id in runs:
+                client.set_tag(run_id, "reason", "the tracking process died (killed?) while the run was going")
+                client.set_terminated(run_id, status="FAILED")
+        except Exception:  # noqa: BLE001, S110 - the next command ends them (their owner is gone)
+            pass
 
     def _receive(self, wanted: Any) -> tuple[bool, Any]:
         """Read answers up to ``wanted``'s: those of calls sent ahead are kept, stale ones dropped."""

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import auvctl
+from auvctl.tracking.owner import OWNER_TAG, end_orphaned_runs, owner
 
 
 @functools.cache
@@ -83,9 +84,9 @@ class Run:
             self.info = resumed.info
             self.run_id = self.info.run_id
             self._tables = json.loads(resumed.data.tags.get(LOGGED_ARTIFACTS_TAG, "[]"))
-            self.set_tags({"resumed": "true"})
+            self.set_tags({"resumed": "true", OWNER_TAG: owner()})  # its owner now
         else:
-            all_tags = {"auvctl.version": auvctl.__version__, "git_commit": git_commit(), **tags}
+            all_tags = {"auvctl.version": auvctl.__version__, "git_commit": git_commit(), OWNER_TAG: owner(), **tags}
             if parent_run_id:
                 all_tags["mlflow.parentRunId"] = parent_run_id
             self.info = self._client.create_run(experiment_id, run_name=name, tags=all_tags).info
@@ -106,6 +107,11 @@ class Run:
             if ended is not None:
                 self.status = "KILLED" if ended == "killed" else "FAILED"
                 self.set_tags({"status": ended, "reason": reason[:5000]})
+                # a multirun's jobs in worker processes that were killed with it (joblib
+                # SIGKILLs its workers when a sweep is interrupted) cannot end their own runs
+                with contextlib.suppress(Exception):
+                    end_orphaned_runs(self._client, [self.info.experiment_id],
+                                      f"tags.`mlflow.parentRunId` = '{self.run_id}'")
             try:
                 self.flush()
             except Exception as exc:
@@ -117,7 +123,14 @@ class Run:
                                                                 f"{str(exc)[:4000]}")
                 raise
         finally:  # whatever happened above, the run ends
-            self._client.set_terminated(self.run_id, status=self.status)
+            try:
+                self._client.set_terminated(self.run_id, status=self.status)
+            except Exception as exc:
+                from auvctl.tracking.store import TrackingError
+
+                first = _root_cause(exc)
+                raise TrackingError(f"could not end run {self.run_id} in the store ({first}); the next auvctl "
+                                    "command on this store ends it as KILLED") from exc
 
     def flush(self) -> None:
         """Write what a staged run has gathered so far (nothing to do for an unstaged one)."""
@@ -201,6 +214,17 @@ class Run:
                 shutil.copyfile(path, self._staged.path(f"{folder}/{Path(path).name}"))
             else:
                 self._client.log_artifact(self.run_id, str(path), folder)
+
+
+def _root_cause(exc: BaseException) -> str:
+    """The innermost error's first line ("database or disk is full", not SQLAlchemy's hints)."""
+    while True:
+        inner = getattr(exc, "orig", None) or exc.__cause__
+        if not isinstance(inner, BaseException):
+            break
+        exc = inner
+    lines = [line for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
 
 
 LOGGED_ARTIFACTS_TAG = "mlflow.loggedArtifacts"  # mlflow.utils.mlflow_tags.MLFLOW_LOGGED_ARTIFACTS

@@ -101,3 +101,20 @@ def fetch_artifacts(uri: str, store: str) -> str:
             return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=absolute)
     except (MlflowException, OSError) as exc:
         raise ArtifactError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None
+
+
+def end_orphans(uri: str) -> list[str]:
+    """End as KILLED the store's RUNNING runs whose owner process is gone; their ids. (A store
+    not created yet has none: it is not created here.)"""
+    import mlflow
+
+    from auvctl.tracking.owner import end_orphaned_runs
+
+    check_reachable(uri)
+    path = _sqlite_path(uri)
+    if path is not None and not path.is_file():
+        return []
+    with _store_lock(uri):  # opening a store mid-creation would migrate it twice
+        client = mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path is not None else uri)
+        experiments = [e.experiment_id for e in client.search_experiments()]
+        return end_orphaned_runs(client, experiments)
