@@ -315,6 +315,9 @@ def _watch_parent() -> None:
         return  # watching already, the auvctl process itself, or a worker elsewhere (Ray, SLURM)
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _interrupt)
+    from auvctl import tracking
+
+    tracking.keep_tracking_process()
 
     def watch() -> None:
         while os.getppid() == int(main):

@@ -31,8 +31,8 @@ from auvctl.tracking.store import (
 __all__ = ["DEFAULT_URI", "INTERRUPT", "LOGGED_ARTIFACTS_TAG", "PARENT_ENV", "PROCESS_ENV", "REACH_TIMEOUT_S", "Run",
            "TrackingError", "artifact_fetcher", "check_reachable", "create_store", "download_artifacts",
            "end_orphaned_runs", "expect_experiment", "expect_orphans", "fetch_artifacts", "flatten",
-           "forget_tracking_process", "git_commit", "open_experiment", "open_run", "outcome", "prepare_store",
-           "tracking_process", "tracking_uri"]
+           "forget_tracking_process", "git_commit", "keep_tracking_process", "open_experiment", "open_run",
+           "outcome", "prepare_store", "tracking_process", "tracking_uri"]
 
 PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
 PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
@@ -61,6 +61,22 @@ def tracking_process() -> Iterator[None]:
     finally:
         worker, _process = _process, previous
         worker.close()
+
+
+def keep_tracking_process() -> None:
+    """In a multirun's worker process (joblib): a tracking process for the rest of this
+    process's life, shared by the jobs it runs. A worker SIGKILLed by an aborted sweep then
+    leaves no run RUNNING (its tracking process sees the pipe close), and an interrupt never
+    lands inside an MLflow call."""
+    global _process
+    import multiprocessing
+
+    if _process is not None or os.environ.get(PROCESS_ENV, "1") == "0" \
+            or "fork" not in multiprocessing.get_all_start_methods():
+        return
+    from auvctl.tracking.process import TrackingProcess
+
+    _process = TrackingProcess()
 
 
 def forget_tracking_process() -> None:

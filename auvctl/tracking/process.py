@@ -26,7 +26,6 @@ from typing import Any
 from auvctl.tracking.run import Run, outcome
 from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, prepare_store
 
-
 PROCESS_NAME = "auvctl-tracking"
 
 
