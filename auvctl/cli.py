@@ -263,11 +263,13 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         result["output_dir"] = str(out)
         try:
             (out / "result.json").write_text(json.dumps(result, indent=1))
-        except OSError as exc:  # a full disk: the report says the job wrote no result
+        except OSError as exc:  # a full disk: the report says the job wrote no result, this line why
             (out / "result.json").unlink(missing_ok=True)
             result["reason"] = f"{result.get('reason') or ''}; its result.json: {exc}".lstrip("; ")
             result["status"] = "failed"
-        _progress(result)
+            result.pop("store_error", None)
+        if not (result.get("store_error") and hc.mode.name != "MULTIRUN"):  # (else execute says it)
+            _progress(result)
 
     from hydra.core.global_hydra import GlobalHydra
 
@@ -291,6 +293,9 @@ def _job_result(command: str, cfg: Any, overrides: list[str], debug: bool) -> di
     except Exception as exc:  # noqa: BLE001
         from auvctl import tracking
 
+        if isinstance(exc, tracking.TrackingError):  # the store, not the job: a one-line error, exit 2
+            return {"status": "failed", "reason": f"TrackingError: {exc}", "controllers": {}, "store_error": str(exc),
+                    "run_id": getattr(exc, "run_id", None)}
         if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
             raise KeyboardInterrupt from exc
         if debug:
@@ -407,6 +412,9 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         with tracking_process(), _figure_server(command):
             configs = check_jobs(command, jobs)
             uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
+            _check_workspace()
+            tracking.check_store(uri)  # before any simulation; mlflow itself loads later, in the job
+            tracking.set_timeout(configs[0].mlflow.timeout_s)
             tracking.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
             objective = objective or Objective()
             _check_objective(command, objective, configs)
@@ -418,6 +426,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
                 results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug, jobs,
                                                       objective)
             _say_orphans_ended(uri)
+        if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
+            raise BadInput(results[0]["store_error"])
         global _ran
         _ran = True
     except BadInput as exc:
@@ -461,6 +471,19 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         print_report(report)
     if any(r["status"] == "failed" for r in results):
         raise typer.Exit(1)
+
+
+def _check_workspace() -> None:
+    """runs/ takes the outputs, checkpoints and the default store: refuse one that cannot be written."""
+    import tempfile
+
+    try:
+        RUNS_DIR.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=RUNS_DIR):
+            pass
+    except OSError as exc:
+        raise BadInput(f"{RUNS_DIR}/ cannot be written ({exc.strerror}): auvctl keeps its outputs, checkpoints "
+                       "and local store there; run it in a folder you can write") from None
 
 
 def _say_orphans_ended(uri: str) -> None:
@@ -509,11 +532,10 @@ def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool
             ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
     (and for a multirun its summary, the jobs ranked by ``objective``)."""
-    from auvctl.tracking import PARENT_ENV, check_reachable, expect_experiment, open_experiment, open_run, tracking_uri
+    from auvctl.tracking import PARENT_ENV, expect_experiment, open_experiment, open_run, tracking_uri
 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
-    check_reachable(uri)  # before any simulation; mlflow itself loads later, in the job
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
     run_dir = RUNS_DIR / "outputs" / command / stamp
     sweep_dir = RUNS_DIR / "multirun" / command / stamp
@@ -578,11 +600,10 @@ def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], c
     :func:`auvctl.jobs.batchable`): the same parent, children and summary as Hydra's multirun,
     without a process or a composition per job."""
     from auvctl.jobs import batched_jobs
-    from auvctl.tracking import check_reachable, open_experiment, open_run, tracking_uri
+    from auvctl.tracking import open_experiment, open_run, tracking_uri
 
     cfg = configs[0]
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    check_reachable(uri)
     experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     shown = [[o for o in job if not o.startswith("hydra.")] for job in jobs]  # as Hydra shows a job's overrides
     with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
@@ -886,11 +907,17 @@ def ui(
     if not 1 <= port <= 65535:
         _fail(f"--port={port}: must be a TCP port in 1-65535", False, BadInput(str(port)))
     uri = resolve(tracking_uri)
-    if uri.startswith("sqlite:///"):
-        from auvctl.tracking import create_store
+    from auvctl.tracking import TrackingError, check_store, redact
 
-        create_store(uri)  # under the lock other commands create the store with, not in the server
-    typer.echo(f"MLflow UI for {uri} at http://{host}:{port} (Ctrl-C stops it)", err=True)
+    try:
+        check_store(uri)
+        if uri.startswith("sqlite:///"):
+            from auvctl.tracking import create_store
+
+            create_store(uri)  # under the lock other commands create the store with, not in the server
+    except TrackingError as exc:
+        _fail(f"--tracking-uri: {exc}", False, exc)
+    typer.echo(f"MLflow UI for {redact(uri)} at http://{host}:{port} (Ctrl-C stops it)", err=True)
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port)]
     os.execv(sys.executable, cmd)
 

@@ -31,3 +31,26 @@ OBSERVER_TIME_CONSTANT = (0.5, 0.5, 0.5, 0.05, 0.05, 0.05)
 # Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep, a
 # tuning study, a front or a robustness grid can rank by.
 OBJECTIVES = ("mean_std_12", "pose_rms", "effort", "effort_net", "chattering")
+
+
+# what MLflow's tracking client takes as a store URI (a plain folder is a file store too)
+TRACKING_SCHEMES = ("sqlite", "file", "http", "https", "postgresql", "mysql", "mssql", "databricks")
+
+
+def scheme_of(uri: str) -> str:
+    """'sqlite' of sqlite:///x, 'postgresql' of postgresql+psycopg2://..., '' of a plain path."""
+    return uri.split("://", 1)[0].split("+", 1)[0].lower() if "://" in uri else ""
+
+
+def redact(uri: str) -> str:
+    """The URI with its password, if it holds one (``user:pass@host``), as ***."""
+    import urllib.parse
+
+    try:
+        parts = urllib.parse.urlsplit(uri)
+        password = parts.password
+    except ValueError:
+        return uri
+    if not password:
+        return uri
+    return urllib.parse.urlunsplit(parts._replace(netloc=parts.netloc.replace(f":{password}@", ":***@", 1)))

@@ -343,10 +343,17 @@ class MLflowConfig:
     experiment: str = "auvctl"
     log_figures: bool = True
     log_timeseries: bool = True
+    timeout_s: float = 60.0  # the longest one call to the store may take (a server that never answers)
 
     def check(self) -> Iterator[Violation]:
+        from auvctl.options import TRACKING_SCHEMES, redact, scheme_of
+
         if not self.experiment.strip():
             yield "experiment", self.experiment, "must be a non-empty name"
+        if self.tracking_uri is not None and scheme_of(self.tracking_uri) not in ("", *TRACKING_SCHEMES):
+            yield "tracking_uri", redact(self.tracking_uri), f"the scheme must be one of {', '.join(TRACKING_SCHEMES)}"
+        if not (isinstance(self.timeout_s, (int, float)) and 0 < self.timeout_s < 1e6):
+            yield "timeout_s", self.timeout_s, "must be a number of seconds > 0"
 
 
 @dataclass

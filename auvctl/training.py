@@ -111,7 +111,8 @@ def _find_checkpoint(run_id: str, store: str | None) -> Path:
     try:
         fetched = download_artifacts(f"runs:/{run_id}/checkpoints/checkpoint.pt", store)
     except ArtifactError as exc:
-        raise ConfigError("--resume", run_id, f"has no checkpoint to resume from ({exc})") from None
+        raise ConfigError("--resume", run_id, "has no checkpoint to resume from: a training run stopped before its "
+                          f"first (trainer.checkpoint_every), or no training run of this store ({exc})") from None
     return fetched
 
 
@@ -135,9 +136,10 @@ def check_training(cfg: Any, scenario: Any = None) -> None:
 
     Evaluator(cfg)
     if cfg.resume:
+        checkpoint = _find_checkpoint(cfg.resume, cfg.mlflow.tracking_uri)  # (first: what a user needs to hear)
         stored_config(cfg.resume, cfg.mlflow.tracking_uri)
         try:  # read with the weights-only unpickler: a crafted file is refused here, before any run
-            read_checkpoint(_find_checkpoint(cfg.resume, cfg.mlflow.tracking_uri))
+            read_checkpoint(checkpoint)
         except CheckpointError as exc:
             raise ConfigError("--resume", cfg.resume, f"cannot be resumed: {exc}") from None
 

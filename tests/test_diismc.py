@@ -84,6 +84,9 @@ def _write(path, **arrays):
     ("ranges", "action_high must exceed action_low"),
     ("truncated", "is not a policy file"),
     ("corrupt", "not a readable policy file"),
+    ("meta", "meta must be a JSON object, not a list"),
+    ("period", "policy_period must be one integer"),
+    ("dt", "dt must be one number"),
 ])
 def test_unusable_policy_files_are_clear_config_errors(tmp_path, case, message):
     good = random_policy().save(tmp_path / "good.npz")
@@ -101,6 +104,12 @@ def test_unusable_policy_files_are_clear_config_errors(tmp_path, case, message):
         _write(path, **{**arrays, "action_high": arrays["action_low"]})
     elif case == "truncated":
         path.write_bytes(good.read_bytes()[:-200])
+    elif case == "meta":
+        _write(path, **{**arrays, "meta": np.str_("[1, 2]")})
+    elif case == "period":
+        _write(path, **{**arrays, "policy_period": np.array([2.5, 1.0])})
+    elif case == "dt":
+        _write(path, **{**arrays, "dt": np.str_("fast")})
     elif case == "corrupt":  # the archive's directory intact, a member's bytes not
         data = bytearray(good.read_bytes())
         data[200:260] = bytes(60)
@@ -113,11 +122,21 @@ def test_unusable_policy_files_are_clear_config_errors(tmp_path, case, message):
             GainPolicy.load(path)
 
 
-def test_policy_trained_at_another_time_step_is_refused(scenario):
+def test_policy_trained_at_another_time_step_is_refused(scenario, tmp_path):
     policy = random_policy()
     policy.dt = 0.02
     with pytest.raises(ConfigError, match="trained at dt = 0.02"):
         DIISMC(policy, scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
+    # the message names the policy as the user gave it, not the source its metadata records
+    policy.meta = {"source": "runs:/0123/policy"}
+    path = str(policy.save(tmp_path / "coarse.npz"))
+    from auvctl.compose import compose_config
+    from auvctl.control import build_controller
+
+    cfg = compose_config("simulate", ["controller=diismc", f"controller.policy={path}"])
+    with pytest.raises(ConfigError) as err:
+        build_controller(cfg.controller, scenario)
+    assert err.value.value == path and "0123" not in str(err.value)
 
 
 @pytest.mark.parametrize("period", [1, 3])

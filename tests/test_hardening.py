@@ -118,8 +118,11 @@ def _runs(db: Path) -> dict[str, str]:
     """run id -> status, read from the sqlite store directly (no MLflow in the test process)."""
     if not db.is_file():
         return {}
-    with sqlite3.connect(db, timeout=30) as con:
-        return dict(con.execute("SELECT run_uuid, status FROM runs").fetchall())
+    try:
+        with sqlite3.connect(db, timeout=30) as con:
+            return dict(con.execute("SELECT run_uuid, status FROM runs").fetchall())
+    except sqlite3.OperationalError:  # the store's tables not created yet
+        return {}
 
 
 def _wait(predicate, timeout: float, what: str):
@@ -202,7 +205,7 @@ def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 1 and err.count("tracking process ended unexpectedly") == 1, err
+    assert proc.returncode == 2 and err.count("tracking process ended unexpectedly") == 1, err
     assert "Traceback" not in err and "INFO" not in err, err
     assert _runs(db)[run_id] == "FAILED"
 
@@ -317,3 +320,102 @@ def test_a_full_disk_is_one_line_and_the_next_command_ends_what_it_left(tmp_path
         assert "RUNNING" not in _runs(tiny / "runs" / "mlflow.db").values()
     finally:
         subprocess.run(["umount", "-l", str(tiny)], capture_output=True)
+
+
+# --- item 4: no hangs; item 5: a store that cannot be used is one line, exit 2 -----------------
+
+def _one_line(done) -> str:
+    lines = [line for line in (done.stderr + done.stdout).splitlines() if line.strip()]
+    assert done.returncode == 2 and len(lines) == 1 and "Traceback" not in lines[0], (done.returncode, lines)
+    return lines[0]
+
+
+def _run(folder: Path, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "auvctl", *args], cwd=folder, env=_env(), capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_a_server_that_answers_health_but_never_the_api_times_out(tmp_path):
+    import http.server
+    import threading
+
+    class Mute(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):  # noqa: N802
+            if self.path.startswith("/health"):
+                self.send_response(200)
+                self.end_headers()
+                self.wfile.write(b"OK")
+            else:
+                time.sleep(3600)
+
+        do_POST = do_GET  # noqa: N815
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Mute)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        t0 = time.monotonic()
+        done = _run(tmp_path, "simulate", f"mlflow.tracking_uri=http://127.0.0.1:{server.server_port}",
+                    "mlflow.timeout_s=3", "sim.duration=0.2", "mlflow.log_figures=false", timeout=120)
+        elapsed = time.monotonic() - t0
+    finally:
+        server.shutdown()
+    assert "did not answer within 3 s" in _one_line(done)
+    assert elapsed < 60, elapsed
+
+
+@pytest.mark.parametrize("make, said", [
+    (lambda db: db.mkdir(), "not a sqlite file"),
+    (lambda db: db.write_bytes(b"not a database" * 100), "not a sqlite database"),
+])
+def test_a_store_path_that_is_no_store_is_named(tmp_path, make, said):
+    (tmp_path / "runs").mkdir()
+    make(tmp_path / "runs" / "mlflow.db")
+    t0 = time.monotonic()
+    line = _one_line(_run(tmp_path, "simulate", "sim.duration=0.2"))
+    assert said in line and "runs/mlflow.db" in line, line
+    assert time.monotonic() - t0 < 30
+
+
+def test_a_password_in_the_tracking_uri_is_never_echoed(tmp_path):
+    line = _one_line(_run(tmp_path, "simulate", "mlflow.tracking_uri=http://someone:s3cret@127.0.0.1:9/",
+                          "sim.duration=0.2"))
+    assert "s3cret" not in line and "someone:***@127.0.0.1" in line, line
+
+
+def test_read_only_runs_and_store_are_one_line(tmp_path):
+    """(root only: a read-only tmpfs; root writes through file modes)"""
+    folder = tmp_path / "ro"
+    if not _mount_tiny_tmpfs(folder, "64m"):
+        pytest.skip("mounting a tmpfs needs root")
+    try:
+        assert _run(folder, "simulate", "sim.duration=0.2", "mlflow.log_figures=false").returncode == 0
+        subprocess.run(["mount", "-o", "remount,ro", str(folder)], check=True)
+        line = _one_line(_run(folder, "simulate", "sim.duration=0.2"))
+        assert "runs/" in line and "cannot be written" in line, line
+        before = _runs(folder / "runs" / "mlflow.db")
+        writable = tmp_path / "elsewhere"  # runs/ writable, the store not
+        writable.mkdir()
+        line = _one_line(_run(writable, "simulate", "sim.duration=0.2",
+                              f"mlflow.tracking_uri=sqlite:///{folder}/runs/mlflow.db"))
+        assert "mlflow.db" in line and "cannot be written" in line, line
+        assert _runs(folder / "runs" / "mlflow.db") == before
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], capture_output=True)
+
+
+def test_resuming_a_run_killed_before_its_first_checkpoint_is_one_line(tmp_path):
+    db = tmp_path / "runs" / "mlflow.db"
+    proc = _start_session(tmp_path, *TRAIN)  # its first checkpoint only at the end
+    try:
+        (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    line = _one_line(_run(tmp_path, "train", "--resume", run_id))
+    assert "--resume" in line and run_id in line and "no checkpoint" in line, line

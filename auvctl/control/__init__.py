@@ -32,7 +32,8 @@ def _diismc(cfg: Any, model, dt: float, disturbance, fetch: Fetch | None) -> Con
     from auvctl.control.diismc import DIISMC, load_policy
 
     return DIISMC(load_policy(cfg.policy, fetch=fetch), model, dt, boundary_layer=cfg.boundary_layer,
-                  switching=cfg.switching, width=cfg.width, compensation=cfg.compensation, disturbance=disturbance,
+                  source=str(cfg.policy), switching=cfg.switching, width=cfg.width, compensation=cfg.compensation,
+                  disturbance=disturbance,
                   observer_time_constant=cfg.observer_time_constant)
 
 

@@ -115,9 +115,11 @@ class DIISMC(IISMC):
     same law step by step in Python (the reference implementation the tests compare with).
     """
 
-    def __init__(self, policy: GainPolicy, model, dt: float, boundary_layer: float = 1.0, **kwargs: Any) -> None:
+    def __init__(self, policy: GainPolicy, model, dt: float, boundary_layer: float = 1.0, source: str | None = None,
+                 **kwargs: Any) -> None:
+        """``source``: what the user named the policy by (controller.policy), for error messages."""
         if abs(policy.dt - dt) > 1e-12:
-            raise ConfigError("controller.policy", policy.meta.get("source", "policy"),
+            raise ConfigError("controller.policy", source or policy.meta.get("source", "policy"),
                               f"was trained at dt = {policy.dt} s; this scenario's sim.dt is {dt} s")
         mid = gains_from_action(np.zeros(ACT_SIZE), policy.action_low, policy.action_high)
         lam1, mu, xi, lam, beta, a = mid  # placeholders: the first policy step sets them

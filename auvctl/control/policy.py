@@ -118,6 +118,13 @@ class GainPolicy:
             raise PolicyError(f"{path} is not a readable policy file ({type(exc).__name__}: {exc})") from None
         try:
             meta = json.loads(str(arrays["meta"])) if "meta" in arrays else {}
+            if arrays["policy_period"].shape != () or arrays["policy_period"].dtype.kind not in "iu":
+                raise TypeError(f"policy_period must be one integer, not {arrays['policy_period'].dtype} "
+                                f"of shape {arrays['policy_period'].shape}")
+            if arrays["dt"].shape != () or arrays["dt"].dtype.kind not in "iuf":
+                raise TypeError(f"dt must be one number, not {arrays['dt'].dtype} of shape {arrays['dt'].shape}")
+            if not isinstance(meta, dict):
+                raise TypeError(f"meta must be a JSON object, not a {type(meta).__name__}")
             period, dt = int(arrays["policy_period"]), float(arrays["dt"])
         except (ValueError, TypeError) as exc:
             raise PolicyError(f"{path} has an unreadable policy_period, dt or meta ({exc})") from None

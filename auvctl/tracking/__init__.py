@@ -21,18 +21,20 @@ from auvctl.tracking.store import (
     REACH_TIMEOUT_S,
     TrackingError,
     check_reachable,
+    check_store,
     create_store,
     end_orphans,
     fetch_artifacts,
     prepare_store,
+    redact,
     tracking_uri,
 )
 
 __all__ = ["DEFAULT_URI", "INTERRUPT", "LOGGED_ARTIFACTS_TAG", "PARENT_ENV", "PROCESS_ENV", "REACH_TIMEOUT_S", "Run",
-           "TrackingError", "artifact_fetcher", "check_reachable", "create_store", "download_artifacts",
-           "end_orphaned_runs", "expect_experiment", "expect_orphans", "fetch_artifacts", "flatten",
-           "forget_tracking_process", "git_commit", "keep_tracking_process", "open_experiment", "open_run",
-           "outcome", "prepare_store", "tracking_process", "tracking_uri"]
+           "TrackingError", "artifact_fetcher", "check_reachable", "check_store", "create_store",
+           "download_artifacts", "end_orphaned_runs", "expect_experiment", "expect_orphans", "fetch_artifacts",
+           "flatten", "forget_tracking_process", "git_commit", "keep_tracking_process", "open_experiment",
+           "open_run", "outcome", "prepare_store", "redact", "set_timeout", "tracking_process", "tracking_uri"]
 
 PARENT_ENV = "AUVCTL_PARENT_RUN_ID"
 PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
@@ -93,6 +95,14 @@ def expect_experiment(uri: str, experiment: str, artifact_root: str) -> None:
     simulates; :func:`open_experiment` with the same arguments collects the answer."""
     if _process is not None:
         _process.send_ahead("prepare_store", uri, experiment, artifact_root)
+
+
+def set_timeout(seconds: float) -> None:
+    """The longest a call to the store may take (mlflow.timeout_s), in the tracking process and,
+    through MLflow's own HTTP timeout, in-process."""
+    os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", str(max(1, round(seconds))))
+    if _process is not None:
+        _process.timeout_s = float(seconds)
 
 
 def expect_orphans(uri: str) -> None:

@@ -27,6 +27,7 @@ from auvctl.tracking.run import Run, outcome
 from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, prepare_store
 
 PROCESS_NAME = "auvctl-tracking"
+DEFAULT_TIMEOUT_S = 60.0  # MLflowConfig.timeout_s
 
 
 class _Terminated(BaseException):
@@ -139,9 +140,13 @@ class TrackingProcess:
         self._ahead: dict[tuple, tuple[bool, Any]] = {}  # answers of calls sent ahead, by key
         self._ahead_ops: set[str] = set()
         self._store: str | None = None  # the URI the runs go to (prepare_store's first argument)
+        self.timeout_s = DEFAULT_TIMEOUT_S  # the longest a call may take (mlflow.timeout_s)
+        self._broken: TrackingError | None = None  # a call timed out: the worker is gone, say why again
         self._open: set[str] = set()  # the runs the worker holds: this process ends them if it dies
 
     def _send(self, op: str, args: tuple, key: Any) -> None:
+        if op == "prepare_store":
+            self._store = args[0]
         with _signals_held():  # a message cut in half by Ctrl-C would desynchronise the pipe
             self._conn.send((op, args))
             self._outstanding.append(key)
@@ -158,6 +163,8 @@ class TrackingProcess:
 
     def call(self, op: str, *args: Any) -> Any:
         self.used = True
+        if self._broken is not None:
+            raise self._broken
         try:
             key: Any = (op, args) if op in self._ahead_ops else None
             if key is not None and key in self._ahead:
@@ -173,13 +180,23 @@ class TrackingProcess:
         ok, value = answer
         if not ok:
             raise value
-        if op == "prepare_store":
-            self._store = args[0]
-        elif op == "open":
+        if op == "open":
             self._open.add(value[0])
         elif op == "end":
             self._open.discard(args[0])
         return value
+
+    def _give_up(self) -> None:
+        """A call outlived ``timeout_s`` (a server that accepts connections and never answers):
+        stop the worker; its runs stay RUNNING until a later command finds their owner gone."""
+        from auvctl.tracking.store import redact
+
+        self._process.kill()
+        self._open = set()  # not ended from here either: the store does not answer
+        where = f" at {redact(self._store)}" if self._store else ""
+        self._broken = TrackingError(f"the tracking store{where} did not answer within {self.timeout_s:g} s "
+                                     "(mlflow.timeout_s)")
+        raise self._broken
 
     def _end_orphaned(self) -> None:
         """The worker died (kill -9, the OOM killer) holding runs: end them as FAILED from here."""
@@ -200,7 +217,8 @@ class TrackingProcess:
         """Read answers up to ``wanted``'s: those of calls sent ahead are kept, stale ones dropped."""
         while True:
             key = self._outstanding[0]
-            self._conn.poll(None)  # Ctrl-C may strike here: nothing read yet
+            if not self._conn.poll(self.timeout_s):  # Ctrl-C may strike here: nothing read yet
+                self._give_up()
             with _signals_held():  # but not between reading an answer and marking it read
                 received = self._conn.recv()
                 self._outstanding.popleft()
@@ -216,7 +234,7 @@ class TrackingProcess:
     def close(self) -> None:
         """Wait for the worker to finish its calls and leave; one never used is just stopped."""
         try:
-            if not self.used:
+            if not self.used or self._broken is not None:
                 self._process.kill()  # mid-import at worst: it holds no run, writes nothing
             else:
                 try:

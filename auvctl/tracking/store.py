@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import base64
 import fcntl
 import os
+import tempfile
 import urllib.error
+import urllib.parse
 import urllib.request
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from auvctl.errors import ArtifactError
+from auvctl.options import TRACKING_SCHEMES as SCHEMES
+from auvctl.options import redact, scheme_of
 
 DEFAULT_URI = "sqlite:///runs/mlflow.db"
 REACH_TIMEOUT_S = 5.0
+SQLITE_HEADER = b"SQLite format 3\x00"
 
 
 class TrackingError(RuntimeError):
@@ -25,16 +31,60 @@ def tracking_uri(configured: str | None) -> str:
     return configured or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_URI
 
 
+def check_store(uri: str) -> None:
+    """Fail fast, in one line, on a store that cannot be used: an unknown scheme; a sqlite
+    store that is a folder, not a sqlite database, or not writable; a server that does not
+    answer (within REACH_TIMEOUT_S)."""
+    scheme = scheme_of(uri)
+    if scheme and scheme not in SCHEMES:
+        raise TrackingError(f"tracking URI {redact(uri)!r}: the scheme must be one of {', '.join(SCHEMES)} "
+                            "(mlflow.tracking_uri / MLFLOW_TRACKING_URI)")
+    path = _sqlite_path(uri)
+    if path is not None:
+        _check_sqlite_file(path)
+    check_reachable(uri)
+
+
+def _check_sqlite_file(path: Path) -> None:
+    hint = "move it away or set mlflow.tracking_uri"
+    if path.exists() and not path.is_file():
+        raise TrackingError(f"the tracking store {path} is not a sqlite file (a folder?): {hint}")
+    if path.is_file():
+        try:
+            with open(path, "r+b") as db:  # opened for writing, nothing written
+                head = db.read(len(SQLITE_HEADER))
+        except OSError as exc:
+            raise TrackingError(f"the tracking store {path} cannot be written ({exc.strerror}): {hint}") from None
+        if head and head != SQLITE_HEADER:
+            raise TrackingError(f"the tracking store {path} is not a sqlite database: {hint}")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:  # sqlite writes its journal beside the store
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise TrackingError(f"the tracking store's folder {folder} cannot be written ({exc.strerror}): "
+                            f"{hint}") from None
+
+
 def check_reachable(uri: str) -> None:
     """Fail fast (within REACH_TIMEOUT_S) when a remote tracking server does not answer."""
     if not uri.startswith(("http://", "https://")):
         return
+    parts = urllib.parse.urlsplit(uri)
+    health = urllib.parse.urlunsplit(parts._replace(netloc=parts.netloc.rpartition("@")[2],
+                                                    path=parts.path.rstrip("/") + "/health"))
+    request = urllib.request.Request(health)
+    if parts.username is not None:  # user:pass@host, as MLflow's client sends it
+        token = base64.b64encode(f"{parts.username}:{parts.password or ''}".encode()).decode()
+        request.add_header("Authorization", f"Basic {token}")
     try:
-        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=REACH_TIMEOUT_S) as response:
+        with urllib.request.urlopen(request, timeout=REACH_TIMEOUT_S) as response:
             response.read(64)
     except (urllib.error.URLError, OSError, ValueError) as exc:
         reason = getattr(exc, "reason", exc)
-        raise TrackingError(f"tracking server {uri} is unreachable ({reason}); "
+        raise TrackingError(f"tracking server {redact(uri)} is unreachable ({reason}); "
                             "start it (`mlflow server`) or set mlflow.tracking_uri / MLFLOW_TRACKING_URI") from None
 
 
@@ -100,7 +150,7 @@ def fetch_artifacts(uri: str, store: str) -> str:
             absolute = f"sqlite:///{path.resolve()}" if path is not None else store
             return mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=absolute)
     except (MlflowException, OSError) as exc:
-        raise ArtifactError(f"cannot fetch {uri} from {store}: {str(exc).splitlines()[0]}") from None
+        raise ArtifactError(f"cannot fetch {uri} from {redact(store)}: {str(exc).splitlines()[0]}") from None
 
 
 def end_orphans(uri: str) -> list[str]:

@@ -8,3 +8,4 @@ artifact_root: runs/artifacts
 experiment: auvctl
 log_figures: true
 log_timeseries: true
+timeout_s: 60                    # the longest one call to the store may take
