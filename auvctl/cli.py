@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import signal
 import sys
@@ -18,7 +19,7 @@ import threading
 import time
 import traceback
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,8 @@ HYDRA_FLAGS = {"--cfg": True, "-c": True, "--package": True, "-p": True, "--reso
 INSPECTION_FLAGS = ("--cfg", "-c", "--info", "-i")
 # Set by auvctl, which reads the jobs' results from these folders.
 RESERVED_KEYS = ("hydra.mode", "hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir", "hydra.job.chdir")
+MAX_SWEEP_JOBS = 10_000  # checking costs ~0.1-0.2 s a job: past this, a search (tune, front) is the tool
+SHOW_CHECKS_FROM = 20  # jobs: a sweep this large shows its checking as a bar
 
 
 def _split(args: list[str]) -> tuple[list[str], list[str]]:
@@ -131,6 +134,12 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
         if override.is_add() and override.key_or_group.split("/")[0] not in _config_groups():
             raise BadInput(f"{override.input_line}: {override.key_or_group} is not a key of the config "
                            "('+' may only add a config group option, e.g. +vehicle@controller.model=paper)")
+        if not override.is_sweep_override() and not override.is_delete() and override.value() == {}:
+            raise BadInput(f"{override.input_line}: an empty dict changes nothing (Hydra merges a dict into "
+                           f"{override.key_or_group}); remove entries with ~{override.key_or_group}.NAME")
+        if override.key_or_group == "hydra.output_subdir" and not _inside(override.value()):
+            raise BadInput(f"{override.input_line}: hydra.output_subdir must be a relative folder inside the job's "
+                           "output folder (no '..', not absolute), or null")
         if override.is_sweep_override():
             if not multirun:
                 raise BadInput(f"{override.input_line}: sweep syntax needs --multirun (-m)")
@@ -140,9 +149,22 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
                 raise BadInput(f"{override.input_line}: only choice (a,b,c) and range() sweeps can be listed "
                                f"({str(exc).splitlines()[0]})") from exc
             choices.append([f"{key}={value}" for value in values])
+            if math.prod(len(c) for c in choices) > MAX_SWEEP_JOBS:
+                count = math.prod(len(c) for c in choices[:-1]) * len(values)
+                raise BadInput(f"{override.input_line}: the sweep would be {count:,} jobs, more than "
+                               f"{MAX_SWEEP_JOBS:,}; sweep fewer values, or search the space with auvctl tune "
+                               "or auvctl front")
         else:
             choices.append([override.input_line])
     return [list(combo) for combo in itertools.product(*choices)] if choices else [[]]
+
+
+def _inside(value: Any) -> bool:
+    """``value`` (hydra.output_subdir) names null or a folder inside the job's output folder."""
+    if value is None:
+        return True
+    path = Path(str(value))
+    return not path.is_absolute() and ".." not in path.parts
 
 
 def _config_groups() -> set[str]:
@@ -187,28 +209,51 @@ def config_error_message(exc: BaseException) -> str | None:
 
 def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
     """Compose and validate every job before any runs; the first bad one raises BadInput."""
+    configs = []
+    with _checking_bar(len(jobs)) as advance:
+        for job in jobs:
+            configs.append(_check_job(command, job, jobs))
+            advance()
+    return configs
+
+
+@contextmanager
+def _checking_bar(total: int) -> Iterator[Callable[[], None]]:
+    """A bar on stderr while a large sweep's jobs are checked (nothing for a few)."""
+    if total < SHOW_CHECKS_FROM:
+        yield lambda: None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from auvctl.report import stderr_console
+
+    with Progress(TextColumn("checking the sweep's jobs"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  console=stderr_console(), transient=True, auto_refresh=False) as bar:
+        task = bar.add_task("check", total=total)
+        yield lambda: bar.update(task, advance=1, refresh=True)
+
+
+def _check_job(command: str, job: list[str], jobs: list[list[str]]) -> Any:
+    """One job composed and validated; BadInput naming the job if it is bad."""
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
     from auvctl.tracking import artifact_fetcher
 
-    configs = []
-    for job in jobs:
-        try:
-            cfg = compose_config(command, job)
-            scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
-            fetch = artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies and runs are
-            for controller in COMMANDS[command].controllers(cfg):
-                build_controller(controller, scenario, fetch)  # its own model; a DIISMC policy that loads
-            COMMANDS[command].run_checks(cfg, scenario)
-        except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
-            message = config_error_message(exc) or _null_parent_message(command, job, exc)
-            if message is None:
-                raise
-            where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
-            raise BadInput(message + where) from exc
-        configs.append(cfg)
-    return configs
+    try:
+        cfg = compose_config(command, job)
+        scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
+        fetch = artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies and runs are
+        for controller in COMMANDS[command].controllers(cfg):
+            build_controller(controller, scenario, fetch)  # its own model; a DIISMC policy that loads
+        COMMANDS[command].run_checks(cfg, scenario)
+    except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
+        message = config_error_message(exc) or _null_parent_message(command, job, exc)
+        if message is None:
+            raise
+        where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
+        raise BadInput(message + where) from exc
+    return cfg
 
 
 def _null_parent_message(command: str, job: list[str], exc: BaseException) -> str | None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 import re
 from collections.abc import Iterator
@@ -815,6 +816,7 @@ def build_vehicle(config: Any = None, checked: bool = True, key: str = "vehicle"
     return AUV(config)
 
 
+@functools.cache  # once a process: storing them costs ~0.5 s, paid per job by a sweep's checks before
 def register_configs() -> None:
     """Put the schemas in Hydra's ConfigStore under ``schema/``, where no group lists them as options."""
     from hydra.core.config_store import ConfigStore

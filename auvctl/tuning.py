@@ -29,6 +29,7 @@ from auvctl.jobs import config_objects, config_record, evaluation_record, open_j
 from auvctl.schema import validate
 from auvctl.sim import Scenario
 from auvctl.tracking import PARENT_ENV, open_run
+from auvctl.tracking.owner import OWNER_TAG, is_gone, owner
 
 TUNED_PREFIX = "tuned_"
 
@@ -96,6 +97,20 @@ def _storage(url: str) -> Any:
     return optuna.storages.RDBStorage(url)
 
 
+def fail_stale_trials(study: Any, storage: Any) -> list[int]:
+    """Mark FAIL the study's RUNNING trials whose process is gone (kill -9 mid-trial leaves them
+    RUNNING for good: Optuna's own heartbeat is off); their numbers."""
+    import optuna
+
+    stale = []
+    for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        tag = trial.user_attrs.get(OWNER_TAG)
+        if tag is not None and is_gone(tag):
+            storage.set_trial_state_values(trial._trial_id, optuna.trial.TrialState.FAIL)
+            stale.append(trial.number)
+    return stale
+
+
 def _progress_line(trial: Any, n: int, total: int, study: Any, objective: str) -> str:
     value = "pruned" if trial.value is None else f"{objective} {trial.value:.5g}"
     try:
@@ -138,8 +153,15 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
     objective, direction = cfg.tune.objective, cfg.tune.direction.value
     name = study_name(cfg)
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # our own line per trial instead
-    study = optuna.create_study(study_name=name, storage=_storage(cfg.tune.storage), load_if_exists=True,
-                                direction=direction)
+    storage = _storage(cfg.tune.storage)
+    study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction=direction)
+    from auvctl.report import stderr_console
+
+    console = stderr_console()
+    stale = fail_stale_trials(study, storage)
+    if stale:
+        console.print(f"auvctl: failed {len(stale)} trial(s) of study {name} left RUNNING by a process that is gone "
+                      f"(killed): {', '.join(map(str, stale))}", soft_wrap=True)
     before = len(study.trials)
     check_tuning(cfg)  # (again: the CLI checked before any run; the library may call this directly)
     if "auvctl" not in study.user_attrs:
@@ -148,9 +170,6 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
     # of replaying its first (random start-up) trials; the same study and seed still repeat.
     study.sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before)
     tags = {"controller": cfg.controller.name, "study": name, "objective": f"{direction} {objective}"}
-    from auvctl.report import stderr_console
-
-    console = stderr_console()
     parent_id = os.environ.get(PARENT_ENV)
     # not staged: a long study's parent shows its config and tags in the UI from the start
     with open_job_run(command, cfg, f"tune-{cfg.controller.name}", overrides, tags, parent_id,
@@ -158,6 +177,7 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
         config_record(container).write(parent)
 
         def trial_value(trial: optuna.Trial) -> float:
+            trial.set_user_attr(OWNER_TAG, owner())  # a later tune fails the trial if this process dies with it
             params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
             controller_cfg = dataclasses.replace(cfg.controller, **params)
             validate(controller_cfg, "controller.")

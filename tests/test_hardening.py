@@ -85,6 +85,12 @@ def test_concurrent_starts_on_a_fresh_folder_leave_a_sound_store(tmp_path):
     (("tune", "tune.storage=junk://x", "--trials", "1"), "tune.storage"),
     (("ui", "--port", "-1"), "--port"),
     (("ui", "--port", "99999"), "--port"),
+    (("ui", "--tracking-uri", "junk://x"), "--tracking-uri"),
+    (("simulate", "mlflow.tracking_uri=bogus://x"), "mlflow.tracking_uri"),
+    (("simulate", "mlflow.timeout_s=0"), "mlflow.timeout_s"),
+    (("sweep", "controller.lam=range(1,200000)"), "controller.lam"),
+    (("simulate", "hydra.output_subdir=../../.."), "hydra.output_subdir"),
+    (("compare", "controllers={}"), "controllers"),
 ])
 def test_bad_input_is_one_line_naming_the_key(cli, workdir, args, key):
     """Refused before anything is allocated or any run or store is created (issue 16, item 5)."""
@@ -419,3 +425,34 @@ def test_resuming_a_run_killed_before_its_first_checkpoint_is_one_line(tmp_path)
             os.killpg(proc.pid, signal.SIGKILL)
     line = _one_line(_run(tmp_path, "train", "--resume", run_id))
     assert "--resume" in line and run_id in line and "no checkpoint" in line, line
+
+
+def _trial_states(db: Path) -> dict[int, str]:
+    if not db.is_file():
+        return {}
+    try:
+        with sqlite3.connect(db, timeout=30) as con:
+            return dict(con.execute("SELECT number, state FROM trials").fetchall())
+    except sqlite3.OperationalError:
+        return {}
+
+
+def test_a_trial_killed_mid_tune_is_failed_by_the_next_tune(tmp_path):
+    optuna_db = tmp_path / "runs" / "optuna.db"
+    args = ("tune", "--trials", "50", "eval.seeds=20", "mlflow.log_figures=false")
+    proc = _start_session(tmp_path, *args)
+    try:
+        (number,) = _wait(lambda: [n for n, s in _trial_states(optuna_db).items() if s == "RUNNING"], 180,
+                          "a running trial")
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert _trial_states(optuna_db)[number] == "RUNNING"
+    again = _run(tmp_path, "tune", "--trials", "1", "eval.seeds=20", "mlflow.log_figures=false")
+    assert again.returncode == 0, again.stderr
+    said = [line for line in again.stderr.splitlines() if "left RUNNING" in line and "trial" in line]
+    assert len(said) == 1 and str(number) in said[0], again.stderr
+    assert _trial_states(optuna_db)[number] == "FAIL"
+    assert "RUNNING" not in _runs(tmp_path / "runs" / "mlflow.db").values()  # (the parent: ended by the next command)
