@@ -206,6 +206,7 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     t0 = time.perf_counter()
     steps0 = trainer.state.global_step
     last_eval: dict[str, float] = {}
+    aside = 0.0  # seconds spent evaluating and checkpointing: not the training loop's rate
     with open_run(experiment_id, f"train-{cfg.trainer.name}", tags, os.environ.get(PARENT_ENV), resume) as run:
         if not resume:
             run.log_params(flatten(container))
@@ -213,20 +214,26 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
         checkpoint = _checkpoint_path(run.run_id)
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
         episodes = cfg.trainer.episodes
+        aside += time.perf_counter() - t0  # opening the run
         with _progress() as bar:
             task = bar.add_task("train", total=episodes, completed=trainer.state.episode, status="")
             while trainer.state.episode < episodes:
                 stats = trainer.run_episode()
                 ep = stats.episode
                 metrics = _episode_metrics(stats)
-                if (ep + 1) % cfg.trainer.eval_every == 0 or ep + 1 == episodes:
+                t_aside = time.perf_counter()
+                evaluate = (ep + 1) % cfg.trainer.eval_every == 0 or ep + 1 == episodes
+                save = (ep + 1) % cfg.trainer.checkpoint_every == 0 or ep + 1 == episodes
+                if evaluate:
                     last_eval = evaluator(trainer.agent.actor)
                     metrics.update(last_eval)
-                run.log_metrics(metrics, step=ep)
-                if (ep + 1) % cfg.trainer.checkpoint_every == 0 or ep + 1 == episodes:
+                run.log_metrics(metrics, step=ep)  # (not waited for: see TrackingProcess.post)
+                if save:
                     trainer.save(checkpoint)
                     run.log_files([checkpoint], "checkpoints")
-                rate = (trainer.state.global_step - steps0) / max(time.perf_counter() - t0, 1e-9)
+                if evaluate or save:
+                    aside += time.perf_counter() - t_aside
+                rate = (trainer.state.global_step - steps0) / max(time.perf_counter() - t0 - aside, 1e-9)
                 status = f"return {stats.episode_return:9.0f}  mean|e| {stats.mean_abs_error:.4f}  {rate:5.0f} steps/s"
                 bar.update(task, completed=ep + 1, status=status, refresh=True)
                 if not bar.console.is_terminal and ((ep + 1) % LOG_EVERY == 0 or ep + 1 == episodes):
@@ -237,7 +244,8 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
         summary = {  # JSON-ready: NaN (an episode without updates) becomes null
             "run_id": run.run_id, "trainer": cfg.trainer.name, "episodes": episodes, "seed": cfg.seed,
             "env_steps": trainer.state.global_step, "wall_time_s": wall,
-            "steps_per_s": (trainer.state.global_step - steps0) / max(wall, 1e-9),
+            # the training loop's rate: evaluations, checkpoints and opening the run left out
+            "steps_per_s": (trainer.state.global_step - steps0) / max(wall - aside, 1e-9),
             "final_return": trainer.state.history[-1].episode_return if trainer.state.history else None,
             "eval_experiment": cfg.trainer.eval_experiment, "eval_seeds": cfg.trainer.eval_seeds, **last_eval,
         }

@@ -126,6 +126,23 @@ def test_an_error_in_the_tracking_process_comes_back_with_its_type(store, tmp_pa
     assert client(store).get_run(run.run_id).data.metrics == {"after": 1.0}
 
 
+def test_metrics_are_posted_and_an_error_they_meet_is_raised_by_the_next_call(store, tmp_path):
+    """A training run's metrics go without waiting for the answer; what went wrong still surfaces."""
+    experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
+    with tracking.tracking_process():
+        worker = tracking._process
+        with tracking.open_run(experiment, "posted", {}) as run:
+            for step in range(50):
+                run.log_metrics({"x": float(step)}, step=step)  # (none waited for)
+            worker.post("run", run.run_id, "__del__", ())  # refused in the worker: not a Run method
+            with pytest.raises(ValueError, match="not a Run method"):
+                run.set_tags({"next": "call"})
+            run.set_tags({"after": "it"})  # said once, then the calls go on
+    logged = client(store).get_run(run.run_id)
+    assert logged.data.metrics == {"x": 49.0} and logged.info.status == "FINISHED"
+    assert len(client(store).get_metric_history(run.run_id, "x")) == 50
+
+
 def test_a_call_interrupted_before_its_answer_does_not_shift_the_answers(store, tmp_path):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
     with tracking.tracking_process():

@@ -28,6 +28,7 @@ from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, p
 
 PROCESS_NAME = "auvctl-tracking"
 DEFAULT_TIMEOUT_S = 60.0  # MLflowConfig.timeout_s
+_POSTED = "posted"  # in place of a key: the answer of a call nobody waits for (TrackingProcess.post)
 
 
 class _Terminated(BaseException):
@@ -142,6 +143,7 @@ class TrackingProcess:
         self._store: str | None = None  # the URI the runs go to (prepare_store's first argument)
         self.timeout_s = DEFAULT_TIMEOUT_S  # the longest a call may take (mlflow.timeout_s)
         self._broken: TrackingError | None = None  # a call timed out: the worker is gone, say why again
+        self._posted_error: BaseException | None = None  # what a posted call met, raised by the next call
         self._open: set[str] = set()  # the runs the worker holds: this process ends them if it dies
 
     def _send(self, op: str, args: tuple, key: Any) -> None:
@@ -161,6 +163,29 @@ class TrackingProcess:
         except OSError:
             pass  # the later call meets the dead process and says so
 
+    def post(self, op: str, *args: Any) -> None:
+        """Send a call without waiting for its answer (a training run's metrics, once an
+        episode: the loop need not wait for sqlite's commit); an error it met is raised by the
+        next call."""
+        self.used = True
+        if self._broken is not None:
+            raise self._broken
+        try:
+            self._drain()  # (answers left unread would fill the pipe and stall the worker)
+            self._send(op, args, _POSTED)
+        except (EOFError, OSError) as exc:
+            self._end_orphaned()
+            raise TrackingError(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
+
+    def _drain(self) -> None:
+        """Read the answers of posted calls that have arrived, keeping the first error."""
+        while self._outstanding and self._outstanding[0] is _POSTED and self._conn.poll(0):
+            with _signals_held():
+                ok, value = self._conn.recv()
+                self._outstanding.popleft()
+            if not ok and self._posted_error is None:
+                self._posted_error = value
+
     def call(self, op: str, *args: Any) -> Any:
         self.used = True
         if self._broken is not None:
@@ -178,6 +203,9 @@ class TrackingProcess:
             self._end_orphaned()
             raise TrackingError(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
         ok, value = answer
+        if self._posted_error is not None:  # a posted call failed earlier: that is the news
+            error, self._posted_error = self._posted_error, None
+            raise error
         if not ok:
             raise value
         if op == "open":
@@ -224,6 +252,8 @@ class TrackingProcess:
                 self._outstanding.popleft()
             if key is wanted or (isinstance(key, tuple) and key == wanted):
                 return received
+            if key is _POSTED and not received[0] and self._posted_error is None:
+                self._posted_error = received[1]
             if isinstance(key, tuple):
                 self._ahead[key] = received
 
@@ -294,7 +324,7 @@ class RemoteRun:
         self._forward("log_params", dict(params))
 
     def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
-        self._forward("log_metrics", dict(metrics), step)
+        self._worker.post("run", self.run_id, "log_metrics", (dict(metrics), step))  # not waited for
 
     def log_text(self, text: str, path: str) -> None:
         self._forward("log_text", text, path)
