@@ -27,7 +27,7 @@ from typing import Any
 import typer
 
 from auvctl.app.registry import COMMANDS, FIGURE_COMMANDS, SWEEP_COMMANDS
-from auvctl.options import OBJECTIVES
+from auvctl.options import OBJECTIVES, redact_text
 from auvctl.sweep import Objective
 
 EXIT_BAD_INPUT = 2
@@ -424,7 +424,7 @@ def _progress(result: dict[str, Any]) -> None:
         line += f" ({result['reason']})"
     if result.get("run_id"):
         line += f" run {result['run_id']}"
-    typer.echo(line, err=True)
+    typer.echo(redact_text(line), err=True)
 
 
 def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
@@ -490,7 +490,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             _fail(str(exc), debug, exc)
         if debug:
             raise
-        typer.echo(f"error: {type(exc).__name__}: {exc} (--debug shows the traceback)", err=True)
+        typer.echo(f"error: {type(exc).__name__}: {redact_text(str(exc))} (--debug shows the traceback)", err=True)
         raise typer.Exit(1) from None
     finally:
         signal.signal(signal.SIGTERM, previous_term)
@@ -508,6 +508,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     }
     if summary is not None:
         report["sweep"] = summary
+    report = json.loads(redact_text(json.dumps(report)))  # a password typed in a URI stays off the screen
     if as_json:
         typer.echo(json.dumps(report, indent=1, allow_nan=False))
     else:
@@ -522,9 +523,9 @@ def _check_workspace() -> None:
     """runs/ takes the outputs, checkpoints and the default store: refuse one that cannot be written."""
     import tempfile
 
+    folder = RUNS_DIR if RUNS_DIR.is_dir() else Path(".")  # (not created here: bad input creates nothing)
     try:
-        RUNS_DIR.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=RUNS_DIR):
+        with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:
         raise BadInput(f"{RUNS_DIR}/ cannot be written ({exc.strerror}): auvctl keeps its outputs, checkpoints "
@@ -568,7 +569,7 @@ def _overall(results: list[dict[str, Any]]) -> str:
 def _fail(message: str, debug: bool, exc: BaseException) -> None:
     if debug:
         traceback.print_exception(exc)
-    typer.echo(f"error: {message}", err=True)
+    typer.echo(f"error: {redact_text(message)}", err=True)
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
@@ -955,6 +956,9 @@ def ui(
     from auvctl.tracking import TrackingError, check_store, redact
 
     try:
+        if uri.startswith(("http://", "https://")):
+            raise TrackingError(f"{redact(uri)} is a tracking server: it serves its own UI (open it in a browser); "
+                                "auvctl ui shows a local or database store")
         check_store(uri)
         if uri.startswith("sqlite:///"):
             from auvctl.tracking import create_store

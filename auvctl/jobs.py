@@ -19,6 +19,7 @@ import pandas as pd
 from auvctl.control import build_controller
 from auvctl.control.tracking_error import CHANNELS
 from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
+from auvctl.options import redact_text
 from auvctl.schema import validate
 from auvctl.sim import Scenario
 from auvctl.tracking import (
@@ -167,7 +168,7 @@ def config_record(container: dict[str, Any]) -> RunRecord:
     """Every resolved config value as a param (flattened keys) and the config as YAML."""
     from omegaconf import OmegaConf
 
-    return RunRecord(params=flatten(container), texts={"config.yaml": OmegaConf.to_yaml(container)})
+    return RunRecord(params=flatten(container), texts={"config.yaml": redact_text(OmegaConf.to_yaml(container))})
 
 
 def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:

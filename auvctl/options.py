@@ -3,6 +3,7 @@ things are ranked by (kept free of numpy and numba, so that `auvctl --help` load
 
 from __future__ import annotations
 
+import re
 from enum import IntEnum
 
 
@@ -54,3 +55,11 @@ def redact(uri: str) -> str:
     if not password:
         return uri
     return urllib.parse.urlunsplit(parts._replace(netloc=parts.netloc.replace(f":{password}@", ":***@", 1)))
+
+
+_USERINFO = re.compile(r"(?P<who>[A-Za-z][A-Za-z0-9+.-]*://[^\s:/@'\"]+):[^\s@/'\"]*@")
+
+
+def redact_text(text: str) -> str:
+    """Every ``scheme://user:password@`` in ``text`` with the password as ***."""
+    return _USERINFO.sub(r"\g<who>:***@", text)

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from auvctl.evaluation import json_number
+from auvctl.options import redact_text
 from auvctl.report import stderr_console
 from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
 
@@ -210,7 +211,7 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     with open_run(experiment_id, f"train-{cfg.trainer.name}", tags, os.environ.get(PARENT_ENV), resume) as run:
         if not resume:
             run.log_params(flatten(container))
-            run.log_text(OmegaConf.to_yaml(container), "config.yaml")
+            run.log_text(redact_text(OmegaConf.to_yaml(container)), "config.yaml")
         checkpoint = _checkpoint_path(run.run_id)
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
         episodes = cfg.trainer.episodes

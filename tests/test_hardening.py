@@ -87,6 +87,9 @@ def test_concurrent_starts_on_a_fresh_folder_leave_a_sound_store(tmp_path):
     (("ui", "--port", "99999"), "--port"),
     (("ui", "--tracking-uri", "junk://x"), "--tracking-uri"),
     (("simulate", "mlflow.tracking_uri=bogus://x"), "mlflow.tracking_uri"),
+    (("simulate", "mlflow.tracking_uri=http://127.0.0.1:abc"), "mlflow.tracking_uri"),
+    (("simulate", "mlflow.tracking_uri=mysql://127.0.0.1:9/db"), "mlflow.tracking_uri"),  # no driver here
+    (("ui", "--tracking-uri", "http://127.0.0.1:9"), "--tracking-uri"),  # a server has its own UI
     (("simulate", "mlflow.timeout_s=0"), "mlflow.timeout_s"),
     (("sweep", "controller.lam=range(1,200000)"), "controller.lam"),
     (("simulate", "hydra.output_subdir=../../.."), "hydra.output_subdir"),
@@ -216,14 +219,16 @@ def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
     assert _runs(db)[run_id] == "FAILED"
 
 
-def test_the_terminal_closing_ends_the_run_killed(tmp_path):
-    """SIGHUP to the group, as when the terminal closes."""
+@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_the_group_ends_the_run_killed(tmp_path, sig):
+    """SIGHUP to the group, as when the terminal closes; SIGTERM or SIGINT to it (kill -- -PGID,
+    Ctrl-C): the tracking process leaves them to its parent, which ends the run KILLED."""
     db = tmp_path / "runs" / "mlflow.db"
     proc = _start_session(tmp_path, *TRAIN)
     try:
         (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
         time.sleep(1.0)
-        os.killpg(proc.pid, signal.SIGHUP)
+        os.killpg(proc.pid, sig)
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
@@ -376,6 +381,7 @@ def test_a_server_that_answers_health_but_never_the_api_times_out(tmp_path):
 @pytest.mark.parametrize("make, said", [
     (lambda db: db.mkdir(), "not a sqlite file"),
     (lambda db: db.write_bytes(b"not a database" * 100), "not a sqlite database"),
+    (lambda db: db.write_bytes(b"SQLite format 3\x00" + b"garbage" * 100), "not a sqlite database"),
 ])
 def test_a_store_path_that_is_no_store_is_named(tmp_path, make, said):
     (tmp_path / "runs").mkdir()
@@ -386,8 +392,9 @@ def test_a_store_path_that_is_no_store_is_named(tmp_path, make, said):
     assert time.monotonic() - t0 < 30
 
 
-def test_a_password_in_the_tracking_uri_is_never_echoed(tmp_path):
-    line = _one_line(_run(tmp_path, "simulate", "mlflow.tracking_uri=http://someone:s3cret@127.0.0.1:9/",
+@pytest.mark.parametrize("scheme", ["http", "mysql", "postgresql"])
+def test_a_password_in_the_tracking_uri_is_never_echoed(tmp_path, scheme):
+    line = _one_line(_run(tmp_path, "simulate", f"mlflow.tracking_uri={scheme}://someone:s3cret@127.0.0.1:9/db",
                           "sim.duration=0.2"))
     assert "s3cret" not in line and "someone:***@127.0.0.1" in line, line
 

@@ -182,16 +182,20 @@ def test_runs_the_parent_never_saw_are_ended_when_the_process_closes(store, tmp_
     assert (logged.info.status, logged.data.tags["reason"]) == ("KILLED", "interrupted")
 
 
-def test_sigterm_to_the_tracking_process_ends_its_runs(store, tmp_path):
+def test_the_tracking_process_leaves_signals_to_its_parent(store, tmp_path):
+    """SIGTERM, SIGINT or SIGHUP (to the group: a terminal, `kill -- -PGID`) are the parent's to
+    handle: it ends the runs KILLED. Were the tracking process to end them too and leave, the
+    parent would find it gone and end them FAILED."""
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
     with tracking.tracking_process():
         worker = tracking._process
-        run_id, _ = worker.call("open", experiment, "terminated", {}, None, None)
-        worker._process.terminate()
-        worker._process.join(timeout=30)
-        with pytest.raises(tracking.TrackingError):
-            worker.call("run", run_id, "log_metrics", ({"x": 1.0},))
-    assert client(store).get_run(run_id).info.status == "KILLED"
+        with tracking.open_run(experiment, "signalled", {}) as run:
+            for signum in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+                os.kill(worker._process.pid, signum)
+            time.sleep(0.5)
+            run.set_tags({"still": "serving"})
+    logged = client(store).get_run(run.run_id)
+    assert logged.info.status == "FINISHED" and logged.data.tags["still"] == "serving"
 
 
 def test_opt_out_makes_the_calls_in_process(store, monkeypatch):

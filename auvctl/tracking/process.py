@@ -31,17 +31,8 @@ DEFAULT_TIMEOUT_S = 60.0  # MLflowConfig.timeout_s
 _POSTED = "posted"  # in place of a key: the answer of a call nobody waits for (TrackingProcess.post)
 
 
-class _Terminated(BaseException):
-    """SIGTERM reached the tracking process: end the runs, then leave (no ``except Exception``
-    on the way catches it)."""
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated
-
-
 def _serve(conn: Connection, parents_end: Connection) -> None:
-    """The worker's loop: (op, args) in, (ok, value) out, until 'close', EOF or SIGTERM.
+    """The worker's loop: (op, args) in, (ok, value) out, until 'close' or EOF.
 
     However it leaves, every run it still holds is ended KILLED first: a run whose parent died
     mid-call, or one whose opening the parent never saw (Ctrl-C while it waited for it).
@@ -52,9 +43,11 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
             comm.write(PROCESS_NAME)
     except OSError:
         pass
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it ends the runs
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # so is the terminal closing
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    # Ctrl-C, kill and the terminal closing are the parent's: it ends the runs KILLED (were
+    # this process to end them too, on a signal to the whole group, the parent would find it
+    # gone and end them FAILED); when the parent itself dies, the pipe's EOF tells this one
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_IGN)
     runs: dict[str, Any] = {}
     reason = "the auvctl process was killed"
     try:
@@ -81,7 +74,7 @@ def _serve(conn: Connection, parents_end: Connection) -> None:
             except Exception as exc:  # noqa: BLE001 - every error goes back to the caller
                 answer = (False, _portable(exc))
             conn.send(answer)  # OSError (the parent died meanwhile) leaves through the finally
-    except (_Terminated, OSError):
+    except OSError:
         pass
     finally:
         for run in runs.values():
@@ -235,9 +228,12 @@ class TrackingProcess:
             import mlflow
 
             client = mlflow.MlflowClient(self._store)
+            from auvctl.tracking.run import INTERRUPT
+
+            status = "KILLED" if INTERRUPT.requested else "FAILED"  # (the user's interrupt took it too)
             for run_id in runs:
                 client.set_tag(run_id, "reason", "the tracking process died (killed?) while the run was going")
-                client.set_terminated(run_id, status="FAILED")
+                client.set_terminated(run_id, status=status)
         except Exception:  # noqa: BLE001, S110 - the next command ends them (their owner is gone)
             pass
 
@@ -275,7 +271,7 @@ class TrackingProcess:
             self._conn.close()  # EOF for the worker whatever happened above
             self._process.join(timeout=30)
             if self._process.is_alive():
-                self._process.terminate()  # it ends its runs on SIGTERM
+                self._process.kill()  # stuck for 30 s after the pipe closed: its runs wait for the next command
 
 
 @contextmanager

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import auvctl
+from auvctl.options import redact_text
 from auvctl.tracking.owner import OWNER_TAG, end_orphaned_runs, owner
 
 
@@ -233,7 +234,7 @@ LOGGED_ARTIFACTS_TAG = "mlflow.loggedArtifacts"  # mlflow.utils.mlflow_tags.MLFL
 def _param(key: str, value: Any) -> Any:
     from mlflow.entities import Param
 
-    return Param(key, str(value)[:6000])  # MLflow's limit on a param's value
+    return Param(key, redact_text(str(value))[:6000])  # (no password in the store) MLflow's limit on a value
 
 
 class _Staged:

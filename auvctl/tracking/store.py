@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import fcntl
 import os
 import tempfile
@@ -39,10 +40,32 @@ def check_store(uri: str) -> None:
     if scheme and scheme not in SCHEMES:
         raise TrackingError(f"tracking URI {redact(uri)!r}: the scheme must be one of {', '.join(SCHEMES)} "
                             "(mlflow.tracking_uri / MLFLOW_TRACKING_URI)")
+    if scheme in ("http", "https", "postgresql", "mysql", "mssql"):
+        try:
+            urllib.parse.urlsplit(uri).port  # noqa: B018 - raises on a port that is not a number
+        except ValueError as exc:
+            raise TrackingError(f"tracking URI {redact(uri)!r}: {exc} (mlflow.tracking_uri / MLFLOW_TRACKING_URI)") \
+                from None
+    if scheme in ("postgresql", "mysql", "mssql"):
+        _check_driver(uri)
     path = _sqlite_path(uri)
     if path is not None:
         _check_sqlite_file(path)
     check_reachable(uri)
+
+
+def _check_driver(uri: str) -> None:
+    """A database store's Python driver is installed (else MLflow fails inside the job)."""
+    try:
+        from sqlalchemy.engine import make_url
+
+        make_url(uri).get_dialect().import_dbapi()
+    except ImportError as exc:
+        raise TrackingError(f"tracking URI {redact(uri)!r}: its database driver is not installed "
+                            f"({exc.name or exc}): pip install it, or use another store (mlflow.tracking_uri / "
+                            "MLFLOW_TRACKING_URI)") from None
+    except Exception as exc:  # noqa: BLE001 - a URL SQLAlchemy cannot read
+        raise TrackingError(f"tracking URI {redact(uri)!r}: {redact(str(exc))}") from None
 
 
 def _check_sqlite_file(path: Path) -> None:
@@ -57,6 +80,16 @@ def _check_sqlite_file(path: Path) -> None:
             raise TrackingError(f"the tracking store {path} cannot be written ({exc.strerror}): {hint}") from None
         if head and head != SQLITE_HEADER:
             raise TrackingError(f"the tracking store {path} is not a sqlite database: {hint}")
+        if head:  # the header alone proves little: have sqlite read the schema
+            import sqlite3
+
+            try:
+                with contextlib.closing(sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=30)) as db:
+                    db.execute("PRAGMA schema_version").fetchone()
+            except sqlite3.DatabaseError as exc:
+                if "locked" not in str(exc):
+                    raise TrackingError(f"the tracking store {path} is not a sqlite database ({exc}): "
+                                        f"{hint}") from None
     folder = path.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
