@@ -123,15 +123,21 @@ TRAIN = ("train", "trainer.episodes=500", "trainer.eval_every=100000", "trainer.
 SWEEP = (*TRAIN, "--seeds", "2", "hydra.launcher.n_jobs=2")
 
 
-def _runs(db: Path) -> dict[str, str]:
-    """run id -> status, read from the sqlite store directly (no MLflow in the test process)."""
+def _pairs(db: Path, query: str) -> dict:
+    """The two columns ``query`` selects as a dict, read from a sqlite file directly (no MLflow
+    or Optuna in the test process); empty while the file or its tables do not exist yet."""
     if not db.is_file():
         return {}
     try:
         with sqlite3.connect(db, timeout=30) as con:
-            return dict(con.execute("SELECT run_uuid, status FROM runs").fetchall())
-    except sqlite3.OperationalError:  # the store's tables not created yet
+            return dict(con.execute(query).fetchall())
+    except sqlite3.OperationalError:
         return {}
+
+
+def _runs(db: Path) -> dict[str, str]:
+    """MLflow run id -> status."""
+    return _pairs(db, "SELECT run_uuid, status FROM runs")
 
 
 def _wait(predicate, timeout: float, what: str):
@@ -159,6 +165,19 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+@contextlib.contextmanager
+def _session(folder: Path, *args: str):
+    """auvctl started as from a terminal (see _start_session); what is left of its group is killed after."""
+    proc = _start_session(folder, *args)
+    try:
+        yield proc
+    finally:  # the whole group: a worker may outlive the main process
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.wait(timeout=30)
+
+
 def _start_session(folder: Path, *args: str) -> subprocess.Popen:
     """As a terminal would: its own process group, SIGINT at its default."""
     return subprocess.Popen([sys.executable, "-m", "auvctl", *args], cwd=folder, env=_env(), stdout=subprocess.PIPE,
@@ -183,15 +202,11 @@ def test_a_killed_process_group_leaves_its_run_to_the_next_command(tmp_path):
     """kill -9 of auvctl and its tracking process together: nobody can end the run, so the next
     command on the store finds its owner gone, ends it KILLED and says so in one line."""
     db = tmp_path / "runs" / "mlflow.db"
-    proc = _start_session(tmp_path, *TRAIN)
-    try:
+    with _session(tmp_path, *TRAIN) as proc:
         (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     time.sleep(0.5)
     assert _runs(db)[run_id] == "RUNNING"  # nothing could end it
     after = _start(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
@@ -204,16 +219,12 @@ def test_a_killed_process_group_leaves_its_run_to_the_next_command(tmp_path):
 
 def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
     db = tmp_path / "runs" / "mlflow.db"
-    proc = _start_session(tmp_path, *TRAIN)
-    try:
+    with _session(tmp_path, *TRAIN) as proc:
         (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
         (tracker,) = [c for c in _children(proc.pid)
                       if Path(f"/proc/{c}/comm").read_text().strip() == "auvctl-tracking"]
         os.kill(tracker, signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 2 and err.count("tracking process ended unexpectedly") == 1, err
     assert "Traceback" not in err and "INFO" not in err, err
     assert _runs(db)[run_id] == "FAILED"
@@ -224,15 +235,11 @@ def test_a_signal_to_the_group_ends_the_run_killed(tmp_path, sig):
     """SIGHUP to the group, as when the terminal closes; SIGTERM or SIGINT to it (kill -- -PGID,
     Ctrl-C): the tracking process leaves them to its parent, which ends the run KILLED."""
     db = tmp_path / "runs" / "mlflow.db"
-    proc = _start_session(tmp_path, *TRAIN)
-    try:
+    with _session(tmp_path, *TRAIN) as proc:
         (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
         time.sleep(1.0)
         os.killpg(proc.pid, sig)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert _runs(db)[run_id] == "KILLED"
 
@@ -242,15 +249,11 @@ def test_a_signal_to_a_parallel_multiruns_main_process_ends_every_run(tmp_path, 
     """To the main pid only (not its group): joblib SIGKILLs its workers, whose runs the parent
     then ends as KILLED with itself."""
     db = tmp_path / "runs" / "mlflow.db"
-    proc = _start_session(tmp_path, *SWEEP)
-    try:
+    with _session(tmp_path, *SWEEP) as proc:
         _wait(lambda: list(_runs(db).values()).count("RUNNING") >= 3, 180, "the parent and two jobs' runs")
         time.sleep(1.0)
         os.kill(proc.pid, sig)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130 and "Traceback" not in err, err
     statuses = _runs(db)
     assert len(statuses) >= 3 and set(statuses.values()) == {"KILLED"}, statuses
@@ -260,19 +263,13 @@ def test_kill_9_of_a_parallel_multiruns_main_process_stops_its_workers(tmp_path)
     """The workers see their parent gone: each ends its job's run KILLED and exits at once,
     instead of running the rest of the sweep for nobody; the tracking process ends the parent."""
     db = tmp_path / "runs" / "mlflow.db"
-    proc = _start_session(tmp_path, *SWEEP)
-    try:
+    with _session(tmp_path, *SWEEP) as proc:
         _wait(lambda: list(_runs(db).values()).count("RUNNING") >= 3, 180, "the parent and two jobs' runs")
         descendants = _children(proc.pid)
         descendants += [g for c in descendants for g in _children(c)]
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         _wait(lambda: not any(_alive(p) for p in descendants), 40, "the workers to exit")
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
     try:
         statuses = _wait(lambda: (s := _runs(db)) and "RUNNING" not in s.values() and s, 30, "no run RUNNING")
     except AssertionError:
@@ -422,40 +419,27 @@ def test_read_only_runs_and_store_are_one_line(tmp_path):
 
 def test_resuming_a_run_killed_before_its_first_checkpoint_is_one_line(tmp_path):
     db = tmp_path / "runs" / "mlflow.db"
-    proc = _start_session(tmp_path, *TRAIN)  # its first checkpoint only at the end
-    try:
+    with _session(tmp_path, *TRAIN) as proc:  # its first checkpoint only at the end
         (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     line = _one_line(_run(tmp_path, "train", "--resume", run_id))
     assert "--resume" in line and run_id in line and "no checkpoint" in line, line
 
 
 def _trial_states(db: Path) -> dict[int, str]:
-    if not db.is_file():
-        return {}
-    try:
-        with sqlite3.connect(db, timeout=30) as con:
-            return dict(con.execute("SELECT number, state FROM trials").fetchall())
-    except sqlite3.OperationalError:
-        return {}
+    """Optuna trial number -> state."""
+    return _pairs(db, "SELECT number, state FROM trials")
 
 
 def test_a_trial_killed_mid_tune_is_failed_by_the_next_tune(tmp_path):
     optuna_db = tmp_path / "runs" / "optuna.db"
     args = ("tune", "--trials", "50", "eval.seeds=20", "mlflow.log_figures=false")
-    proc = _start_session(tmp_path, *args)
-    try:
+    with _session(tmp_path, *args) as proc:
         (number,) = _wait(lambda: [n for n, s in _trial_states(optuna_db).items() if s == "RUNNING"], 180,
                           "a running trial")
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert _trial_states(optuna_db)[number] == "RUNNING"
     again = _run(tmp_path, "tune", "--trials", "1", "eval.seeds=20", "mlflow.log_figures=false")
     assert again.returncode == 0, again.stderr
