@@ -338,11 +338,11 @@ def _job_result(command: str, cfg: Any, overrides: list[str], debug: bool) -> di
     except Exception as exc:  # noqa: BLE001
         from auvctl import tracking
 
+        if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
+            raise KeyboardInterrupt from exc
         if isinstance(exc, tracking.TrackingError):  # the store, not the job: a one-line error, exit 2
             return {"status": "failed", "reason": f"TrackingError: {exc}", "controllers": {}, "store_error": str(exc),
                     "run_id": getattr(exc, "run_id", None)}
-        if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
-            raise KeyboardInterrupt from exc
         if debug:
             traceback.print_exc()
         lines = [line for line in str(exc).splitlines() if line.strip()] or [""]

@@ -196,15 +196,15 @@ class TrackingProcess:
             self._end_orphaned()
             raise TrackingError(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
         ok, value = answer
+        if ok and op == "open":  # (kept first: whatever is raised below, the runs held are known)
+            self._open.add(value[0])
+        elif ok and op == "end":
+            self._open.discard(args[0])
         if self._posted_error is not None:  # a posted call failed earlier: that is the news
             error, self._posted_error = self._posted_error, None
             raise error
         if not ok:
             raise value
-        if op == "open":
-            self._open.add(value[0])
-        elif op == "end":
-            self._open.discard(args[0])
         return value
 
     def _give_up(self) -> None:
