@@ -447,3 +447,16 @@ def test_a_trial_killed_mid_tune_is_failed_by_the_next_tune(tmp_path):
     assert len(said) == 1 and str(number) in said[0], again.stderr
     assert _trial_states(optuna_db)[number] == "FAIL"
     assert "RUNNING" not in _runs(tmp_path / "runs" / "mlflow.db").values()  # (the parent: ended by the next command)
+
+
+def test_without_procfs_a_live_owner_is_not_gone(monkeypatch):
+    """(macOS has no /proc: the kernel is asked instead, and a live pid is never ended)"""
+    from auvctl.tracking import owner as owners
+
+    real = os.path.exists
+    monkeypatch.setattr(owners.os.path, "exists", lambda p: False if str(p).startswith("/proc") else real(p))
+    host = owners.owner().rsplit(":", 2)[0]
+    assert not owners.is_gone(f"{host}:{os.getpid()}:")
+    done = subprocess.Popen([sys.executable, "-c", "pass"])
+    done.wait()
+    assert owners.is_gone(f"{host}:{done.pid}:")

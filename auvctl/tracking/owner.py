@@ -24,6 +24,8 @@ ORPHAN_REASON = "its process was gone (killed, or the store could not be written
 def _start_time(pid: int) -> str | None:
     """The process's start time in clock ticks since boot (Linux), None where unknown; ''
     where the process does not exist or is a zombie."""
+    if not os.path.exists("/proc/self/stat"):  # no procfs (macOS): unknown, not gone
+        return None
     try:
         with open(f"/proc/{pid}/stat") as stat:
             fields = stat.read().rsplit(")", 1)[1].split()
