@@ -1,5 +1,5 @@
 """`python -m auvctl` is the `auvctl` command."""
 
-from auvctl.cli import main
+from auvctl.app.cli import main
 
 main()

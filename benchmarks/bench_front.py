@@ -39,7 +39,7 @@ def in_process(cwd: str, trials: int, seeds: int, storage: str) -> dict[str, flo
     """The search alone: its engine calls timed apart from the rest (Optuna, the store)."""
     import optuna
 
-    import auvctl.front as front
+    import auvctl.app.jobs.front as front
     from auvctl.compose import compose_config
     from auvctl.sim import Scenario
 
@@ -91,7 +91,7 @@ def trial_at_a_time(trials: list[dict], seeds: int) -> float:
 
 def ask_from_store(cwd: str, population: int = 50) -> float:
     """One NSGA-II generation asked straight from the sqlite store, no evaluation (the baseline of
-    the in-memory copy :func:`auvctl.front.search` asks from)."""
+    the in-memory copy :func:`auvctl.app.jobs.front.search` asks from)."""
     import optuna
     from optuna.distributions import FloatDistribution
 

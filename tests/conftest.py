@@ -32,7 +32,7 @@ def cli(workdir, monkeypatch):
     """``cli("eval", "--json", ...)``: the Typer app in this process, in ``workdir``, on its local store."""
     from typer.testing import CliRunner
 
-    from auvctl.cli import app
+    from auvctl.app.cli import app
 
     monkeypatch.chdir(workdir)
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)

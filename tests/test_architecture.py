@@ -12,8 +12,7 @@ PACKAGE = Path(auvctl.__file__).parent
 # The library: the model, the scenario, the controllers, the simulator, the learner.
 LIBRARY = ("auvctl.vehicle", "auvctl.scenario", "auvctl.control", "auvctl.sim", "auvctl.rl")
 # What the library must not import: runs, figures, reports and the commands.
-APPLICATION = ("auvctl.app", "auvctl.cli", "auvctl.tracking", "auvctl.figures", "auvctl.report", "auvctl.jobs",
-               "auvctl.sweep", "auvctl.tuning", "auvctl.front", "auvctl.robustness", "auvctl.training")
+APPLICATION = ("auvctl.app", "auvctl.tracking", "auvctl.figures")
 
 
 def _module_name(path: Path) -> str:

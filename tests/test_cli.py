@@ -178,7 +178,7 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300, **kwargs) -> subprocess
 
 
 def test_help_imports_no_heavy_module(tmp_path):
-    code = ("import sys\nfrom auvctl.cli import app\ntry:\n    app(['--help'], prog_name='auvctl')\n"
+    code = ("import sys\nfrom auvctl.app.cli import app\ntry:\n    app(['--help'], prog_name='auvctl')\n"
             "except SystemExit:\n    pass\n"
             "heavy = ('mlflow', 'torch', 'pandas', 'numba', 'hydra', 'numpy', 'omegaconf')\n"
             "print('HEAVY', [m for m in heavy if m in sys.modules])")
@@ -273,14 +273,14 @@ def test_diverged_compare_parent_is_failed(cli, workdir):
 
 def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(cli, workdir, monkeypatch):
     """Ctrl-C inside OmegaConf can come out as an AttributeError: the run still ends KILLED, exit 130."""
-    import auvctl.jobs
+    import auvctl.app.jobs.evaluate
     from auvctl import tracking
 
     def interrupted_mid_write(record, run):
         monkeypatch.setattr(tracking.INTERRUPT, "requested", True)  # what the CLI's SIGINT handler records
         raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
 
-    monkeypatch.setattr(auvctl.jobs.RunRecord, "write", interrupted_mid_write)
+    monkeypatch.setattr(auvctl.app.jobs.evaluate.RunRecord, "write", interrupted_mid_write)
     before = {r.info.run_id for r in all_runs(workdir)}
     result = cli("simulate", SHORT)
     assert result.exit_code == 130 and "interrupted" in result.stderr
@@ -295,14 +295,14 @@ def test_hydra_still_has_the_mode_lookup_the_cli_skips():
 
     from hydra._internal.hydra import Hydra
 
-    from auvctl import cli
+    from auvctl.app import launch, overrides
 
     assert list(inspect.signature(Hydra.get_mode).parameters) == ["self", "config_name", "overrides"]
     original = Hydra.get_mode
-    with cli._mode_from_flag():
+    with launch._mode_from_flag():
         assert Hydra.get_mode(None, "compare", []) is None
     assert Hydra.get_mode is original
-    assert "hydra.mode" in cli.RESERVED_KEYS  # so the -m flag alone decides the mode
+    assert "hydra.mode" in overrides.RESERVED_KEYS  # so the -m flag alone decides the mode
 
 
 # --- sweep -------------------------------------------------------------------------------
@@ -345,16 +345,16 @@ def test_sweep_jobs_option_runs_in_parallel_workers(cli, workdir):
 
 
 def test_a_job_that_raises_is_failed_and_the_sweep_goes_on(cli, workdir, monkeypatch):
-    import auvctl.jobs
+    import auvctl.app.jobs.evaluate
 
-    real = auvctl.jobs.evaluate
+    real = auvctl.app.jobs.evaluate.evaluate
 
     def evaluate(scenario, controller, seeds, name):
         if controller.gains[0, 0] == 7.0:  # the job with controller.lam=7
             raise FloatingPointError("the plant blew up")
         return real(scenario, controller, seeds, name)
 
-    monkeypatch.setattr(auvctl.jobs, "evaluate", evaluate)
+    monkeypatch.setattr(auvctl.app.jobs.evaluate, "evaluate", evaluate)
     result = cli("sweep", "--command", "simulate", "controller=smc", "controller.lam=7,3", SHORT, "--json")
     assert result.exit_code == 1
     report = parse(result, check=False)
@@ -381,13 +381,13 @@ def test_sweep_bad_input_exits_2_and_leaves_no_run(cli, workdir, args, message):
 
 
 def test_a_cluster_launcher_needs_its_plugin_and_a_tracking_server(cli, workdir, monkeypatch):
-    import auvctl.cli
+    import auvctl.app.checks
 
     before = {r.info.run_id for r in all_runs(workdir)}
-    monkeypatch.setitem(auvctl.cli.REMOTE_LAUNCHERS, "slurm", ("no_such_plugin_module", "slurm"))
+    monkeypatch.setitem(auvctl.app.checks.REMOTE_LAUNCHERS, "slurm", ("no_such_plugin_module", "slurm"))
     result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
     assert result.exit_code == 2 and 'pip install "auvctl[slurm]"' in result.stderr
-    monkeypatch.setitem(auvctl.cli.REMOTE_LAUNCHERS, "slurm", ("json", "slurm"))  # as if installed
+    monkeypatch.setitem(auvctl.app.checks.REMOTE_LAUNCHERS, "slurm", ("json", "slurm"))  # as if installed
     result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
     assert result.exit_code == 2 and "need a tracking server" in result.stderr and "sqlite" in result.stderr
     assert {r.info.run_id for r in all_runs(workdir)} == before

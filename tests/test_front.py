@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from auvctl.front import compare_to_front, dominates, front_table, non_dominated, pareto_ranks
+from auvctl.app.jobs.front import compare_to_front, dominates, front_table, non_dominated, pareto_ranks
 
 FAST = ["eval.seeds=2", "sim.duration=2", "front.population=3"]
 

@@ -136,7 +136,7 @@ def test_noise_scale_is_drawn_per_episode_and_scales_the_noise():
 
 
 def test_training_seeds_summary():
-    from auvctl.sweep import training_seeds
+    from auvctl.app.jobs.sweep import training_seeds
 
     def job(n, seed, pose):
         return {"job": n, "status": "completed", "run_id": f"r{n}", "policy": f"runs:/r{n}/policy",

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvctl.app.jobs.robustness import grid, plant_config, plants, run_grid
 from auvctl.compose import compose_config
 from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import evaluate
-from auvctl.robustness import grid, plant_config, plants, run_grid
 from auvctl.schema import build_vehicle
 from auvctl.sim import Scenario, run_batch
 
@@ -115,7 +115,7 @@ def test_bad_grid_values_exit_2_naming_the_key(cli, args, message, workdir):
 def test_a_grid_that_fails_midway_ends_its_run_failed(cli, workdir, monkeypatch):
     import mlflow
 
-    import auvctl.robustness as robustness
+    import auvctl.app.jobs.robustness as robustness
 
     calls = []
 

@@ -4,7 +4,7 @@ before any run, and what it takes part in (figures, sweeps).
 Jobs and checks are named ``"module:function"`` and imported when the command runs, so
 ``auvctl --help`` loads none of them and torch or optuna load only for the command that
 needs them. Adding a command is one entry here, its config ``conf/<name>.yaml`` and a verb
-in :mod:`auvctl.cli`.
+in :mod:`auvctl.app.cli`.
 """
 
 from __future__ import annotations
@@ -58,18 +58,18 @@ class Command:
 
 
 COMMANDS: dict[str, Command] = {c.name: c for c in (
-    Command("simulate", "auvctl.jobs:single_controller_job", figures=True, sweepable=True),
-    Command("eval", "auvctl.jobs:single_controller_job", figures=True, sweepable=True),
-    Command("compare", "auvctl.jobs:compare_job", controllers=_controllers, figures=True, sweepable=True),
-    Command("train", "auvctl.training:train_job", controllers=_none, check="auvctl.training:check_training",
+    Command("simulate", "auvctl.app.jobs.evaluate:single_controller_job", figures=True, sweepable=True),
+    Command("eval", "auvctl.app.jobs.evaluate:single_controller_job", figures=True, sweepable=True),
+    Command("compare", "auvctl.app.jobs.evaluate:compare_job", controllers=_controllers, figures=True, sweepable=True),
+    Command("train", "auvctl.app.jobs.train:train_job", controllers=_none, check="auvctl.app.jobs.train:check_training",
             training=True),
-    Command("tune", "auvctl.tuning:tune_job", check="auvctl.tuning:check_tuning"),
-    Command("front", "auvctl.front:front_job", check="auvctl.front:check_front"),  # (and its references)
-    Command("robustness", "auvctl.robustness:robustness_job", controllers=_controllers,
-            check="auvctl.robustness:check_robustness"),
+    Command("tune", "auvctl.app.jobs.tune:tune_job", check="auvctl.app.jobs.tune:check_tuning"),
+    Command("front", "auvctl.app.jobs.front:front_job",
+            check="auvctl.app.jobs.front:check_front"),  # (and its references)
+    Command("robustness", "auvctl.app.jobs.robustness:robustness_job", controllers=_controllers,
+            check="auvctl.app.jobs.robustness:check_robustness"),
 )}
 SWEEP_COMMANDS = tuple(name for name, c in COMMANDS.items() if c.sweepable)
-FIGURE_COMMANDS = tuple(name for name, c in COMMANDS.items() if c.figures)
 
 
 def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:

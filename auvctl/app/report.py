@@ -204,7 +204,7 @@ def _sweep(summary: dict[str, Any]) -> Table:
 
 def _training_seeds(training: dict[str, Any]) -> Table:
     """Every training seed's final evaluation, then the mean and spread over the seeds."""
-    from auvctl.sweep import TRAINING_STATISTICS
+    from auvctl.app.jobs.sweep import TRAINING_STATISTICS
 
     table = Table(title=f"Training seeds ({training['completed']} of {training['total']} completed)")
     for column in ("seed", "status", *TRAINING_STATISTICS, "run"):

@@ -95,3 +95,51 @@ def training_seeds(results: list[dict[str, Any]]) -> dict[str, Any]:
             spread = math.sqrt(sum((v - mean) ** 2 for v in values) / len(values))
             stats[key] = {"mean": mean, "spread": spread, "min": min(values), "max": max(values), "n": len(values)}
     return {"seeds": rows, "statistics": stats, "completed": len(done), "total": len(rows)}
+
+
+def overall_status(results: list[dict[str, Any]]) -> str:
+    statuses = {r["status"] for r in results}
+    for status in ("failed", "diverged"):
+        if status in statuses:
+            return status
+    return "completed"
+
+
+
+def log_sweep_summary(parent: Any, results: list[dict[str, Any]], objective: Objective,
+                       training: bool = False) -> dict[str, Any]:
+    """The jobs table and the best job on the multirun's parent; returns the summary."""
+    import pandas as pd
+
+    from auvctl.app.jobs.sweep import summarise, training_seeds
+
+    summary = summarise(results, objective)
+    if training:  # a training run per seed: every seed and their mean and spread
+        training = summary["training"] = training_seeds(results)
+        parent.log_table(pd.DataFrame(training["seeds"]).set_index("job"), "tables/seeds")
+        parent.log_metrics({f"seeds.{key}.{part}": value[part] for key, value in training["statistics"].items()
+                            for part in ("mean", "spread")})
+    rows = []
+    for r, job in zip(results, summary["jobs"], strict=True):
+        row = {"job": r["job"], "overrides": " ".join(r["overrides"]), "status": r["status"],
+               "run_id": r.get("run_id"), f"objective.{objective.statistic}": job["objective"]}
+        for name, c in r.get("controllers", {}).items():
+            for key, value in c.get("summary", {}).items():
+                row[f"{name}.{key}"] = value
+        rows.append(row)
+    if rows:
+        parent.log_table(pd.DataFrame(rows).set_index("job"), "tables/jobs")
+    failed = [r for r in results if r["status"] == "failed"]
+    tags = {"status": overall_status(results), "jobs": str(len(results)),
+            "objective": f"{objective.direction} {objective.statistic}"}
+    if summary["best_job"] is not None:
+        tags.update({"best_job": str(summary["best_job"]), "best_run_id": str(summary["best_run_id"]),
+                     "best_overrides": " ".join(summary["best_overrides"]) or "(defaults)"})
+        parent.log_metrics({f"best.{objective.statistic}": summary["best_value"]})
+    parent.set_tags(tags)
+    if failed:
+        parent.fail("; ".join(f"job {r['job']}: {r['reason']}" for r in failed))
+    return summary
+
+
+# Launcher presets in conf/hydra/launcher that run jobs on other machines: (plugin, extra).

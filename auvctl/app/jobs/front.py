@@ -351,10 +351,10 @@ def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:
 def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     import optuna
 
-    from auvctl.jobs import config_objects, config_record, open_job_run
-    from auvctl.report import stderr_console
+    from auvctl.app.jobs.evaluate import config_objects, config_record, open_job_run
+    from auvctl.app.jobs.tune import write_controller_yaml
+    from auvctl.app.report import stderr_console
     from auvctl.tracking import PARENT_ENV
-    from auvctl.tuning import write_controller_yaml
 
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)

@@ -156,8 +156,8 @@ def summary_metrics(table: pd.DataFrame, metric: str) -> dict[str, float]:
 
 
 def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    from auvctl.jobs import config_objects, config_record, open_job_run
-    from auvctl.report import stderr_console
+    from auvctl.app.jobs.evaluate import config_objects, config_record, open_job_run
+    from auvctl.app.report import stderr_console
     from auvctl.tracking import PARENT_ENV
 
     cfg, container = config_objects(cfg_node)

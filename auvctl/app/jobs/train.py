@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from auvctl.app.report import stderr_console
 from auvctl.evaluation import json_number
 from auvctl.options import redact_text
-from auvctl.report import stderr_console
 from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
 
 CHECKPOINTS = Path("runs") / "checkpoints"

@@ -23,9 +23,9 @@ from typing import Any
 
 import pandas as pd
 
+from auvctl.app.jobs.evaluate import config_objects, config_record, evaluation_record, open_job_run
 from auvctl.control import build_controller
 from auvctl.evaluation import evaluate, json_number
-from auvctl.jobs import config_objects, config_record, evaluation_record, open_job_run
 from auvctl.schema import validate
 from auvctl.sim import Scenario
 from auvctl.tracking import PARENT_ENV, open_run
@@ -155,7 +155,7 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # our own line per trial instead
     storage = _storage(cfg.tune.storage)
     study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction=direction)
-    from auvctl.report import stderr_console
+    from auvctl.app.report import stderr_console
 
     console = stderr_console()
     stale = fail_stale_trials(study, storage)

@@ -1,0 +1,184 @@
+"""Everything checked before a run command creates a run: each job composed, validated and its
+controllers built; the launcher, the objective and the working folder. A failure is BadInput."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from auvctl.app.errors import BadInput
+from auvctl.app.jobs.sweep import Objective
+from auvctl.app.registry import COMMANDS
+from auvctl.app.session import RUNS_DIR
+
+SHOW_CHECKS_FROM = 20  # jobs: a sweep this large shows its checking as a bar
+
+
+def config_error_message(exc: BaseException) -> str | None:
+    """One line for a configuration error (key, value, rule); None if ``exc`` is not one."""
+    from hydra.errors import HydraException, MissingConfigException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from auvctl.errors import ConfigError
+
+    chain, cur = [], exc
+    while cur is not None and cur not in chain:
+        chain.append(cur)
+        cur = cur.__cause__ or cur.__context__
+    for err in chain:
+        if isinstance(err, ConfigError):
+            return str(err)
+    for err in chain:
+        if isinstance(err, MissingConfigException) and err.missing_cfg_file:
+            group, _, option = err.missing_cfg_file.rpartition("/")
+            options = ", ".join(sorted(err.options or [])) or "none"
+            return f"{group}={option}: no such option in group '{group}' (available: {options})"
+    for err in chain:
+        if isinstance(err, OmegaConfBaseException):
+            key = getattr(err, "full_key", None)
+            text = str(getattr(err, "msg", err)).splitlines()[0]
+            if "not in struct" in text:
+                return f"{key}: unknown key (`auvctl config show` lists the keys)"
+            return f"{key}: {text}" if key else text
+    for err in chain:
+        if isinstance(err, HydraException):
+            return str(err).splitlines()[0]
+    return None
+
+
+def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
+    """Compose and validate every job before any runs; the first bad one raises BadInput."""
+    configs = []
+    with _checking_bar(len(jobs)) as advance:
+        for job in jobs:
+            configs.append(_check_job(command, job, jobs))
+            advance()
+    return configs
+
+
+@contextmanager
+def _checking_bar(total: int) -> Iterator[Callable[[], None]]:
+    """A bar on stderr while a large sweep's jobs are checked (nothing for a few)."""
+    if total < SHOW_CHECKS_FROM:
+        yield lambda: None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from auvctl.app.report import stderr_console
+
+    with Progress(TextColumn("checking the sweep's jobs"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  console=stderr_console(), transient=True, auto_refresh=False) as bar:
+        task = bar.add_task("check", total=total)
+        yield lambda: bar.update(task, advance=1, refresh=True)
+
+
+def _check_job(command: str, job: list[str], jobs: list[list[str]]) -> Any:
+    """One job composed and validated; BadInput naming the job if it is bad."""
+    from auvctl.compose import compose_config
+    from auvctl.control import build_controller
+    from auvctl.sim import Scenario
+    from auvctl.tracking import artifact_fetcher
+
+    try:
+        cfg = compose_config(command, job)
+        scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
+        fetch = artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies and runs are
+        for controller in COMMANDS[command].controllers(cfg):
+            build_controller(controller, scenario, fetch)  # its own model; a DIISMC policy that loads
+        COMMANDS[command].run_checks(cfg, scenario)
+    except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
+        message = config_error_message(exc) or _null_parent_message(command, job, exc)
+        if message is None:
+            raise
+        where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
+        raise BadInput(message + where) from exc
+    return cfg
+
+
+def _null_parent_message(command: str, job: list[str], exc: BaseException) -> str | None:
+    """OmegaConf asserts (rather than raises a ConfigKeyError) when an override sets a key
+    inside a node that is null, e.g. controller.model.mass=11 while controller.model is null:
+    name that override and its null parent."""
+    if not (isinstance(exc, AssertionError) and "Unexpected type for root" in str(exc)):
+        return None
+    from omegaconf import OmegaConf
+
+    from auvctl.compose import compose_raw
+
+    for override in job:
+        key, sep, _ = override.partition("=")
+        if not sep or key.startswith(("+", "~", "hydra")) or "." not in key or "/" in key:
+            continue
+        parent = key.rpartition(".")[0]
+        try:
+            node = compose_raw(command, [o for o in job if o != override])
+        except Exception:  # noqa: BLE001 - another override is at fault: keep looking
+            continue
+        if OmegaConf.select(node, parent, default="missing") is None:
+            hint = " (e.g. +vehicle@controller.model=paper first)" if parent.endswith(".model") else ""
+            return f"{override}: {parent} is null, so it has no key {key.rpartition('.')[2]}: set {parent} itself{hint}"
+    return None
+
+
+def check_workspace() -> None:
+    """runs/ takes the outputs, checkpoints and the default store: refuse one that cannot be written."""
+    import tempfile
+
+    folder = RUNS_DIR if RUNS_DIR.is_dir() else Path(".")  # (not created here: bad input creates nothing)
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise BadInput(f"{RUNS_DIR}/ cannot be written ({exc.strerror}): auvctl keeps its outputs, checkpoints "
+                       "and local store there; run it in a folder you can write") from None
+
+
+
+def launcher_of(command: str, job: list[str]) -> str:
+    """The launcher a multirun's jobs get (an override or an experiment preset may pick it)."""
+    from auvctl.compose import launcher_choice
+
+    try:
+        return launcher_choice(command, job)
+    except Exception as exc:  # noqa: BLE001 - composed cleanly just before: only the hydra part can fail
+        message = config_error_message(exc)
+        if message is None:
+            raise
+        raise BadInput(message) from exc
+
+
+
+REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
+                    "ray_cluster": ("hydra_plugins.hydra_ray_launcher", "ray")}
+
+
+def check_launcher(name: str, cfg: Any) -> None:
+    """A cluster launcher needs its plugin, and a tracking server every node reaches."""
+    import importlib.util
+
+    from auvctl.tracking import tracking_uri
+
+    if name not in REMOTE_LAUNCHERS:
+        return
+    module, extra = REMOTE_LAUNCHERS[name]
+    if importlib.util.find_spec(module) is None:
+        raise BadInput(f"hydra/launcher={name}: its Hydra plugin is not installed: pip install \"auvctl[{extra}]\"")
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    if not uri.startswith(("http://", "https://")):
+        raise BadInput(f"hydra/launcher={name}: jobs on other machines need a tracking server they all reach, "
+                       f"not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000 "
+                       "(sqlite on a shared file system is unsafe)")
+
+
+def check_objective(command: str, objective: Objective, configs: list[Any]) -> None:
+    """A compare sweep's --of names a controller every job compares."""
+    if objective.controller is None:
+        return
+    if command != "compare":
+        raise BadInput(f"--of={objective.controller}: names a controller of a compare (--command compare)")
+    for cfg in configs:
+        if objective.controller not in cfg.controllers:
+            raise BadInput(f"--of={objective.controller}: not among the compared controllers "
+                           f"({', '.join(cfg.controllers)})")

@@ -1,0 +1,286 @@
+"""The `auvctl` command line: the verbs, each a Typer command over its Hydra config.
+
+A run verb turns its options into overrides and hands them to :func:`auvctl.app.launch.execute`,
+which owns the run's life (checks, tracking, launching, the report). Only typer is imported up
+front: ``auvctl --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import typer
+
+from auvctl.app.errors import BadInput, fail
+from auvctl.app.jobs.sweep import Objective
+from auvctl.app.launch import Lifetime, execute
+from auvctl.app.overrides import merge_options, with_local_configs
+from auvctl.app.registry import COMMANDS, SWEEP_COMMANDS
+from auvctl.options import OBJECTIVES
+
+RUN_SETTINGS = {"allow_extra_args": True, "ignore_unknown_options": True}
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
+    help="Experiment runner for AUV trajectory-tracking control (Zhang et al. 2026): "
+    "SMC, IISMC and DIISMC on a 6-DOF vehicle, every run tracked in MLflow. "
+    "Run commands take Hydra overrides (controller.lam=8 vehicle.mass=12), -m/--multirun "
+    "with sweeps (controller.lam=1,5,10) and --json.",
+)
+config_app = typer.Typer(no_args_is_help=True, help="Inspect the composed configuration.")
+app.add_typer(config_app, name="config")
+
+
+MULTIRUN = typer.Option(False, "--multirun", "-m", help="Run every combination of the sweep overrides.")
+JSON = typer.Option(False, "--json", help="Print one JSON object (status, reason, run ids, statistics).")
+DEBUG = typer.Option(False, "--debug", help="Show full tracebacks.")
+CONTROLLER = typer.Option(None, "--controller", help="controller=<name>: smc | iismc | diismc")
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def simulate(
+    ctx: typer.Context,
+    controller: str = CONTROLLER,
+    seed: int = typer.Option(None, "--seed", help="seed=<n>: the noise seed"),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """One closed-loop episode of the composed config (conf/simulate.yaml) [OVERRIDES]."""
+    execute("simulate", ctx.args, {"controller": controller, "seed": seed}, multirun, as_json, debug,
+            lifetime=ctx.obj)
+
+
+@app.command("eval", context_settings=RUN_SETTINGS)
+def evaluate(
+    ctx: typer.Context,
+    controller: str = CONTROLLER,
+    seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>: evaluate over seeds 0 ... n-1"),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """The evaluation scenario over eval.seeds noise seeds: Eq. 28 disturbance, noise, 20 s [OVERRIDES]."""
+    execute("eval", ctx.args, {"controller": controller, "eval.seeds": seeds}, multirun, as_json, debug,
+            lifetime=ctx.obj)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def compare(
+    ctx: typer.Context,
+    seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>"),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """SMC, IISMC and DIISMC under identical conditions, in Table 4's layout beside the paper's [OVERRIDES]."""
+    execute("compare", ctx.args, {"eval.seeds": seeds}, multirun, as_json, debug,
+            lifetime=ctx.obj)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def sweep(
+    ctx: typer.Context,
+    command: str = typer.Option("eval", "--command", help="what each job runs: simulate | eval | compare"),
+    objective: str = typer.Option("mean_std_12", "--objective",
+                                  help="the statistic that ranks the jobs: " + " | ".join(OBJECTIVES)),
+    maximize: bool = typer.Option(False, "--maximize", help="the best job has the largest objective"),
+    of: str = typer.Option(None, "--of", help="compare: whose statistic ranks the jobs (default: the last listed)"),
+    jobs: int = typer.Option(None, "--jobs", min=1,
+                             help="N jobs at once in worker processes: hydra/launcher=joblib hydra.launcher.n_jobs=N"),
+    batch: bool = typer.Option(True, "--batch/--no-batch",
+                               help="eval jobs differing only in gains: one batched evaluation (default) "
+                                    "or a Hydra job each"),
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """A multirun of simulate, eval or compare over the sweep overrides (controller.lam=1,5,10): an
+    MLflow parent with a child per job, the jobs ranked by the objective, the best one named [OVERRIDES]."""
+    if command not in SWEEP_COMMANDS:
+        fail(f"--command={command!r}: must be one of {', '.join(SWEEP_COMMANDS)}", debug, BadInput(command))
+    try:
+        ranking = Objective(objective, maximize, of)
+    except ValueError as exc:
+        fail(str(exc), debug, exc)
+    options = {"hydra/launcher": "joblib", "hydra.launcher.n_jobs": jobs} if jobs else {}
+    execute(command, ctx.args, options, True, as_json, debug, ranking, batch, lifetime=ctx.obj)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def tune(
+    ctx: typer.Context,
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
+    trials: int = typer.Option(None, "--trials", help="n_trials=<n>: trials this command adds to the study"),
+    study: str = typer.Option(None, "--study", help="tune.study=<name>: the study to create or resume"),
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """Optuna searches the controller's gains (Table 3's ranges) on the evaluation scenario; each
+    trial a child run, the best gains written as controller=tuned_<study> (conf/tune.yaml) [OVERRIDES]."""
+    execute("tune", ctx.args, {"controller": controller, "n_trials": trials, "tune.study": study}, False, as_json,
+            debug, lifetime=ctx.obj)
+
+
+SAVE = typer.Option(None, "--save", metavar="TRIAL", help="front.save=[N,...]: write completed trial N as "
+                    "controller=front_<study>_<N> (repeatable; adds no trials unless --trials is given)")
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def front(
+    ctx: typer.Context,
+    controller: str = typer.Option(None, "--controller", help="controller=<name>: the law searched, iismc | smc"),
+    trials: int = typer.Option(None, "--trials", help="n_trials=<n>: trials this command adds (default 200; "
+                                                       "0 with --save)"),
+    study: str = typer.Option(None, "--study", help="front.study=<name>: the study to create or resume"),
+    objectives: str = typer.Option(None, "--objectives", help="front.objectives=[A,B]: two of pose_rms, "
+                                                               "mean_std_12, chattering, effort_net (A,B)"),
+    save: list[int] = SAVE,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """The constant-gain front: Optuna's NSGA-II searches the law's constant gains (a box wider than
+    Table 3) for two objectives at once (default pose_rms vs chattering), a generation of trials x
+    eval.seeds in one batched engine call; SMC and IISMC at Table 3's gains and DIISMC (shipped
+    policy, and policy=<another>) are placed on it. One MLflow run: tables/front, tables/references,
+    figures/pareto_front.png. The same --study resumes. Save a front point with `auvctl front --study
+    NAME --save N` plus the search's overrides (the report prints the command), then use it anywhere
+    as controller=front_<study>_<N> (conf/front.yaml) [OVERRIDES]."""
+    options = {"controller": controller, "n_trials": trials, "front.study": study,
+               "front.objectives": f"[{objectives}]" if objectives else None,
+               "front.save": f"[{','.join(str(n) for n in save)}]" if save else None}
+    execute("front", ctx.args, options, False, as_json, debug, lifetime=ctx.obj)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def robustness(
+    ctx: typer.Context,
+    seeds: int = typer.Option(None, "--seeds", help="eval.seeds=<n>: seeds per cell"),
+    metric: str = typer.Option(None, "--metric", help="robustness.metric=<name>: " + " | ".join(OBJECTIVES)),
+    multirun: bool = MULTIRUN,
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """SMC, IISMC and DIISMC x compensation (feedforward, none, observer) x sensor noise x model
+    mismatch x thruster saturation over N seeds: a report table and figures (conf/robustness.yaml) [OVERRIDES]."""
+    execute("robustness", ctx.args, {"eval.seeds": seeds, "robustness.metric": metric}, multirun, as_json, debug,
+            lifetime=ctx.obj)
+
+
+@app.command(context_settings=RUN_SETTINGS)
+def train(
+    ctx: typer.Context,
+    resume: str = typer.Option(None, "--resume", help="Continue training run RUN_ID from its last checkpoint."),
+    episodes: int = typer.Option(None, "--episodes", help="trainer.episodes=<n>"),
+    seed: int = typer.Option(None, "--seed", help="seed=<n>: the run's seed (networks, noise, episodes)"),
+    trainer: str = typer.Option(None, "--trainer", help="trainer=<name>: ddpg | td3"),
+    seeds: int = typer.Option(None, "--seeds", min=1,
+                              help="N training seeds 0..N-1 as a multirun, in parallel on all cores: one parent "
+                                   "run with every seed's evaluation and their mean and spread"),
+    as_json: bool = JSON,
+    debug: bool = DEBUG,
+) -> None:
+    """Train the DDPG gain tuner of DIISMC (conf/train.yaml); the policy is an artifact of the run [OVERRIDES]."""
+    resume = resume or next((a.partition("=")[2] for a in ctx.args if a.startswith("resume=")), None)
+    if resume:
+        from auvctl.app.jobs.train import RESUME_OVERRIDES
+
+        extra = [a for a in ctx.args if not a.startswith("-") and not a.startswith(RESUME_OVERRIDES)]
+        if extra or seed is not None or trainer is not None:
+            shown = " ".join(extra) or ("--seed" if seed is not None else "--trainer")
+            fail(f"{shown}: --resume continues the run with its own config; only --episodes "
+                  "(trainer.episodes) and mlflow.* may change", debug, BadInput(shown))
+    options = {"resume": resume if "resume=" not in " ".join(ctx.args) else None, "trainer.episodes": episodes,
+               "seed": seed, "trainer": trainer}
+    multirun = False
+    if seeds is not None:
+        if resume or seed is not None or any(a.startswith("seed=") for a in ctx.args):
+            fail(f"--seeds={seeds}: trains seeds 0..{seeds - 1}; it does not go with --resume, --seed or seed=",
+                  debug, BadInput("--seeds"))
+        options["seed"] = ",".join(str(s) for s in range(seeds))
+        if seeds > 1 and not any(a.startswith("hydra/launcher=") for a in ctx.args):
+            # one process per seed, torch on one thread each: the cores are the parallelism
+            options.update({"hydra/launcher": "joblib", "hydra.launcher.n_jobs": min(seeds, os.cpu_count() or 1)})
+        multirun = True
+    execute("train", ctx.args, options, multirun, as_json, debug,
+            lifetime=ctx.obj)
+
+
+@config_app.command("show", context_settings=RUN_SETTINGS)
+def config_show(
+    ctx: typer.Context,
+    command: str = typer.Option("simulate", "--command",
+                                help="whose primary config: simulate | eval | compare | train | tune | front | "
+                                     "robustness"),
+    debug: bool = DEBUG,
+) -> None:
+    """Print the composed, resolved config [OVERRIDES]."""
+    try:
+        overrides, _ = merge_options(ctx.args, {})
+        overrides = with_local_configs(overrides)
+        if command not in COMMANDS:
+            raise BadInput(f"--command={command!r}: must be one of {', '.join(COMMANDS)}")
+        from omegaconf import OmegaConf
+
+        from auvctl.app.checks import check_jobs
+
+        check_jobs(command, [overrides])
+        from auvctl.compose import compose_raw
+
+        typer.echo(OmegaConf.to_yaml(compose_raw(command, overrides), resolve=True), nl=False)
+    except BadInput as exc:
+        fail(str(exc), debug, exc)
+
+
+@app.command()
+def ui(
+    port: int = typer.Option(5000, "--port", help="Port of the MLflow UI."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on (local only by default)."),
+    tracking_uri: str = typer.Option(None, "--tracking-uri", help="Store to show (default: the local store)."),
+) -> None:
+    """The MLflow UI on the local store (runs/mlflow.db) at http://HOST:PORT."""
+    from auvctl.tracking import tracking_uri as resolve
+
+    if not 1 <= port <= 65535:
+        fail(f"--port={port}: must be a TCP port in 1-65535", False, BadInput(str(port)))
+    uri = resolve(tracking_uri)
+    from auvctl.tracking import TrackingError, check_store, redact
+
+    try:
+        if uri.startswith(("http://", "https://")):
+            raise TrackingError(f"{redact(uri)} is a tracking server: it serves its own UI (open it in a browser); "
+                                "auvctl ui shows a local or database store")
+        check_store(uri)
+        if uri.startswith("sqlite:///"):
+            from auvctl.tracking import create_store
+
+            create_store(uri)  # under the lock other commands create the store with, not in the server
+    except TrackingError as exc:
+        fail(f"--tracking-uri: {exc}", False, exc)
+    typer.echo(f"MLflow UI for {redact(uri)} at http://{host}:{port} (Ctrl-C stops it)", err=True)
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port)]
+    os.execv(sys.executable, cmd)
+
+
+def main() -> None:
+    lifetime = Lifetime()
+    try:
+        app(prog_name="auvctl", obj=lifetime)
+    except SystemExit as exc:
+        if not lifetime.ran or lifetime.used_workers:
+            raise
+        # After a run command everything is written, closed and terminated; skip the
+        # interpreter's teardown of mlflow, pandas, numba and friends (~1 s).
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (BrokenPipeError, ValueError):  # `auvctl ... | head`: the reader left
+                pass
+        os._exit(code)
+
+
+if __name__ == "__main__":
+    main()

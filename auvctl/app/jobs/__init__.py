@@ -1,0 +1,1 @@
+"""The jobs of the run commands: what each does between its checks and its report."""

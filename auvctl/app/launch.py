@@ -1,0 +1,384 @@
+"""The life of a run command: checks, the tracking process and figure server forked, Hydra
+launched (or a batched multirun), results gathered, runs always ended, the report printed."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from auvctl.app.checks import check_jobs, check_launcher, check_objective, check_workspace, launcher_of
+from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, fail
+from auvctl.app.jobs.sweep import Objective, log_sweep_summary, overall_status
+from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options, with_local_configs
+from auvctl.app.registry import COMMANDS
+from auvctl.app.session import RUNS_DIR, Lifetime
+from auvctl.options import redact_text
+
+
+def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
+    """Hand ``argv`` to a per-command ``hydra.main``; each job writes result.json in its output folder."""
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    from auvctl.schema import register_configs
+
+    register_configs()
+
+    @hydra.main(version_base=None, config_path="pkg://auvctl.conf", config_name=command)
+    def task(cfg) -> None:
+        hc = HydraConfig.get()
+        overrides = list(hc.overrides.task)
+        out = Path(hc.runtime.output_dir)
+        _watch_parent()
+        try:
+            result = _job_result(command, cfg, overrides, debug)
+        finally:
+            _exit_if_orphaned()
+        result["job"] = hc.job.num if hc.mode.name == "MULTIRUN" else 0
+        result["overrides"] = overrides
+        result["output_dir"] = str(out)
+        try:
+            (out / "result.json").write_text(json.dumps(result, indent=1))
+        except OSError as exc:  # a full disk: the report says the job wrote no result, this line why
+            (out / "result.json").unlink(missing_ok=True)
+            result["reason"] = f"{result.get('reason') or ''}; its result.json: {exc}".lstrip("; ")
+            result["status"] = "failed"
+            result.pop("store_error", None)
+        if not (result.get("store_error") and hc.mode.name != "MULTIRUN"):  # (else execute says it)
+            _progress(result)
+
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()  # a Compose-API session (the checks above) may have left it set
+    saved = sys.argv
+    sys.argv = [f"auvctl {command}", *argv]
+    try:
+        with _mode_from_flag():
+            task()
+    finally:
+        sys.argv = saved
+        GlobalHydra.instance().clear()
+
+
+def _job_result(command: str, cfg: Any, overrides: list[str], debug: bool) -> dict[str, Any]:
+    """The job's result; a failing job is reported, and the sweep goes on."""
+    from auvctl.app.registry import run_job
+
+    try:
+        return run_job(command, cfg, overrides)
+    except Exception as exc:  # noqa: BLE001
+        from auvctl import tracking
+
+        if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
+            raise KeyboardInterrupt from exc
+        if isinstance(exc, tracking.TrackingError):  # the store, not the job: a one-line error, exit 2
+            return {"status": "failed", "reason": f"TrackingError: {exc}", "controllers": {}, "store_error": str(exc),
+                    "run_id": getattr(exc, "run_id", None)}
+        if debug:
+            traceback.print_exc()
+        lines = [line for line in str(exc).splitlines() if line.strip()] or [""]
+        return {"status": "failed", "reason": f"{type(exc).__name__}: {lines[0]}", "controllers": {},
+                "run_id": getattr(exc, "run_id", None)}
+
+
+MAIN_PID_ENV = "AUVCTL_MAIN_PID"  # the auvctl process a multirun's local worker processes belong to
+# per worker process: its watch on the auvctl process started, and that process found gone
+_watching, _parent_gone = threading.Event(), threading.Event()
+
+
+def _watch_parent() -> None:
+    """In a job's worker process whose parent is the auvctl process (hydra/launcher=joblib,
+    submitit_local): signals end the job's run as KILLED, as they do in the auvctl process, and
+    when that parent dies (kill -9) the worker interrupts its job and exits (``_parent_gone``)
+    instead of running the rest of the sweep for nobody."""
+    main = os.environ.get(MAIN_PID_ENV, "")
+    if _watching.is_set() or not main.isdigit() or int(main) == os.getpid() or os.getppid() != int(main):
+        return  # watching already, the auvctl process itself, or a worker elsewhere (Ray, SLURM)
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _interrupt)
+    from auvctl import tracking
+
+    tracking.keep_tracking_process()
+
+    def watch() -> None:
+        while os.getppid() == int(main):
+            time.sleep(0.5)
+        _parent_gone.set()
+        os.kill(os.getpid(), signal.SIGTERM)  # the job's run ends KILLED, then task() exits
+        time.sleep(30)
+        os._exit(EXIT_INTERRUPTED)  # a job deaf to the interrupt: leave anyway
+
+    _watching.set()
+    threading.Thread(target=watch, name="auvctl-parent-watch", daemon=True).start()
+
+
+def _exit_if_orphaned() -> None:
+    """(A module function: Hydra's task is pickled to joblib's workers, a lock it named would not be.)"""
+    if _parent_gone.is_set():  # the job's run has ended (KILLED); nobody is left to hand a job
+        os._exit(EXIT_INTERRUPTED)
+
+
+@contextmanager
+def _figure_server(command: str) -> Iterator[None]:
+    """A figure server for the commands that draw (imported after the tracking process forked:
+    auvctl.figures pulls in numpy)."""
+    if not COMMANDS[command].figures:
+        yield
+        return
+    from auvctl.figures import figure_server
+
+    with figure_server():
+        yield
+
+
+@contextmanager
+def _mode_from_flag() -> Iterator[None]:
+    """Let the -m flag alone decide run or multirun, as it does here (hydra.mode is a reserved key).
+
+    hydra.main composes the whole config once only to read hydra.mode (Hydra.get_mode), then
+    again to run: ~0.35 s of the ~1 s a command spends composing. Its answer None means "take
+    the flag", which is what auvctl's configs, never setting hydra.mode, would give anyway.
+    """
+    from hydra._internal.hydra import Hydra
+
+    original = Hydra.get_mode
+    Hydra.get_mode = lambda self, config_name, overrides: None
+    try:
+        yield
+    finally:
+        Hydra.get_mode = original
+
+
+def _progress(result: dict[str, Any]) -> None:
+    line = f"[job {result['job']}] {' '.join(result['overrides']) or '(defaults)'}: {result['status']}"
+    if result.get("reason"):
+        line += f" ({result['reason']})"
+    if result.get("run_id"):
+        line += f" run {result['run_id']}"
+    typer.echo(redact_text(line), err=True)
+
+
+def execute(command: str, args: list[str], options: dict[str, Any], multirun: bool, as_json: bool,
+            debug: bool, objective: Objective | None = None, batch: bool = True,
+            lifetime: Lifetime | None = None) -> None:
+    """The whole life of a run command; exits with 0, 1 (a job failed), 2 (bad input) or 130.
+    ``lifetime`` (main()'s) learns whether the command ran to its report and used workers."""
+    lifetime = lifetime if lifetime is not None else Lifetime()
+    from auvctl import tracking
+    from auvctl.tracking import tracking_process
+
+    tracking.INTERRUPT.requested = False
+    # Ctrl-C and kill both end the runs as KILLED, even when the KeyboardInterrupt surfaces as
+    # another exception (OmegaConf, interrupted mid-composition, raises AttributeError).
+    previous_int = signal.signal(signal.SIGINT, _interrupt) if _default_sigint() else None
+    previous_term = signal.signal(signal.SIGTERM, _interrupt)
+    previous_hup = signal.signal(signal.SIGHUP, _interrupt)  # the terminal closed
+    os.environ[MAIN_PID_ENV] = str(os.getpid())  # a job whose parent this is watches it (_watch_parent)
+    # MLflow's own log lines ("Creating initial MLflow database tables...", an SQL error's
+    # traceback) are not for a user: auvctl reports what fails in one line of its own
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "CRITICAL")
+    try:
+        overrides, flags = merge_options(args, options)
+        overrides = with_local_configs(overrides)
+        jobs = expand_sweeps(overrides, multirun)
+        if any(f in INSPECTION_FLAGS for f in flags):
+            check_jobs(command, jobs)
+            _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection: no run
+            return
+        # MLflow and matplotlib load in forked processes while this one composes and simulates.
+        # pandas (and numpy) first: the three processes all need it; imported once, shared.
+        import pandas  # noqa: F401
+        with tracking_process(), _figure_server(command):
+            configs = check_jobs(command, jobs)
+            uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
+            check_workspace()
+            tracking.check_store(uri)  # before any simulation; mlflow itself loads later, in the job
+            tracking.set_timeout(configs[0].mlflow.timeout_s)
+            tracking.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
+            objective = objective or Objective()
+            check_objective(command, objective, configs)
+            launcher = launcher_of(command, jobs[0]) if multirun else "basic"
+            check_launcher(launcher, configs[0])
+            if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
+                results, parent_id, summary = _launch_batched(command, overrides, jobs, configs, objective)
+            else:
+                results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug, jobs,
+                                                      objective, lifetime)
+            _say_orphans_ended(uri)
+        if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
+            raise BadInput(results[0]["store_error"])
+        lifetime.ran = True
+    except BadInput as exc:
+        fail(str(exc), debug, exc)
+    except KeyboardInterrupt:
+        typer.echo("interrupted: runs ended as KILLED", err=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    except Exception as exc:  # noqa: BLE001 - reported in one line unless --debug
+        from auvctl.tracking import TrackingError
+
+        if tracking.INTERRUPT.requested:  # what an interrupt turned into
+            typer.echo("interrupted: runs ended as KILLED", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        if isinstance(exc, TrackingError):
+            fail(str(exc), debug, exc)
+        if debug:
+            raise
+        typer.echo(f"error: {type(exc).__name__}: {redact_text(str(exc))} (--debug shows the traceback)", err=True)
+        raise typer.Exit(1) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+        signal.signal(signal.SIGHUP, previous_hup)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
+        tracking.INTERRUPT.requested = False  # every run of this command has ended by now
+    report = {
+        "command": command,
+        "status": overall_status(results),
+        "reason": "; ".join(f"job {r['job']}: {r['reason']}" for r in results if r.get("reason")),
+        "parent_run_id": parent_id,
+        "run_ids": [r.get("run_id") for r in results],
+        "runs": results,
+    }
+    if summary is not None:
+        report["sweep"] = summary
+    report = json.loads(redact_text(json.dumps(report)))  # a password typed in a URI stays off the screen
+    if as_json:
+        typer.echo(json.dumps(report, indent=1, allow_nan=False))
+    else:
+        from auvctl.app.report import print_report
+
+        print_report(report)
+    if any(r["status"] == "failed" for r in results):
+        raise typer.Exit(1)
+
+
+
+def _say_orphans_ended(uri: str) -> None:
+    """One line for the runs that processes killed before they could end them left RUNNING
+    (see auvctl.tracking.owner), now ended as KILLED; best effort, never the command's failure."""
+    from auvctl import tracking
+
+    try:
+        ended = tracking.end_orphaned_runs(uri)
+    except Exception:  # noqa: BLE001 - a store that fails here failed the command already
+        return
+    if ended:
+        typer.echo(f"auvctl: ended {len(ended)} run(s) left RUNNING by auvctl processes that are gone (killed, or "
+                   f"the store was full), as KILLED: {', '.join(ended)}", err=True)
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    from auvctl import tracking
+
+    tracking.INTERRUPT.requested = True
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _default_sigint() -> bool:
+    """Python's own Ctrl-C handler is in place (not SIG_IGN: a background job keeps ignoring it)."""
+    return signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+
+def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any, debug: bool,
+            jobs: list[list[str]], objective: Objective, lifetime: Lifetime
+            ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
+    """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
+    (and for a multirun its summary, the jobs ranked by ``objective``)."""
+    from auvctl.tracking import PARENT_ENV, expect_experiment, open_experiment, open_run, tracking_uri
+
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
+    run_dir = RUNS_DIR / "outputs" / command / stamp
+    sweep_dir = RUNS_DIR / "multirun" / command / stamp
+    argv = [*overrides, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={sweep_dir}", "hydra.job.chdir=False",
+            "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
+    if not multirun:
+        _hydra_run(command, argv, debug)
+        return _collect_results(run_dir, None, single=True), None, None
+    # A multirun creates the store and its parent run once, before any job can touch them.
+    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+                                                     "multirun": "true"}) as parent:
+        # Hydra sets it in each job's process, wherever the launcher runs it (a joblib worker,
+        # a SLURM node, a Ray worker), for that job only: the jobs' runs become its children.
+        # (quoted: an id of digits only would otherwise become a number)
+        parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
+        try:
+            _hydra_run(command, [*argv, parent_env, "--multirun"], debug)
+        finally:
+            lifetime.used_workers |= _stop_parallel_workers()
+        results = _collect_results(sweep_dir, jobs)
+        summary = log_sweep_summary(parent, results, objective, training=COMMANDS[command].training)
+    return results, parent.run_id, summary
+
+
+def _stop_parallel_workers() -> bool:
+    """End joblib's reusable worker processes (hydra/launcher=joblib) with the multirun.
+
+    Left alone they idle for 300 s after auvctl has exited (its os._exit skips joblib's atexit
+    shutdown), holding auvctl's stdout open: `auvctl ... -m --json | jq` would wait for them.
+    True when there were some: their exit handlers then remove their shared-memory folders, so
+    main() lets the interpreter end normally.
+    """
+    module = sys.modules.get("joblib.externals.loky.reusable_executor")
+    executor = getattr(module, "_executor", None)  # the one joblib keeps; None when none runs
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
+        return True
+    return False
+
+
+def _batchable(command: str, configs: list[Any]) -> bool:
+    from auvctl.app.jobs.evaluate import batchable  # (jobs pulls in the engine: not before the forks)
+
+    return batchable(command, configs)
+
+
+
+def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], configs: list[Any],
+                    objective: Objective) -> tuple[list[dict[str, Any]], str, dict[str, Any]]:
+    """A multirun whose jobs differ only in controller gains, as one batched evaluation (see
+    :func:`auvctl.app.jobs.evaluate.batchable`): the same parent, children and summary as Hydra's multirun,
+    without a process or a composition per job."""
+    from auvctl.app.jobs.evaluate import batched_jobs
+    from auvctl.tracking import open_experiment, open_run, tracking_uri
+
+    cfg = configs[0]
+    uri = tracking_uri(cfg.mlflow.tracking_uri)
+    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    shown = [[o for o in job if not o.startswith("hydra.")] for job in jobs]  # as Hydra shows a job's overrides
+    with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+                                                     "multirun": "true", "batched": "true"}) as parent:
+        results = batched_jobs(command, configs, shown, parent)
+        for result in results:
+            _progress(result)
+        summary = log_sweep_summary(parent, results, objective)
+    return results, parent.run_id, summary
+
+
+def _collect_results(folder: Path, jobs: list[list[str]] | None, single: bool = False) -> list[dict[str, Any]]:
+    """Each job's result.json, by job number; a job that wrote none is reported as failed."""
+    paths = [folder / "result.json"] if single else [folder / str(i) / "result.json" for i in range(len(jobs))]
+    results = []
+    for job, path in enumerate(paths):
+        try:
+            results.append(json.loads(path.read_text()))
+        except (OSError, ValueError):  # none, or cut short (a full disk, a job killed mid-write)
+            overrides = [] if single else [o for o in jobs[job] if not o.startswith("hydra.")]  # as Hydra shows them
+            results.append({"job": job, "overrides": overrides, "status": "failed", "controllers": {},
+                            "reason": f"the job wrote no result ({path})"})
+    return results
