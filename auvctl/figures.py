@@ -415,11 +415,8 @@ def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, 
     import os
     import signal
 
-    from auvctl.tracking import forget_tracking_process
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    forget_tracking_process()
     if _server_end is not None:
         _server_end.close()  # else the server would not see the CLI's end close while we draw
     try:
@@ -465,14 +462,11 @@ def _serve_figures(conn: Any, parents_end: Any) -> None:
     """The figure server's loop: import matplotlib, then (id, episodes, folder) in, (id, ok) out, until EOF."""
     import signal
 
-    from auvctl.tracking import forget_tracking_process
-
     global _server_end
     parents_end.close()  # EOF reaches this process when the CLI ends or dies
     _server_end = conn
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _stop_server)
-    forget_tracking_process()
     try:
         _pyplot()  # the point of this process: every renderer it forks has matplotlib loaded
     except Exception:  # noqa: BLE001, S110 - a renderer meets the error again and fails its request

@@ -95,7 +95,7 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_the_walk_sees_imports_inside_functions_and_skips_type_checking_blocks():
     graph = import_graph()
-    assert "auvctl.tracking.process" in graph["auvctl.tracking"]  # imported inside tracking_process()
+    assert "auvctl.tracking.process" in graph["auvctl.tracking"]  # imported inside Tracker.forked()
     assert "auvctl.sim.runner" not in graph["auvctl.control"]  # only under TYPE_CHECKING there
     assert "auvctl.control.sliding_mode" in graph["auvctl.sim.kernel"]
 

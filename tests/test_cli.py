@@ -273,11 +273,13 @@ def test_diverged_compare_parent_is_failed(cli, workdir):
 
 def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(cli, workdir, monkeypatch):
     """Ctrl-C inside OmegaConf can come out as an AttributeError: the run still ends KILLED, exit 130."""
+    import signal
+
     import auvctl.app.jobs.evaluate
-    from auvctl import tracking
 
     def interrupted_mid_write(record, run):
-        monkeypatch.setattr(tracking.INTERRUPT, "requested", True)  # what the CLI's SIGINT handler records
+        interrupt = signal.getsignal(signal.SIGTERM).args[0]  # the flag the command's signal handler sets
+        monkeypatch.setattr(interrupt, "requested", True)  # what it records on Ctrl-C
         raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
 
     monkeypatch.setattr(auvctl.app.jobs.evaluate.RunRecord, "write", interrupted_mid_write)

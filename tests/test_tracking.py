@@ -60,9 +60,9 @@ def test_remote_run_logs_what_a_local_run_logs(store, tmp_path):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
     with tracking.Run(experiment, "local", {"command": "test"}) as local:
         _log_everything(local, tmp_path)
-    with tracking.tracking_process():
-        assert tracking.open_experiment(store, "test", str(tmp_path / "artifacts")) == experiment
-        with tracking.open_run(experiment, "remote", {"command": "test"}) as remote:
+    with tracking.Tracker.forked() as tracker:
+        assert tracker.open_experiment(store, "test", str(tmp_path / "artifacts")) == experiment
+        with tracker.open_run(experiment, "remote", {"command": "test"}) as remote:
             assert isinstance(remote, RemoteRun)
             _log_everything(remote, tmp_path)
     assert _snapshot(store, remote.run_id) == _snapshot(store, local.run_id)
@@ -76,8 +76,8 @@ def test_a_staged_run_logs_what_an_unstaged_run_logs(store, tmp_path, remote):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
     with tracking.Run(experiment, "direct", {"command": "test"}) as direct:
         _log_everything(direct, tmp_path)
-    with tracking.tracking_process() if remote else nullcontext():
-        with tracking.open_run(experiment, "staged", {"command": "test"}, staged=True) as staged:
+    with tracking.Tracker.forked() if remote else nullcontext(tracking.Tracker()) as tracker:
+        with tracker.open_run(experiment, "staged", {"command": "test"}, staged=True) as staged:
             _log_everything(staged, tmp_path)
             assert client(store).get_run(staged.run_id).data.params == {}  # nothing written yet
     assert _snapshot(store, staged.run_id) == _snapshot(store, direct.run_id)
@@ -101,10 +101,10 @@ def test_a_staged_run_that_dies_is_written_and_ended_killed(store, tmp_path):
 @pytest.mark.parametrize("ending", ["exception", "fail", "interrupt"])
 def test_remote_run_ends_as_a_local_one(store, tmp_path, ending):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
-    with tracking.tracking_process():
+    with tracking.Tracker.forked() as tracker:
         run = None
         with pytest.raises((ValueError, KeyboardInterrupt)) if ending != "fail" else nullcontext():
-            with tracking.open_run(experiment, ending, {}) as run:
+            with tracker.open_run(experiment, ending, {}) as run:
                 if ending == "exception":
                     raise ValueError("bad gain")
                 if ending == "interrupt":
@@ -118,10 +118,10 @@ def test_remote_run_ends_as_a_local_one(store, tmp_path, ending):
 
 def test_an_error_in_the_tracking_process_comes_back_with_its_type(store, tmp_path):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
-    with tracking.tracking_process():
-        with tracking.open_run(experiment, "errors", {}) as run:
+    with tracking.Tracker.forked() as tracker:
+        with tracker.open_run(experiment, "errors", {}) as run:
             with pytest.raises(ValueError, match="not a Run method"):
-                tracking._process.call("run", run.run_id, "__del__", ())
+                tracker.process.call("run", run.run_id, "__del__", ())
             run.log_metrics({"after": 1.0})  # the process is still serving
     assert client(store).get_run(run.run_id).data.metrics == {"after": 1.0}
 
@@ -129,9 +129,9 @@ def test_an_error_in_the_tracking_process_comes_back_with_its_type(store, tmp_pa
 def test_metrics_are_posted_and_an_error_they_meet_is_raised_by_the_next_call(store, tmp_path):
     """A training run's metrics go without waiting for the answer; what went wrong still surfaces."""
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
-    with tracking.tracking_process():
-        worker = tracking._process
-        with tracking.open_run(experiment, "posted", {}) as run:
+    with tracking.Tracker.forked() as tracker:
+        worker = tracker.process
+        with tracker.open_run(experiment, "posted", {}) as run:
             for step in range(50):
                 run.log_metrics({"x": float(step)}, step=step)  # (none waited for)
             worker.post("run", run.run_id, "__del__", ())  # refused in the worker: not a Run method
@@ -145,9 +145,9 @@ def test_metrics_are_posted_and_an_error_they_meet_is_raised_by_the_next_call(st
 
 def test_a_call_interrupted_before_its_answer_does_not_shift_the_answers(store, tmp_path):
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
-    with tracking.tracking_process():
-        worker = tracking._process
-        with tracking.open_run(experiment, "interrupted", {}) as run:
+    with tracking.Tracker.forked() as tracker:
+        worker = tracker.process
+        with tracker.open_run(experiment, "interrupted", {}) as run:
             worker._send("run", (run.run_id, "log_metrics", ({"lost": 1.0},)), object())  # as if Ctrl-C
             # struck while waiting for that answer: nobody waits for it any more
             assert worker.call("prepare_store", store, "test", str(tmp_path / "artifacts")) == experiment
@@ -157,18 +157,18 @@ def test_a_call_interrupted_before_its_answer_does_not_shift_the_answers(store, 
 def test_a_call_sent_ahead_is_collected_by_the_same_call_later(store, tmp_path):
     artifacts = str(tmp_path / "artifacts")
     experiment = tracking.prepare_store(store, "test", artifacts)
-    with tracking.tracking_process():
-        worker = tracking._process
-        tracking.expect_experiment(store, "test", artifacts)
-        with tracking.open_run(experiment, "meanwhile", {}) as run:  # its answer comes after the one sent ahead
+    with tracking.Tracker.forked() as tracker:
+        worker = tracker.process
+        tracker.expect_experiment(store, "test", artifacts)
+        with tracker.open_run(experiment, "meanwhile", {}) as run:  # its answer comes after the one sent ahead
             run.log_metrics({"x": 1.0})
         assert worker._ahead  # read on the way, kept for its caller
-        assert tracking.open_experiment(store, "test", artifacts) == experiment
+        assert tracker.open_experiment(store, "test", artifacts) == experiment
         assert not worker._ahead and not worker._outstanding
         nobody = "http://127.0.0.1:9"  # an error sent ahead comes back to its caller, with its type
-        tracking.expect_experiment(nobody, "test", artifacts)
+        tracker.expect_experiment(nobody, "test", artifacts)
         with pytest.raises(tracking.TrackingError, match="unreachable"):
-            tracking.open_experiment(nobody, "test", artifacts)
+            tracker.open_experiment(nobody, "test", artifacts)
     assert client(store).get_run(run.run_id).info.status == "FINISHED"
 
 
@@ -176,8 +176,8 @@ def test_runs_the_parent_never_saw_are_ended_when_the_process_closes(store, tmp_
     """Ctrl-C while the parent waited for a run to open: the run exists only in the tracking
     process, which ends it KILLED when it is closed."""
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
-    with tracking.tracking_process():
-        run_id, _ = tracking._process.call("open", experiment, "orphan", {}, None, None)
+    with tracking.Tracker.forked() as tracker:
+        run_id, _ = tracker.process.call("open", experiment, "orphan", {}, None, None)
     logged = client(store).get_run(run_id)
     assert (logged.info.status, logged.data.tags["reason"]) == ("KILLED", "interrupted")
 
@@ -187,9 +187,9 @@ def test_the_tracking_process_leaves_signals_to_its_parent(store, tmp_path):
     handle: it ends the runs KILLED. Were the tracking process to end them too and leave, the
     parent would find it gone and end them FAILED."""
     experiment = tracking.prepare_store(store, "test", str(tmp_path / "artifacts"))
-    with tracking.tracking_process():
-        worker = tracking._process
-        with tracking.open_run(experiment, "signalled", {}) as run:
+    with tracking.Tracker.forked() as tracker:
+        worker = tracker.process
+        with tracker.open_run(experiment, "signalled", {}) as run:
             for signum in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
                 os.kill(worker._process.pid, signum)
             time.sleep(0.5)
@@ -200,8 +200,8 @@ def test_the_tracking_process_leaves_signals_to_its_parent(store, tmp_path):
 
 def test_opt_out_makes_the_calls_in_process(store, monkeypatch):
     monkeypatch.setenv(tracking.PROCESS_ENV, "0")
-    with tracking.tracking_process():
-        assert tracking._process is None
+    with tracking.Tracker.forked() as tracker:
+        assert tracker.process is None
 
 
 def test_killed_cli_process_leaves_no_run_running(store, tmp_path):
@@ -210,9 +210,9 @@ def test_killed_cli_process_leaves_no_run_running(store, tmp_path):
     script = textwrap.dedent(f"""
         import time
         from auvctl import tracking
-        with tracking.tracking_process():
-            experiment = tracking.open_experiment({store!r}, "test", {str(tmp_path / "artifacts")!r})
-            with tracking.open_run(experiment, "doomed", {{}}) as run:
+        with tracking.Tracker.forked() as tracker:
+            experiment = tracker.open_experiment({store!r}, "test", {str(tmp_path / "artifacts")!r})
+            with tracker.open_run(experiment, "doomed", {{}}) as run:
                 print(run.run_id, flush=True)
                 time.sleep(600)
     """)

@@ -6,12 +6,15 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from auvctl.app.errors import BadInput
 from auvctl.app.jobs.sweep import Objective
 from auvctl.app.registry import COMMANDS
 from auvctl.app.session import RUNS_DIR
+
+if TYPE_CHECKING:
+    from auvctl.tracking import Tracker
 
 SHOW_CHECKS_FROM = 20  # jobs: a sweep this large shows its checking as a bar
 
@@ -48,12 +51,13 @@ def config_error_message(exc: BaseException) -> str | None:
     return None
 
 
-def check_jobs(command: str, jobs: list[list[str]]) -> list[Any]:
-    """Compose and validate every job before any runs; the first bad one raises BadInput."""
+def check_jobs(command: str, jobs: list[list[str]], tracker: Tracker | None = None) -> list[Any]:
+    """Compose and validate every job before any runs; the first bad one raises BadInput.
+    ``tracker`` fetches the ``runs:/`` policies the jobs name (in-process when None)."""
     configs = []
     with _checking_bar(len(jobs)) as advance:
         for job in jobs:
-            configs.append(_check_job(command, job, jobs))
+            configs.append(_check_job(command, job, jobs, tracker))
             advance()
     return configs
 
@@ -74,20 +78,20 @@ def _checking_bar(total: int) -> Iterator[Callable[[], None]]:
         yield lambda: bar.update(task, advance=1, refresh=True)
 
 
-def _check_job(command: str, job: list[str], jobs: list[list[str]]) -> Any:
+def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tracker | None) -> Any:
     """One job composed and validated; BadInput naming the job if it is bad."""
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
-    from auvctl.tracking import artifact_fetcher
+    from auvctl.tracking import Tracker
 
     try:
         cfg = compose_config(command, job)
         scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
-        fetch = artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies and runs are
+        fetch = (tracker or Tracker()).artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies are
         for controller in COMMANDS[command].controllers(cfg):
             build_controller(controller, scenario, fetch)  # its own model; a DIISMC policy that loads
-        COMMANDS[command].run_checks(cfg, scenario)
+        COMMANDS[command].run_checks(cfg, scenario, fetch)
     except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
         message = config_error_message(exc) or _null_parent_message(command, job, exc)
         if message is None:

@@ -3,6 +3,7 @@ launched (or a batched multirun), results gathered, runs always ended, the repor
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -14,7 +15,7 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -23,12 +24,17 @@ from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, fail
 from auvctl.app.jobs.sweep import Objective, log_sweep_summary, overall_status
 from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options, with_local_configs
 from auvctl.app.registry import COMMANDS
-from auvctl.app.session import RUNS_DIR, Lifetime
+from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker
 from auvctl.options import redact_text
 
+if TYPE_CHECKING:
+    from auvctl.tracking import Interrupt, Tracker
 
-def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
-    """Hand ``argv`` to a per-command ``hydra.main``; each job writes result.json in its output folder."""
+
+def _hydra_run(session: Session, argv: list[str]) -> None:
+    """Hand ``argv`` to the command's ``hydra.main``; each job writes result.json in its output
+    folder. The task takes ``session`` along (to a worker process as that worker's session)."""
+    command = session.command
     import hydra
     from hydra.core.hydra_config import HydraConfig
 
@@ -41,9 +47,9 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         hc = HydraConfig.get()
         overrides = list(hc.overrides.task)
         out = Path(hc.runtime.output_dir)
-        _watch_parent()
+        _watch_parent(session)
         try:
-            result = _job_result(command, cfg, overrides, debug)
+            result = _job_result(session, cfg, overrides)
         finally:
             _exit_if_orphaned()
         result["job"] = hc.job.num if hc.mode.name == "MULTIRUN" else 0
@@ -72,48 +78,44 @@ def _hydra_run(command: str, argv: list[str], debug: bool) -> None:
         GlobalHydra.instance().clear()
 
 
-def _job_result(command: str, cfg: Any, overrides: list[str], debug: bool) -> dict[str, Any]:
+def _job_result(session: Session, cfg: Any, overrides: list[str]) -> dict[str, Any]:
     """The job's result; a failing job is reported, and the sweep goes on."""
     from auvctl.app.registry import run_job
 
     try:
-        return run_job(command, cfg, overrides)
+        return run_job(session, cfg, overrides)
     except Exception as exc:  # noqa: BLE001
-        from auvctl import tracking
+        from auvctl.tracking import TrackingError
 
-        if tracking.INTERRUPT.requested:  # an interrupt that surfaced as another exception: stop
+        if session.interrupt.requested:  # an interrupt that surfaced as another exception: stop
             raise KeyboardInterrupt from exc
-        if isinstance(exc, tracking.TrackingError):  # the store, not the job: a one-line error, exit 2
+        if isinstance(exc, TrackingError):  # the store, not the job: a one-line error, exit 2
             return {"status": "failed", "reason": f"TrackingError: {exc}", "controllers": {}, "store_error": str(exc),
                     "run_id": getattr(exc, "run_id", None)}
-        if debug:
+        if session.debug:
             traceback.print_exc()
         lines = [line for line in str(exc).splitlines() if line.strip()] or [""]
         return {"status": "failed", "reason": f"{type(exc).__name__}: {lines[0]}", "controllers": {},
                 "run_id": getattr(exc, "run_id", None)}
 
 
-MAIN_PID_ENV = "AUVCTL_MAIN_PID"  # the auvctl process a multirun's local worker processes belong to
 # per worker process: its watch on the auvctl process started, and that process found gone
 _watching, _parent_gone = threading.Event(), threading.Event()
 
 
-def _watch_parent() -> None:
+def _watch_parent(session: Session) -> None:
     """In a job's worker process whose parent is the auvctl process (hydra/launcher=joblib,
     submitit_local): signals end the job's run as KILLED, as they do in the auvctl process, and
     when that parent dies (kill -9) the worker interrupts its job and exits (``_parent_gone``)
     instead of running the rest of the sweep for nobody."""
-    main = os.environ.get(MAIN_PID_ENV, "")
-    if _watching.is_set() or not main.isdigit() or int(main) == os.getpid() or os.getppid() != int(main):
+    if _watching.is_set() or not is_local_worker():
         return  # watching already, the auvctl process itself, or a worker elsewhere (Ray, SLURM)
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(signum, _interrupt)
-    from auvctl import tracking
-
-    tracking.keep_tracking_process()
+        signal.signal(signum, functools.partial(_interrupt, session.interrupt))
+    main = int(os.environ[MAIN_PID_ENV])
 
     def watch() -> None:
-        while os.getppid() == int(main):
+        while os.getppid() == main:
             time.sleep(0.5)
         _parent_gone.set()
         os.kill(os.getpid(), signal.SIGTERM)  # the job's run ends KILLED, then task() exits
@@ -177,14 +179,15 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     ``lifetime`` (main()'s) learns whether the command ran to its report and used workers."""
     lifetime = lifetime if lifetime is not None else Lifetime()
     from auvctl import tracking
-    from auvctl.tracking import tracking_process
+    from auvctl.tracking import Interrupt, Tracker
 
-    tracking.INTERRUPT.requested = False
+    interrupt = Interrupt()
+    on_signal = functools.partial(_interrupt, interrupt)
     # Ctrl-C and kill both end the runs as KILLED, even when the KeyboardInterrupt surfaces as
     # another exception (OmegaConf, interrupted mid-composition, raises AttributeError).
-    previous_int = signal.signal(signal.SIGINT, _interrupt) if _default_sigint() else None
-    previous_term = signal.signal(signal.SIGTERM, _interrupt)
-    previous_hup = signal.signal(signal.SIGHUP, _interrupt)  # the terminal closed
+    previous_int = signal.signal(signal.SIGINT, on_signal) if _default_sigint() else None
+    previous_term = signal.signal(signal.SIGTERM, on_signal)
+    previous_hup = signal.signal(signal.SIGHUP, on_signal)  # the terminal closed
     os.environ[MAIN_PID_ENV] = str(os.getpid())  # a job whose parent this is watches it (_watch_parent)
     # MLflow's own log lines ("Creating initial MLflow database tables...", an SQL error's
     # traceback) are not for a user: auvctl reports what fails in one line of its own
@@ -194,29 +197,31 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         overrides = with_local_configs(overrides)
         jobs = expand_sweeps(overrides, multirun)
         if any(f in INSPECTION_FLAGS for f in flags):
-            check_jobs(command, jobs)
-            _hydra_run(command, [*overrides, *flags], debug)  # Hydra's own inspection: no run
+            session = Session(command, Tracker(interrupt=interrupt), debug)
+            check_jobs(command, jobs, session.tracker)
+            _hydra_run(session, [*overrides, *flags])  # Hydra's own inspection: no run
             return
         # MLflow and matplotlib load in forked processes while this one composes and simulates.
         # pandas (and numpy) first: the three processes all need it; imported once, shared.
         import pandas  # noqa: F401
-        with tracking_process(), _figure_server(command):
-            configs = check_jobs(command, jobs)
+        with Tracker.forked(interrupt) as tracker, _figure_server(command):
+            session = Session(command, tracker, debug)
+            configs = check_jobs(command, jobs, tracker)
             uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
             check_workspace()
             tracking.check_store(uri)  # before any simulation; mlflow itself loads later, in the job
-            tracking.set_timeout(configs[0].mlflow.timeout_s)
-            tracking.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
+            tracker.set_timeout(configs[0].mlflow.timeout_s)
+            tracker.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
             objective = objective or Objective()
             check_objective(command, objective, configs)
             launcher = launcher_of(command, jobs[0]) if multirun else "basic"
             check_launcher(launcher, configs[0])
             if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
-                results, parent_id, summary = _launch_batched(command, overrides, jobs, configs, objective)
+                results, parent_id, summary = _launch_batched(session, overrides, jobs, configs, objective)
             else:
-                results, parent_id, summary = _launch(command, overrides, flags, multirun, configs[0], debug, jobs,
+                results, parent_id, summary = _launch(session, overrides, flags, multirun, configs[0], jobs,
                                                       objective, lifetime)
-            _say_orphans_ended(uri)
+            _say_orphans_ended(tracker, uri)
         if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
             raise BadInput(results[0]["store_error"])
         lifetime.ran = True
@@ -228,7 +233,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     except Exception as exc:  # noqa: BLE001 - reported in one line unless --debug
         from auvctl.tracking import TrackingError
 
-        if tracking.INTERRUPT.requested:  # what an interrupt turned into
+        if interrupt.requested:  # what an interrupt turned into
             typer.echo("interrupted: runs ended as KILLED", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         if isinstance(exc, TrackingError):
@@ -242,7 +247,6 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         signal.signal(signal.SIGHUP, previous_hup)
         if previous_int is not None:
             signal.signal(signal.SIGINT, previous_int)
-        tracking.INTERRUPT.requested = False  # every run of this command has ended by now
     report = {
         "command": command,
         "status": overall_status(results),
@@ -265,13 +269,11 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
 
 
 
-def _say_orphans_ended(uri: str) -> None:
+def _say_orphans_ended(tracker: Tracker, uri: str) -> None:
     """One line for the runs that processes killed before they could end them left RUNNING
     (see auvctl.tracking.owner), now ended as KILLED; best effort, never the command's failure."""
-    from auvctl import tracking
-
     try:
-        ended = tracking.end_orphaned_runs(uri)
+        ended = tracker.end_orphaned_runs(uri)
     except Exception:  # noqa: BLE001 - a store that fails here failed the command already
         return
     if ended:
@@ -279,10 +281,9 @@ def _say_orphans_ended(uri: str) -> None:
                    f"the store was full), as KILLED: {', '.join(ended)}", err=True)
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    from auvctl import tracking
-
-    tracking.INTERRUPT.requested = True
+def _interrupt(interrupt: Interrupt, signum: int, frame: Any) -> None:
+    """The signal handler of a run command (bound to its interrupt flag)."""
+    interrupt.requested = True
     raise KeyboardInterrupt(f"signal {signum}")
 
 
@@ -292,33 +293,34 @@ def _default_sigint() -> bool:
 
 
 
-def _launch(command: str, overrides: list[str], flags: list[str], multirun: bool, cfg: Any, debug: bool,
+def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
             jobs: list[list[str]], objective: Objective, lifetime: Lifetime
             ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
     (and for a multirun its summary, the jobs ranked by ``objective``)."""
-    from auvctl.tracking import PARENT_ENV, expect_experiment, open_experiment, open_run, tracking_uri
+    from auvctl.tracking import PARENT_ENV, tracking_uri
 
+    command, tracker = session.command, session.tracker
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
+    tracker.expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
-    run_dir = RUNS_DIR / "outputs" / command / stamp
-    sweep_dir = RUNS_DIR / "multirun" / command / stamp
+    run_dir = session.runs_dir / "outputs" / command / stamp
+    sweep_dir = session.runs_dir / "multirun" / command / stamp
     argv = [*overrides, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={sweep_dir}", "hydra.job.chdir=False",
             "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
-        _hydra_run(command, argv, debug)
+        _hydra_run(session, argv)
         return _collect_results(run_dir, None, single=True), None, None
     # A multirun creates the store and its parent run once, before any job can touch them.
-    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
-                                                     "multirun": "true"}) as parent:
+    experiment_id = tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    with tracker.open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+                                                             "multirun": "true"}) as parent:
         # Hydra sets it in each job's process, wherever the launcher runs it (a joblib worker,
         # a SLURM node, a Ray worker), for that job only: the jobs' runs become its children.
         # (quoted: an id of digits only would otherwise become a number)
         parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
         try:
-            _hydra_run(command, [*argv, parent_env, "--multirun"], debug)
+            _hydra_run(session, [*argv, parent_env, "--multirun"])
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
         results = _collect_results(sweep_dir, jobs)
@@ -349,21 +351,21 @@ def _batchable(command: str, configs: list[Any]) -> bool:
 
 
 
-def _launch_batched(command: str, overrides: list[str], jobs: list[list[str]], configs: list[Any],
+def _launch_batched(session: Session, overrides: list[str], jobs: list[list[str]], configs: list[Any],
                     objective: Objective) -> tuple[list[dict[str, Any]], str, dict[str, Any]]:
     """A multirun whose jobs differ only in controller gains, as one batched evaluation (see
-    :func:`auvctl.app.jobs.evaluate.batchable`): the same parent, children and summary as Hydra's multirun,
-    without a process or a composition per job."""
+    :func:`auvctl.app.jobs.evaluate.batchable`): the same parent, children and summary as Hydra's
+    multirun, without a process or a composition per job."""
     from auvctl.app.jobs.evaluate import batched_jobs
-    from auvctl.tracking import open_experiment, open_run, tracking_uri
+    from auvctl.tracking import tracking_uri
 
-    cfg = configs[0]
+    cfg, command, tracker = configs[0], session.command, session.tracker
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    experiment_id = tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     shown = [[o for o in job if not o.startswith("hydra.")] for job in jobs]  # as Hydra shows a job's overrides
-    with open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
-                                                     "multirun": "true", "batched": "true"}) as parent:
-        results = batched_jobs(command, configs, shown, parent)
+    with tracker.open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+                                                             "multirun": "true", "batched": "true"}) as parent:
+        results = batched_jobs(session, configs, shown, parent)
         for result in results:
             _progress(result)
         summary = log_sweep_summary(parent, results, objective)

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-Job = Callable[[str, Any, list[str]], dict[str, Any]]  # (command, composed DictConfig, overrides) -> result
+Job = Callable[[Any, Any, list[str]], dict[str, Any]]  # (Session, composed DictConfig, overrides) -> result
 
 
 def _resolve(ref: str) -> Callable[..., Any]:
@@ -49,12 +49,12 @@ class Command:
     sweepable: bool = False  # `auvctl sweep --command` takes it
     training: bool = False  # a multirun of it reports the training seeds (sweep.training_seeds)
 
-    def run_job(self, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-        return _resolve(self.job)(self.name, cfg_node, overrides)
+    def run_job(self, session: Any, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+        return _resolve(self.job)(session, cfg_node, overrides)
 
-    def run_checks(self, cfg: Any, scenario: Any) -> None:
+    def run_checks(self, cfg: Any, scenario: Any, fetch: Callable[[str], Any] | None = None) -> None:
         if self.check is not None:
-            _resolve(self.check)(cfg, scenario)
+            _resolve(self.check)(cfg, scenario, fetch)
 
 
 COMMANDS: dict[str, Command] = {c.name: c for c in (
@@ -72,9 +72,10 @@ COMMANDS: dict[str, Command] = {c.name: c for c in (
 SWEEP_COMMANDS = tuple(name for name, c in COMMANDS.items() if c.sweepable)
 
 
-def run_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
-    """Run ``command`` on a composed config; exceptions propagate after the runs are ended."""
+def run_job(session: Any, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+    """Run the session's command on a composed config (an :class:`auvctl.app.session.Session`);
+    exceptions propagate after the runs are ended."""
     t0 = time.perf_counter()
-    result = COMMANDS[command].run_job(cfg_node, overrides)
+    result = COMMANDS[session.command].run_job(session, cfg_node, overrides)
     result["wall_time_s"] = time.perf_counter() - t0
     return result

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from auvctl.tracking import Interrupt, Tracker
 
 RUNS_DIR = Path("runs")  # outputs, checkpoints, auvctl's own configs and the default store, in the working folder
 
@@ -14,3 +20,56 @@ class Lifetime:
 
     ran: bool = False  # a run command ran to its report: everything is written, closed, ended
     used_workers: bool = False  # joblib's workers ran its jobs: their exit handlers must run
+
+
+MAIN_PID_ENV = "AUVCTL_MAIN_PID"  # the auvctl process a multirun's local worker processes belong to
+
+
+def is_local_worker() -> bool:
+    """This process is a worker the auvctl process started for its multirun's jobs on this
+    machine (hydra/launcher=joblib, submitit_local), not the auvctl process itself, nor a
+    worker on another machine (Ray, SLURM)."""
+    main = os.environ.get(MAIN_PID_ENV, "")
+    return main.isdigit() and int(main) != os.getpid() and os.getppid() == int(main)
+
+
+@dataclass
+class Session:
+    """What a run command hands its checks and each of its jobs, in place of module globals:
+    the command, the store's calls (``tracker``, with the command's interrupt flag), how errors
+    show (``debug``) and the working folder's ``runs/``.
+
+    Hydra's launchers pickle the job function, and this with it, to worker processes: there it
+    arrives as a session of that worker (:func:`_worker_session`), with the worker's own tracker.
+    """
+
+    command: str
+    tracker: Tracker
+    debug: bool = False
+    runs_dir: Path = RUNS_DIR
+
+    @property
+    def interrupt(self) -> Interrupt:
+        return self.tracker.interrupt
+
+    @property
+    def parent_run_id(self) -> str | None:
+        """The multirun's parent run: Hydra sets it in each job's environment, wherever the job runs."""
+        from auvctl.tracking import PARENT_ENV
+
+        return os.environ.get(PARENT_ENV)
+
+    def fetcher(self, store: str | None) -> Callable[[str], Path]:
+        """``runs:/`` URI -> local path from ``store``, through this session's tracker."""
+        return self.tracker.artifact_fetcher(store)
+
+    def __reduce__(self) -> tuple[Any, tuple]:
+        return _worker_session, (self.command, self.debug, str(self.runs_dir))
+
+
+def _worker_session(command: str, debug: bool, runs_dir: str) -> Session:
+    """A session unpickled in a job's worker process: a local worker keeps a forked tracker for
+    its life (its runs end even if it is SIGKILLed); a remote one tracks in-process."""
+    from auvctl.tracking import Tracker
+
+    return Session(command, Tracker.for_worker() if is_local_worker() else Tracker(), debug, Path(runs_dir))

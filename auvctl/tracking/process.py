@@ -16,14 +16,16 @@ killed), it ends every run it still holds as KILLED itself.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
+import weakref
 from collections import deque
 from collections.abc import Mapping
 from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from typing import Any
 
-from auvctl.tracking.run import Run, outcome
+from auvctl.tracking.run import Interrupt, Run, outcome
 from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, prepare_store
 
 PROCESS_NAME = "auvctl-tracking"
@@ -118,10 +120,26 @@ def _portable(exc: BaseException) -> BaseException:
         return TrackingError(f"{type(exc).__name__}: {exc}")
 
 
+# The handles of this process: a child forked from it (the figure server, a renderer) closes its
+# copies of their pipes at once, so a worker sees its pipe close when its parent dies, not when
+# every child has ended too. (Registered once; the set, not configuration, is what it needs.)
+_HANDLES: weakref.WeakSet[TrackingProcess] = weakref.WeakSet()
+
+
+def _detach_in_child() -> None:
+    for handle in list(_HANDLES):
+        handle.detach()
+    _HANDLES.clear()
+
+
+os.register_at_fork(after_in_child=_detach_in_child)
+
+
 class TrackingProcess:
     """The parent's handle on the worker: start it early, call it, close it."""
 
-    def __init__(self) -> None:
+    def __init__(self, interrupt: Interrupt | None = None) -> None:
+        self.interrupt = interrupt if interrupt is not None else Interrupt()  # its command's (Tracker.interrupt)
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(target=_serve, args=(child, self._conn), name=PROCESS_NAME, daemon=True)
@@ -138,6 +156,7 @@ class TrackingProcess:
         self._broken: TrackingError | None = None  # a call timed out: the worker is gone, say why again
         self._posted_error: BaseException | None = None  # what a posted call met, raised by the next call
         self._open: set[str] = set()  # the runs the worker holds: this process ends them if it dies
+        _HANDLES.add(self)  # (after the fork above: the worker closes the parent's end itself)
 
     def _send(self, op: str, args: tuple, key: Any) -> None:
         if op == "prepare_store":
@@ -228,9 +247,7 @@ class TrackingProcess:
             import mlflow
 
             client = mlflow.MlflowClient(self._store)
-            from auvctl.tracking.run import INTERRUPT
-
-            status = "KILLED" if INTERRUPT.requested else "FAILED"  # (the user's interrupt took it too)
+            status = "KILLED" if self.interrupt.requested else "FAILED"  # (the user's interrupt took it too)
             for run_id in runs:
                 client.set_tag(run_id, "reason", "the tracking process died (killed?) while the run was going")
                 client.set_terminated(run_id, status=status)
@@ -259,6 +276,7 @@ class TrackingProcess:
 
     def close(self) -> None:
         """Wait for the worker to finish its calls and leave; one never used is just stopped."""
+        _HANDLES.discard(self)
         try:
             if not self.used or self._broken is not None:
                 self._process.kill()  # mid-import at worst: it holds no run, writes nothing
@@ -307,7 +325,7 @@ class RemoteRun:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        self.status = self._worker.call("end", self.run_id, *outcome(exc_type, exc))
+        self.status = self._worker.call("end", self.run_id, *outcome(exc_type, exc, self._worker.interrupt))
         return False
 
     def _forward(self, method: str, *args: Any) -> Any:

@@ -42,19 +42,19 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 class Interrupt:
     """Set by the CLI's SIGINT/SIGTERM handler (a plain attribute: a signal handler must not
-    take a lock): whatever fails next is the interrupt."""
+    take a lock): whatever fails next is the interrupt. One per run command, held by its
+    :class:`~auvctl.tracking.Tracker` and handed to the runs it opens."""
 
-    requested = False
+    def __init__(self) -> None:
+        self.requested = False
 
 
-INTERRUPT = Interrupt()
-
-
-def outcome(exc_type: type[BaseException] | None, exc: BaseException | None) -> tuple[str | None, str]:
+def outcome(exc_type: type[BaseException] | None, exc: BaseException | None,
+            interrupt: Interrupt | None = None) -> tuple[str | None, str]:
     """How a ``with`` block left a run: (None, ''), ('killed', 'interrupted') or ('failed', reason)."""
     if exc_type is None:
         return None, ""
-    if issubclass(exc_type, KeyboardInterrupt) or INTERRUPT.requested:
+    if issubclass(exc_type, KeyboardInterrupt) or (interrupt is not None and interrupt.requested):
         return "killed", "interrupted"
     return "failed", f"{exc_type.__name__}: {exc}"
 
@@ -71,8 +71,10 @@ class Run:
     """
 
     def __init__(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
-                 resume_run_id: str | None = None, staged: bool = False):
-        """A new run, or with ``resume_run_id`` that existing run, set RUNNING again."""
+                 resume_run_id: str | None = None, staged: bool = False, interrupt: Interrupt | None = None):
+        """A new run, or with ``resume_run_id`` that existing run, set RUNNING again; ``interrupt``
+        (its command's) makes whatever ends the block after an interrupt end it KILLED."""
+        self._interrupt = interrupt
         import mlflow
 
         self._mlflow = mlflow
@@ -98,7 +100,7 @@ class Run:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        self.end(*outcome(exc_type, exc))
+        self.end(*outcome(exc_type, exc, self._interrupt))
         return False
 
     def end(self, ended: str | None, reason: str = "") -> None:

@@ -7,7 +7,6 @@ with the reason) or KILLED (Ctrl-C).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -22,16 +21,10 @@ from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, j
 from auvctl.options import redact_text
 from auvctl.schema import validate
 from auvctl.sim import Scenario
-from auvctl.tracking import (
-    PARENT_ENV,
-    artifact_fetcher,
-    flatten,
-    open_experiment,
-    open_run,
-    tracking_uri,
-)
+from auvctl.tracking import flatten, tracking_uri
 
 if TYPE_CHECKING:
+    from auvctl.app.session import Session
     from auvctl.tracking import Run  # or its RemoteRun twin: the same methods
 
 
@@ -148,14 +141,15 @@ def _controller_result(ev: Evaluation, with_spread: bool) -> dict[str, Any]:
 
 
 @contextmanager
-def open_job_run(command: str, cfg: Any, name: str, overrides: list[str], tags: dict[str, str],
+def open_job_run(session: Session, cfg: Any, name: str, overrides: list[str], tags: dict[str, str],
                  parent: str | None, staged: bool = True) -> Iterator[Any]:
     """The job's run; an exception leaving it carries the run's id (``run_id``) to the report.
     Staged by default: a job's results arrive at its end anyway, written in one go there (Run)."""
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    with open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides), **tags}, parent,
-                  staged=staged) as run:
+    experiment_id = session.tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    with session.tracker.open_run(experiment_id, name, {"command": session.command,
+                                                        "overrides": " ".join(overrides), **tags},
+                                  parent, staged=staged) as run:
         try:
             yield run
         except Exception as exc:
@@ -171,11 +165,12 @@ def config_record(container: dict[str, Any]) -> RunRecord:
     return RunRecord(params=flatten(container), texts={"config.yaml": redact_text(OmegaConf.to_yaml(container))})
 
 
-def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+def single_controller_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`simulate` (one seed) or `eval` (eval.seeds): one controller, one MLflow run."""
+    command = session.command
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
-    controller = build_controller(cfg.controller, scenario, artifact_fetcher(cfg.mlflow.tracking_uri))
+    controller = build_controller(cfg.controller, scenario, session.fetcher(cfg.mlflow.tracking_uri))
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
     name = cfg.controller.name
     with_spread = command == "eval"
@@ -185,8 +180,8 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     with _figures(cfg, {name: ev.episode} if ev else {}) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             record, error = _attempt(lambda: evaluation_record(ev, cfg, with_spread))
-        with open_job_run(command, cfg, f"{command}-{name}", overrides, {"controller": name},
-                   os.environ.get(PARENT_ENV)) as run:
+        with open_job_run(session, cfg, f"{command}-{name}", overrides, {"controller": name},
+                          session.parent_run_id) as run:
             config_record(container).write(run)
             if error is not None:
                 raise error
@@ -236,25 +231,26 @@ def _compare_records(cfg: Any, container: dict[str, Any], evaluations: dict[str,
     return (children, *_comparison_record(Comparison(evaluations, cfg.baseline)))
 
 
-def _log_compare(parent: Run, command: str, evaluations: dict[str, Evaluation],
+def _log_compare(parent: Run, session: Session, evaluations: dict[str, Evaluation],
                  prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]) -> dict[str, Any]:
     """Write a compare's child runs (one per controller) and its parent's record."""
     children, parent_record, result = prepared
     result["controllers"] = {}
     for name, record in children.items():
-        with open_run(parent.info.experiment_id, f"compare-{name}", {"command": command, "controller": name},
-                      parent.run_id, staged=True) as child:
+        tags = {"command": session.command, "controller": name}
+        with session.tracker.open_run(parent.info.experiment_id, f"compare-{name}", tags, parent.run_id,
+                                      staged=True) as child:
             record.write(child)
         result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
     parent_record.write(parent)
     return result
 
 
-def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+def compare_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`compare`: one run with a child per controller; the figures draw all on the same axes."""
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
-    seeds, fetch = cfg.eval.seed_list(), artifact_fetcher(cfg.mlflow.tracking_uri)
+    seeds, fetch = cfg.eval.seed_list(), session.fetcher(cfg.mlflow.tracking_uri)
     evaluations, error = _attempt(lambda: {
         name: evaluate(scenario, build_controller(ctrl_cfg, scenario, fetch), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
@@ -262,12 +258,12 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     with _figures(cfg, episodes) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             prepared, error = _attempt(lambda: _compare_records(cfg, container, evaluations))
-        with open_job_run(command, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
-                          os.environ.get(PARENT_ENV)) as parent:
+        with open_job_run(session, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
+                          session.parent_run_id) as parent:
             config_record(container).write(parent)
             if error is not None:
                 raise error
-            result = _log_compare(parent, command, evaluations, prepared)
+            result = _log_compare(parent, session, evaluations, prepared)
             log_figures(parent)
     return {"run_id": parent.run_id, **result}
 
@@ -336,17 +332,18 @@ def _evaluate_jobs(scenario: Scenario, controller_cfgs: list[Any], seed_lists: l
     return evaluate_gain_sets(scenario, controllers, seed_lists, name)
 
 
-def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
+def batched_jobs(session: Session, configs: list[Any], job_overrides: list[list[str]], parent: Run) -> list[dict]:
     """The jobs of a :func:`batchable` multirun, evaluated together (:func:`_evaluate_jobs`),
     then logged as Hydra's jobs would be (eval: a child run per job; compare: a run per job
     with a child per controller), without time series or figures: `auvctl eval` or `auvctl
     compare` with a job's overrides draws them."""
     from omegaconf import OmegaConf
 
+    command = session.command
     scenario = Scenario.from_config(configs[0])
     seed_lists = [cfg.eval.seed_list() for cfg in configs]
     names = [configs[0].controller.name] if command == "eval" else list(configs[0].controllers)
-    fetch = artifact_fetcher(configs[0].mlflow.tracking_uri)  # (the jobs of one multirun share a store)
+    fetch = session.fetcher(configs[0].mlflow.tracking_uri)  # (the jobs of one multirun share a store)
 
     def evaluate_all() -> list[dict[str, Evaluation]]:
         per_job: list[dict[str, Evaluation]] = [{} for _ in configs]
@@ -363,7 +360,7 @@ def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]
         tags = {"command": command, "controller": ",".join(names), "overrides": " ".join(overrides),
                 "batched": "true"}
         run_name = f"{command}-{names[0]}" if command == "eval" else "compare"
-        with open_run(parent.info.experiment_id, run_name, tags, parent.run_id, staged=True) as run:
+        with session.tracker.open_run(parent.info.experiment_id, run_name, tags, parent.run_id, staged=True) as run:
             config_record(container).write(run)
             if error is not None:
                 reason = f"{type(error).__name__}: {error}"
@@ -379,6 +376,6 @@ def batched_jobs(command: str, configs: list[Any], job_overrides: list[list[str]
                           "controllers": {names[0]: {**_controller_result(ev, True), "run_id": run.run_id}}}
             else:
                 prepared = _compare_records(cfg, container, evaluations, timeseries=False)
-                result = _log_compare(run, command, evaluations, prepared)
+                result = _log_compare(run, session, evaluations, prepared)
         results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "output_dir": None, **result})
     return results

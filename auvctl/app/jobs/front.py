@@ -30,10 +30,9 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -42,7 +41,11 @@ from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
 from auvctl.sim import Scenario
-from auvctl.tracking import artifact_fetcher
+from auvctl.tracking import artifact_fetcher  # (in-process: the library's calls; jobs pass their session's)
+
+if TYPE_CHECKING:
+    from auvctl.app.session import Session
+    from auvctl.control.policy import Fetch
 
 SAVED_PREFIX = "front_"
 STATISTICS = ("pose_rms", "mean_std_12", "effort", "effort_net", "chattering")  # kept for every trial
@@ -135,7 +138,7 @@ def _load_stored(cfg: Any) -> Any | None:
         return None
 
 
-def check_front(cfg: Any, scenario: Scenario | None = None) -> None:
+def check_front(cfg: Any, scenario: Scenario | None = None, fetch: Fetch | None = None) -> None:
     """Before any run: every reference controller builds (a DIISMC's policy loads), a stored
     study of this name is a front made with this config's settings, and every trial
     ``front.save`` names is a completed trial of it (ConfigError otherwise, naming the key)."""
@@ -144,7 +147,7 @@ def check_front(cfg: Any, scenario: Scenario | None = None) -> None:
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:
-            build_controller(ctrl, scenario, artifact_fetcher(cfg.mlflow.tracking_uri))
+            build_controller(ctrl, scenario, fetch or artifact_fetcher(cfg.mlflow.tracking_uri))
         except ConfigError as exc:  # named as the references' key, not the searched controller's
             key = exc.key.replace("controller.", f"references.{ref_name}.", 1) if exc.key.startswith(
                 "controller.") else exc.key
@@ -282,8 +285,9 @@ def reference_label(name: str, ctrl: Any) -> str:
     return name if policy is None else f"{name} ({policy})"
 
 
-def evaluate_references(cfg: Any, scenario: Scenario, seeds: list[int]) -> dict[str, tuple[Any, Evaluation]]:
-    fetch = artifact_fetcher(cfg.mlflow.tracking_uri)
+def evaluate_references(cfg: Any, scenario: Scenario, seeds: list[int],
+                        fetch: Fetch | None = None) -> dict[str, tuple[Any, Evaluation]]:
+    fetch = fetch or artifact_fetcher(cfg.mlflow.tracking_uri)
     return {name: (ctrl, evaluate(scenario, build_controller(ctrl, scenario, fetch), seeds, name))
             for name, ctrl in reference_configs(cfg).items()}
 
@@ -348,20 +352,20 @@ def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:
 # --- the job ----------------------------------------------------------------------------------------
 
 
-def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     import optuna
 
     from auvctl.app.jobs.evaluate import config_objects, config_record, open_job_run
     from auvctl.app.jobs.tune import write_controller_yaml
     from auvctl.app.report import stderr_console
-    from auvctl.tracking import PARENT_ENV
 
     cfg, container = config_objects(cfg_node)
     scenario = Scenario.from_config(cfg)
+    fetch = session.fetcher(cfg.mlflow.tracking_uri)
     space, seeds = search_space(cfg), cfg.eval.seed_list()
     objectives, name, n_trials = list(cfg.front.objectives), study_name(cfg), cfg.trials_to_add()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    check_front(cfg, scenario)  # (again: the CLI checked before any run; the library may call this directly)
+    check_front(cfg, scenario, fetch)  # (again: the CLI checked before any run; the library may call this directly)
     stored = optuna.create_study(study_name=name, storage=_storage(cfg.front.storage), load_if_exists=True,
                                  directions=["minimize", "minimize"])
     if IDENTITY_ATTR not in stored.user_attrs:
@@ -375,13 +379,13 @@ def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
 
     tags = {"controller": cfg.controller.name, "study": name, "objectives": " vs ".join(objectives)}
     # the run is open while the search runs: an error or Ctrl-C there ends it FAILED or KILLED
-    with open_job_run(command, cfg, f"front-{cfg.controller.name}", overrides, tags,
-                      os.environ.get(PARENT_ENV)) as run:
+    with open_job_run(session, cfg, f"front-{cfg.controller.name}", overrides, tags,
+                      session.parent_run_id) as run:
         config_record(container).write(run)
         if n_trials:
             t0 = time.perf_counter()
             search(cfg, scenario, stored, n_trials, seeds, progress)
-        references = evaluate_references(cfg, scenario, seeds)
+        references = evaluate_references(cfg, scenario, seeds, fetch)
         trials = stored.get_trials(deepcopy=False)
         table = front_table(trials, space, objectives)
         refs = {}

@@ -16,11 +16,10 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -36,6 +35,10 @@ from auvctl.sim import Scenario, run_batch
 from auvctl.sim.episode import BatchResult
 from auvctl.tracking import artifact_fetcher
 from auvctl.vehicle import AUV
+
+if TYPE_CHECKING:
+    from auvctl.app.session import Session
+    from auvctl.control.policy import Fetch
 
 AXES = ("controller", "compensation", "noise_scale", "mismatch", "saturation")
 
@@ -87,7 +90,7 @@ def plants(cfg: Any) -> dict[tuple[float, bool], AUV]:
     return out
 
 
-def check_robustness(cfg: Any, scenario: Any = None) -> None:
+def check_robustness(cfg: Any, scenario: Any = None, fetch: Fetch | None = None) -> None:
     """Before any run: every plant of the grid exists (raises ConfigError otherwise)."""
     plants(cfg)
 
@@ -119,7 +122,8 @@ def cell_row(cell: Cell, batch: BatchResult, wall_s: float) -> dict[str, Any]:
     return row
 
 
-def run_grid(cfg: Any, on_cell: Callable[[int, int, dict[str, Any]], None] | None = None) -> pd.DataFrame:
+def run_grid(cfg: Any, on_cell: Callable[[int, int, dict[str, Any]], None] | None = None,
+             fetch: Fetch | None = None) -> pd.DataFrame:
     """Every cell of the grid, a row each (see :func:`cell_row`), in :func:`grid`'s order."""
     nominal = Scenario.from_config(cfg)
     r, seeds = cfg.robustness, cfg.eval.seed_list()
@@ -132,7 +136,7 @@ def run_grid(cfg: Any, on_cell: Callable[[int, int, dict[str, Any]], None] | Non
         if key not in controllers:  # the law computes with the nominal model (or its own) in every cell
             ctrl_cfg = dataclasses.replace(cfg.controllers[cell.controller],
                                            compensation=Compensation[cell.compensation])
-            controllers[key] = build_controller(ctrl_cfg, nominal, artifact_fetcher(cfg.mlflow.tracking_uri))
+            controllers[key] = build_controller(ctrl_cfg, nominal, fetch or artifact_fetcher(cfg.mlflow.tracking_uri))
         scenario = dataclasses.replace(nominal, plant=variants[(cell.mismatch, cell.saturation)],
                                        noise=noise[cell.noise_scale])
         t0 = time.perf_counter()
@@ -155,10 +159,9 @@ def summary_metrics(table: pd.DataFrame, metric: str) -> dict[str, float]:
     return out
 
 
-def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+def robustness_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     from auvctl.app.jobs.evaluate import config_objects, config_record, open_job_run
     from auvctl.app.report import stderr_console
-    from auvctl.tracking import PARENT_ENV
 
     cfg, container = config_objects(cfg_node)
     metric = cfg.robustness.metric
@@ -174,8 +177,8 @@ def robustness_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[st
 
     tags = {"controller": ",".join(cfg.controllers), "metric": metric}
     # the run is open while the grid runs: an error or Ctrl-C there ends it FAILED or KILLED
-    with open_job_run(command, cfg, "robustness", overrides, tags, os.environ.get(PARENT_ENV)) as run:
-        table = run_grid(cfg, progress)
+    with open_job_run(session, cfg, "robustness", overrides, tags, session.parent_run_id) as run:
+        table = run_grid(cfg, progress, session.fetcher(cfg.mlflow.tracking_uri))
         config_record(container).write(run)
         run.log_table(table.set_index(list(AXES)), "tables/robustness")
         run.log_metrics(summary_metrics(table, metric))

@@ -17,17 +17,20 @@ checkpoint are redone (and then logged again at the same steps).
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from auvctl.app.report import stderr_console
 from auvctl.evaluation import json_number
 from auvctl.options import redact_text
-from auvctl.tracking import PARENT_ENV, flatten, open_experiment, open_run, tracking_uri
+from auvctl.tracking import artifact_fetcher, flatten, tracking_uri
+
+if TYPE_CHECKING:
+    from auvctl.app.session import Session
+    from auvctl.control.policy import Fetch
 
 CHECKPOINTS = Path("runs") / "checkpoints"
 LOG_EVERY = 10  # episodes between progress lines when stderr is not a terminal
@@ -99,7 +102,7 @@ def _checkpoint_path(run_id: str) -> Path:
     return CHECKPOINTS / run_id / "checkpoint.pt"
 
 
-def _find_checkpoint(run_id: str, store: str | None) -> Path:
+def _find_checkpoint(run_id: str, fetch: Fetch) -> Path:
     """The run's last checkpoint: on disk if it is there, else its artifact."""
     from auvctl.errors import ConfigError
 
@@ -107,28 +110,27 @@ def _find_checkpoint(run_id: str, store: str | None) -> Path:
     if local.is_file():
         return local
     from auvctl.errors import ArtifactError
-    from auvctl.tracking import download_artifacts
 
     try:
-        fetched = download_artifacts(f"runs:/{run_id}/checkpoints/checkpoint.pt", store)
+        fetched = fetch(f"runs:/{run_id}/checkpoints/checkpoint.pt")
     except ArtifactError as exc:
         raise ConfigError("--resume", run_id, "has no checkpoint to resume from: a training run stopped before its "
                           f"first (trainer.checkpoint_every), or no training run of this store ({exc})") from None
     return fetched
 
 
-def _resume_from(trainer: Any, run_id: str, store: str | None) -> None:
+def _resume_from(trainer: Any, run_id: str, fetch: Fetch) -> None:
     """Load the run's last checkpoint; one that is not a usable checkpoint is bad input."""
     from auvctl.errors import ConfigError
     from auvctl.rl.train import CheckpointError
 
     try:
-        trainer.load(_find_checkpoint(run_id, store))
+        trainer.load(_find_checkpoint(run_id, fetch))
     except CheckpointError as exc:
         raise ConfigError("--resume", run_id, f"cannot be resumed: {exc}") from None
 
 
-def check_training(cfg: Any, scenario: Any = None) -> None:
+def check_training(cfg: Any, scenario: Any = None, fetch: Fetch | None = None) -> None:
     """What a train job would refuse only later: an evaluation scenario at another dt, a
     --resume run that is not a training run of this store or whose checkpoint is not one
     (ConfigError)."""
@@ -137,8 +139,9 @@ def check_training(cfg: Any, scenario: Any = None) -> None:
 
     Evaluator(cfg)
     if cfg.resume:
-        checkpoint = _find_checkpoint(cfg.resume, cfg.mlflow.tracking_uri)  # (first: what a user needs to hear)
-        stored_config(cfg.resume, cfg.mlflow.tracking_uri)
+        fetch = fetch or artifact_fetcher(cfg.mlflow.tracking_uri)
+        checkpoint = _find_checkpoint(cfg.resume, fetch)  # (first: what a user needs to hear)
+        stored_config(cfg.resume, fetch)
         try:  # read with the weights-only unpickler: a crafted file is refused here, before any run
             read_checkpoint(checkpoint)
         except CheckpointError as exc:
@@ -148,15 +151,14 @@ def check_training(cfg: Any, scenario: Any = None) -> None:
 RESUME_OVERRIDES = ("trainer.episodes=", "resume=", "mlflow.")  # what --resume may change
 
 
-def stored_config(run_id: str, store: str | None) -> Any:
+def stored_config(run_id: str, fetch: Fetch) -> Any:
     """A training run's own config (its config.yaml artifact); ConfigError if there is none."""
     from omegaconf import OmegaConf
 
     from auvctl.errors import ArtifactError, ConfigError
-    from auvctl.tracking import download_artifacts
 
     try:
-        stored = OmegaConf.load(download_artifacts(f"runs:/{run_id}/config.yaml", store))
+        stored = OmegaConf.load(fetch(f"runs:/{run_id}/config.yaml"))
     except ArtifactError as exc:
         raise ConfigError("--resume", run_id, f"is not a training run of this store ({exc})") from None
     if "trainer" not in stored or "env" not in stored:
@@ -164,14 +166,14 @@ def stored_config(run_id: str, store: str | None) -> Any:
     return stored
 
 
-def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:
+def _resumed_config(cfg_node: Any, overrides: list[str], fetch: Fetch) -> Any:
     """The run's own config, with trainer.episodes (and mlflow) from the command line."""
     from omegaconf import OmegaConf
 
     from auvctl.schema import IISMCConfig, TrainConfig
 
     run_id = cfg_node.resume
-    stored = stored_config(run_id, cfg_node.mlflow.tracking_uri)
+    stored = stored_config(run_id, fetch)
     controller = stored.pop("controller")
     merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored)
     merged.controller = OmegaConf.merge(OmegaConf.structured(IISMCConfig), controller)
@@ -182,15 +184,16 @@ def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:
     return merged
 
 
-def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+def train_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """Train (or continue) the gain tuner; one MLflow run; returns the JSON-ready result."""
     from omegaconf import OmegaConf
 
     from auvctl.rl.train import Trainer
     from auvctl.schema import validate
 
+    fetch = session.fetcher(cfg_node.mlflow.tracking_uri)
     if cfg_node.resume:
-        cfg_node = _resumed_config(cfg_node, overrides)
+        cfg_node = _resumed_config(cfg_node, overrides, fetch)
     container = OmegaConf.to_container(cfg_node, resolve=True, enum_to_str=True)
     container.pop("hydra", None)
     cfg = OmegaConf.to_object(cfg_node)
@@ -199,16 +202,17 @@ def train_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
     trainer = Trainer.from_config(cfg)
     evaluator = Evaluator(cfg)
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    experiment_id = open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
+    experiment_id = session.tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     if resume:
-        _resume_from(trainer, resume, cfg.mlflow.tracking_uri)
-    tags = {"command": command, "overrides": " ".join(overrides), "controller": "diismc",
+        _resume_from(trainer, resume, fetch)
+    tags = {"command": session.command, "overrides": " ".join(overrides), "controller": "diismc",
             "trainer": cfg.trainer.name}
     t0 = time.perf_counter()
     steps0 = trainer.state.global_step
     last_eval: dict[str, float] = {}
     aside = 0.0  # seconds spent evaluating and checkpointing: not the training loop's rate
-    with open_run(experiment_id, f"train-{cfg.trainer.name}", tags, os.environ.get(PARENT_ENV), resume) as run:
+    with session.tracker.open_run(experiment_id, f"train-{cfg.trainer.name}", tags, session.parent_run_id,
+                                  resume) as run:
         if not resume:
             run.log_params(flatten(container))
             run.log_text(redact_text(OmegaConf.to_yaml(container)), "config.yaml")

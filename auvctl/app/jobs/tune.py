@@ -19,7 +19,7 @@ import dataclasses
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
@@ -28,8 +28,10 @@ from auvctl.control import build_controller
 from auvctl.evaluation import evaluate, json_number
 from auvctl.schema import validate
 from auvctl.sim import Scenario
-from auvctl.tracking import PARENT_ENV, open_run
 from auvctl.tracking.owner import OWNER_TAG, is_gone, owner
+
+if TYPE_CHECKING:
+    from auvctl.app.session import Session
 
 TUNED_PREFIX = "tuned_"
 
@@ -58,7 +60,7 @@ def search_space(cfg: Any) -> dict[str, tuple[float, float]]:
             if hasattr(cfg.controller, name)}
 
 
-def check_tuning(cfg: Any, scenario: Any = None) -> None:
+def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
     """Before any run: a stored study of this name was made with this config's settings and
     direction (ConfigError naming tune.study otherwise). Creates nothing."""
     import optuna
@@ -143,7 +145,7 @@ def write_controller_yaml(container: dict[str, Any], params: dict[str, float], f
     return path
 
 
-def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
+def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     import optuna
 
     cfg, container = config_objects(cfg_node)
@@ -170,9 +172,8 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
     # of replaying its first (random start-up) trials; the same study and seed still repeat.
     study.sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before)
     tags = {"controller": cfg.controller.name, "study": name, "objective": f"{direction} {objective}"}
-    parent_id = os.environ.get(PARENT_ENV)
     # not staged: a long study's parent shows its config and tags in the UI from the start
-    with open_job_run(command, cfg, f"tune-{cfg.controller.name}", overrides, tags, parent_id,
+    with open_job_run(session, cfg, f"tune-{cfg.controller.name}", overrides, tags, session.parent_run_id,
                       staged=False) as parent:
         config_record(container).write(parent)
 
@@ -189,9 +190,9 @@ def tune_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, Any
             pruned = ev.status != "completed" or not math.isfinite(value)
             if pruned:
                 record.failure = f"pruned: {ev.reason or f'{objective} is {value}'}"
-            with open_run(parent.info.experiment_id, f"trial-{trial.number}",
-                          {"command": command, "controller": cfg.controller.name}, parent.run_id,
-                          staged=True) as child:
+            with session.tracker.open_run(parent.info.experiment_id, f"trial-{trial.number}",
+                                          {"command": session.command, "controller": cfg.controller.name},
+                                          parent.run_id, staged=True) as child:
                 record.write(child)
             trial.set_user_attr("run_id", child.run_id)
             if pruned:
