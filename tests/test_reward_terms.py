@@ -128,7 +128,7 @@ def test_noise_scale_is_drawn_per_episode_and_scales_the_noise():
     double = TrackingEnv((*SHORT, "env.randomize.noise_scale=[2.0,2.0]"))
     fixed.reset(seed=4)
     double.reset(seed=4)
-    np.testing.assert_allclose(double._sensor, 2.0 * fixed._sensor, rtol=1e-15)
+    np.testing.assert_allclose(double._noise.sensor, 2.0 * fixed._noise.sensor, rtol=1e-15)
     ranged = TrackingEnv((*SHORT, "env.randomize.noise_scale=[0.5,3.0]"))
     scales = [ranged.reset(seed=s)[1]["noise_scale"] for s in range(6)]
     assert all(0.5 <= s <= 3.0 for s in scales) and len(set(scales)) == 6

@@ -17,6 +17,11 @@ class Controller(ABC):
     ``applied()`` tells the controller what the thrusters made of it.
     """
 
+    compiled_law = False
+    """Whether the simulator may run this law compiled instead of calling :meth:`command` step by
+    step (the sliding-mode kernel of ``sim/kernel.py``, driven through ``gain_schedule``); a
+    user's own controller runs in the Python loop."""
+
     def reset(self) -> None:  # noqa: B027  (optional hook: a stateless controller needs none)
         """Clear internal state (integrators, filters) before an episode."""
 

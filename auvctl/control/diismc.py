@@ -39,7 +39,7 @@ from auvctl.control.policy import (  # noqa: F401  (re-exported: the policy's na
     observation_scale,
     shipped_policy_path,
 )
-from auvctl.control.sliding_mode import BETA, IISMC, LAM, LAM1, MU, POWER, XI
+from auvctl.control.sliding_mode import BETA, IISMC, LAM, LAM1, MU, POWER, XI, GainSchedule
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.errors import ConfigError
 from auvctl.scenario.trajectory import HelixParams, helix_reference_into
@@ -105,15 +105,55 @@ def tuning_observations_into(
         e_dot_prev[b, :] = e_dot
 
 
+# --- the policy loop of the compiled path -------------------------------------------------
+
+
+class PolicyGains(GainSchedule):
+    """DIISMC's gain schedule for B members (model.md §7.4): at each policy sample k0 = 0, p,
+    2p, ... Eq. 25 for all members (compiled), one batched forward pass of the policy, and the
+    period k0 ... k0 + p - 1 under those gains; the last period ends at sample N."""
+
+    def __init__(self, policy: GainPolicy, gains: np.ndarray, n_steps: int, dt: float, helix: HelixParams,
+                 record: bool) -> None:
+        super().__init__(gains.copy(), n_steps)  # its rows ACTION_ROWS are rewritten each period
+        n = len(gains)
+        self.policy, self.period = policy, policy.policy_period
+        self.dt, self.h, self.helix = dt, self.period * dt, helix
+        self.reads_traces = self.period > 1  # int e over a window of several samples
+        self.obs, self.e_prev, self.e_dot_prev = np.empty((n, OBS_SIZE)), np.empty((n, 6)), np.empty((n, 6))
+        self.schedule = np.zeros((n, n_steps + 1, ACT_SIZE)) if record else None  # the action's gains per sample
+        self._k_last: int | None = None  # where the last period began
+
+    def next_period(self, k0: int, x: np.ndarray, running: np.ndarray, traces, sensor: np.ndarray,
+                    ) -> tuple[int, np.ndarray]:
+        first = self._k_last is None  # the initial observation, e(-h) = e(0)
+        tuning_observations_into(first, 0 if first else self._k_last, k0, self.dt, self.h, x, traces.eta, traces.nu,
+                                 sensor, self.helix, running, self.policy.obs_scale, self.e_prev, self.e_dot_prev,
+                                 self.obs)
+        chosen = self.policy.gains(self.obs)
+        self.gains[:, ACTION_ROWS, :] = chosen[:, :, None]
+        k1 = min(k0 + self.period, self.n_steps + 1)
+        if self.schedule is not None:
+            self.schedule[:, k0:k1] = chosen[:, None, :]
+        self._k_last = k0
+        return k1, self.gains
+
+    def episode_gains(self, b: int, n_samples: int) -> np.ndarray | None:
+        return None if self.schedule is None else self.schedule[b, :n_samples].copy()
+
+
 # --- the controller -----------------------------------------------------------------------
 
 
 class DIISMC(IISMC):
     """IISMC with its gains from a :class:`GainPolicy` every ``policy.policy_period`` steps.
 
-    The simulator runs it on the compiled path (``auvctl.sim.runner``); :meth:`command` is the
-    same law step by step in Python (the reference implementation the tests compare with).
+    The simulator runs it on the compiled path through :meth:`gain_schedule` (its policy loop,
+    :class:`PolicyGains`); :meth:`command` is the same law step by step in Python (the
+    reference implementation the tests compare with).
     """
+
+    fixed_gains = False  # the policy's: run_batch(gains=...) is refused
 
     def __init__(self, policy: GainPolicy, model, dt: float, boundary_layer: float = 1.0, source: str | None = None,
                  **kwargs: Any) -> None:
@@ -128,6 +168,11 @@ class DIISMC(IISMC):
         self.policy = policy
         self.period = policy.policy_period
         self.reset()
+
+    def gain_schedule(self, gains: np.ndarray, n_steps: int, dt: float, helix: HelixParams, record: bool,
+                      ) -> PolicyGains:
+        """The policy loop over B members; ``record`` keeps each sample's gains for ``Episode.gains``."""
+        return PolicyGains(self.policy, gains, n_steps, dt, helix, record)
 
     def reset(self) -> None:
         super().reset()

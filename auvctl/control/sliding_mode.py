@@ -40,7 +40,7 @@ from auvctl.scenario.disturbance import (
     SinusoidalDisturbance,
     disturbance_into,
 )
-from auvctl.scenario.trajectory import Reference
+from auvctl.scenario.trajectory import HelixParams, Reference
 from auvctl.vehicle.kinematics import (
     N_TRIG,
     euler_trig_into,
@@ -207,6 +207,36 @@ def _per_dof(value: float | list[float] | np.ndarray) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=np.float64), (6,)).copy()
 
 
+class GainSchedule:
+    """The gains of B members period by period: how the simulator asks a sliding-mode law for
+    its gains, the same way for every law (``sim/runner.py``, model.md §9.3).
+
+    The runner calls :meth:`next_period` at k0 = 0 and again after each period while members
+    run and samples remain; it gets the period's end k1 and the gains (B, 10, 6) under which it
+    then advances the members through samples k0 ... k1 - 1. This schedule is a fixed-gain
+    law's: one period, the whole horizon. DIISMC's (``control/diismc.py``) asks its policy at
+    each of its periods.
+    """
+
+    reads_traces = False
+    """Whether :meth:`next_period` reads the traces of the samples inside a period (the runner
+    records them then, even for a statistics-only batch)."""
+
+    def __init__(self, gains: np.ndarray, n_steps: int) -> None:
+        self.gains = gains  # (B, 10, 6), the runner's per-member array
+        self.n_steps = n_steps
+
+    def next_period(self, k0: int, x: np.ndarray, running: np.ndarray, traces, sensor: np.ndarray,
+                    ) -> tuple[int, np.ndarray]:
+        """(k1, gains (B, 10, 6)) of the period starting at sample k0, for the members' true state
+        x (B, 12) at k0, which of them still run, the traces (B, N + 1, .) and sensor noise (B, N + 1, 12)."""
+        return self.n_steps + 1, self.gains
+
+    def episode_gains(self, b: int, n_samples: int) -> np.ndarray | None:
+        """What a recorded Episode of member b keeps as its gain schedule (``Episode.gains``): none here."""
+        return None
+
+
 class SlidingModeController(Controller):
     """A controller of the generalized law above. The simulator runs its law compiled.
 
@@ -216,6 +246,12 @@ class SlidingModeController(Controller):
     simulator's, after allocation and saturation); a command that nobody reported on is taken
     as applied as commanded.
     """
+
+    compiled_law = True
+
+    fixed_gains = True
+    """Whether the gains are the caller's to set (``run_batch(gains=...)``); False for a law that
+    sets its own online (DIISMC)."""
 
     def __init__(
         self, gains: np.ndarray, model: VehicleModel, dt: float,
@@ -249,6 +285,14 @@ class SlidingModeController(Controller):
         """The (10, 6) gain array; scalars apply to every DOF."""
         rows = [lam, lam1, mu, xi, beta, power, layer, error_feedback, width, observer_time_constant]
         return np.stack([_per_dof(r) for r in rows])
+
+    def gain_schedule(self, gains: np.ndarray, n_steps: int, dt: float, helix: HelixParams, record: bool,
+                      ) -> GainSchedule:
+        """The hook of the compiled path: a schedule of B members' gains over one episode of N steps
+        (``gains`` (B, 10, 6): each member's, from ``self.gains`` or ``run_batch(gains=...)``;
+        ``dt``, ``helix`` and ``record`` for a law whose gains depend on the episode). Fixed gains
+        here: one period."""
+        return GainSchedule(gains, n_steps)
 
     @property
     def tau_d_hat(self) -> np.ndarray:

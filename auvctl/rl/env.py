@@ -64,6 +64,7 @@ class TrackingEnv(gym.Env):
         self.controller = build_controller(self.config.controller, self.scenario)
         if not isinstance(self.controller, SlidingModeController):
             raise TypeError("the tuning environment needs a sliding-mode controller config (controller=iismc)")
+        self._loop = self.scenario.closed_loop(self.controller)  # the compiled loop's constants
         env = self.config.env
         self.period = int(env.policy_period)
         self.h = self.period * self.scenario.dt
@@ -99,7 +100,7 @@ class TrackingEnv(gym.Env):
         if self.episode_noise_scale != 1.0:  # the noise is linear in its std
             draw.sensor[0] *= self.episode_noise_scale
             draw.process[0] *= self.episode_noise_scale
-        self._sensor, self._process = draw.sensor, draw.process
+        self._noise = draw
         self._action_prev = None
         self._gains = self.controller.gains[None].copy()
         self._k = 0
@@ -119,12 +120,8 @@ class TrackingEnv(gym.Env):
         for row, value in zip(ACTION_ROWS, gains, strict=True):
             self._gains[0, row, :] = value
         k0, k1 = self._k, min(self._k + self.period, sc.n_steps)
-        # One member: the serial kernel, without the parallel launch of advance_sliding_mode.
-        advance_member(
-            0, k0, k1, self._state, self._gains[0], int(self.controller.switching), int(self.controller.compensation),
-            sc.plant.model, self.controller.model, sc.thrusters, sc.trajectory.params, sc.disturbance.params,
-            self.controller.disturbance.params, self._sensor, self._process, sc.params, self._traces,
-        )
+        # One member: its kernel directly, without a launch of advance_members_parallel.
+        advance_member(0, k0, k1, self._loop, self._state, self._gains[0], self._noise, self._traces)
         self._k = k1
         t = k1 * sc.dt
         x = self._state.x[0]
@@ -170,7 +167,7 @@ class TrackingEnv(gym.Env):
         """Eq. 25 at sample k1 into self._obs, with the kernel DIISMC evaluates with."""
         sc, st = self.scenario, self._state
         tuning_observations_into(first, k0, k1, sc.dt, self.h, st.x, self._traces.eta, self._traces.nu,
-                                 self._sensor, sc.trajectory.params, running, self.obs_scale, self._e_prev,
+                                 self._noise.sensor, sc.trajectory.params, running, self.obs_scale, self._e_prev,
                                  self._e_dot_prev, self._obs)
 
     def _errors(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,6 +11,7 @@ leaves its limits stops with an outcome code; nothing non-finite is ever recorde
 from __future__ import annotations
 
 import math
+import types
 from typing import NamedTuple
 
 import numpy as np
@@ -37,6 +38,7 @@ from auvctl.metrics import (
     accumulate_error_into,
 )
 from auvctl.scenario.disturbance import DisturbanceParams, disturbance_into
+from auvctl.scenario.noise import NoiseDraw
 from auvctl.scenario.trajectory import HelixParams, helix_reference_into
 from auvctl.sim.integrator import rk4_step_into
 from auvctl.sim.plant import PlantScratch, new_plant_scratch
@@ -242,17 +244,34 @@ def record_disturbance(
         traces.tau_d[b, k, i] = work[i] + (process[b, k, i] if k < process.shape[1] else 0.0)
 
 
+class ClosedLoop(NamedTuple):
+    """The constants of one run of the compiled loop: the scenario and the law, the same for every
+    member, sample and policy period (built once per run by ``Scenario.closed_loop``).
+
+    What changes between members or periods travels beside it: the state, the gains (B, 10, 6),
+    the noise and the traces.
+    """
+
+    sim: SimParams
+    plant: VehicleModel  # the vehicle simulated
+    thrusters: ThrusterModel
+    helix: HelixParams  # the reference (model.md §3)
+    disturbance: DisturbanceParams  # tau_d acting on the plant (Eq. 28)
+    model: VehicleModel  # the law's own copy of the vehicle (a mismatch with the plant is allowed)
+    known_disturbance: DisturbanceParams  # what compensation=feedforward feeds forward
+    switching: int  # Switching as int: numba compiles int comparisons, not Python enums
+    compensation: int  # Compensation as int
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def advance_member(
-    b: int, k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
-    plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
-    disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
-    sim: SimParams, traces: Traces,
+    b: int, k0: int, k1: int, loop: ClosedLoop, state: BatchState, gains: np.ndarray, noise: NoiseDraw,
+    traces: Traces,
 ) -> None:
     """Member b through samples k0 ... k1 - 1 under the sliding-mode law with its gains (10, 6).
 
-    ``disturbance`` acts on the plant; ``known_disturbance`` is what the law feeds forward
-    under ``compensation=feedforward`` (the same, unless a controller was told otherwise).
+    ``loop.disturbance`` acts on the plant; ``loop.known_disturbance`` is what the law feeds
+    forward under ``compensation=feedforward`` (the same, unless a controller was told otherwise).
     Under ``compensation=observer`` the observer starts at sample 0 from the measured nu and
     integrates the thrust actually applied (after allocation and saturation).
 
@@ -260,57 +279,85 @@ def advance_member(
     """
     if state.outcome[b] != RUNNING:
         return
+    sim, ctrl_model, compensation = loop.sim, loop.model, loop.compensation
+    sensor, process = noise.sensor, noise.process
     ss = new_sample_scratch()
     cs = new_control_scratch()
     ps = new_plant_scratch()
     observed = new_observer_scratch()
     z, observer = state.z[b], state.observer[b]
     for k in range(k0, k1):
-        if not begin_sample(k, b, state, sim, helix, sensor, traces, ss):
+        if not begin_sample(k, b, state, sim, loop.helix, sensor, traces, ss):
             return
         if compensation == OBSERVER:
             observer_sample_into(ctrl_model, ss.meas, gains[OBSERVER_TIME], sim.dt, k == 0, observer, observed)
         sliding_mode_control_into(
             k * sim.dt, ss.meas[0:6], ss.meas[6:12], ss.eta_d, ss.eta_d_dot, ss.eta_d_ddot, z, gains,
-            switching, compensation, ctrl_model, known_disturbance, observed.estimate, cs, ss.tau_cmd, ss.g_of_e,
+            loop.switching, compensation, ctrl_model, loop.known_disturbance, observed.estimate, cs, ss.tau_cmd,
+            ss.g_of_e,
         )
         for i in range(6):
             z[i] += sim.dt * ss.g_of_e[i]
         if traces.tau_d_hat.shape[1] > 0:
-            record_disturbance(k, b, sim, disturbance, process, cs.tau_d_hat, traces, ss.tau_ext)
-        if not finish_sample(k, b, state, sim, plant, thrusters, disturbance, process, traces, ss, ps):
+            record_disturbance(k, b, sim, loop.disturbance, process, cs.tau_d_hat, traces, ss.tau_ext)
+        if not finish_sample(k, b, state, sim, loop.plant, loop.thrusters, loop.disturbance, process, traces, ss,
+                             ps):
             return
         if compensation == OBSERVER:
             observer_update_into(ss.tau_p, sim.dt, observed, observer)
 
 
-@njit(parallel=True, cache=True)
-def advance_sliding_mode(
-    k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
-    plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
-    disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
-    sim: SimParams, traces: Traces,
+def _advance_members(
+    k0: int, k1: int, sim: SimParams, plant: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
+    disturbance: DisturbanceParams, model: VehicleModel, known_disturbance: DisturbanceParams, switching: int,
+    compensation: int, state: BatchState, gains: np.ndarray, noise: NoiseDraw, traces: Traces,
 ) -> None:
-    """Advance every running member through samples k0 ... k1 - 1 under its own gains (B, 10, 6).
+    """Every running member through samples k0 ... k1 - 1, each under its own gains (B, 10, 6);
+    the ``ClosedLoop`` comes in by its fields (in its order) and is rebuilt for each member.
 
-    Members are independent and run in parallel, one real call each (the step itself is
-    inlined into ``advance_member``). Gains may change between calls (DIISMC); z persists.
+    Why by its fields: numba hands a parallel loop's tuples to its threads field by field, one
+    level deep, and only tuples that are arguments of the function; a NamedTuple of NamedTuples
+    fails to lower. Rebuilding it costs a struct of pointers and numbers, no copy of the arrays.
+
+    Members are independent: one real call of ``advance_member`` each (the step itself is
+    inlined there), so the parallel and the serial kernel give the same numbers. Gains may
+    change between calls (DIISMC's periods); z and the observer persist in ``state``.
     """
-    for b in prange(state.x.shape[0]):
-        advance_member(b, k0, k1, state, gains[b], switching, compensation, plant, ctrl_model, thrusters, helix,
-                       disturbance, known_disturbance, sensor, process, sim, traces)
+    for b in prange(state.x.shape[0]):  # range when compiled without parallel=True
+        loop = ClosedLoop(sim, plant, thrusters, helix, disturbance, model, known_disturbance, switching, compensation)
+        advance_member(b, k0, k1, loop, state, gains[b], noise, traces)
 
 
-@njit(cache=True)
-def advance_members_serial(
-    k0: int, k1: int, state: BatchState, gains: np.ndarray, switching: int, compensation: int,
-    plant: VehicleModel, ctrl_model: VehicleModel, thrusters: ThrusterModel, helix: HelixParams,
-    disturbance: DisturbanceParams, known_disturbance: DisturbanceParams, sensor: np.ndarray, process: np.ndarray,
-    sim: SimParams, traces: Traces,
+def _compiled_as(body, name: str, parallel: bool):
+    """``body`` compiled (and cached) under its own name.
+
+    numba's on-disk cache names its entries by the function's qualified name and its key
+    ignores ``parallel``: the same function object njit-ed twice would have the serial
+    dispatcher load the parallel machine code (or the reverse) from the cache. A copy of the
+    function under another name keeps one source and two cache entries.
+    """
+    fn = types.FunctionType(body.__code__, body.__globals__, name, body.__defaults__, body.__closure__)
+    fn.__qualname__ = name
+    fn.__module__ = body.__module__
+    fn.__doc__ = body.__doc__
+    return njit(parallel=parallel, cache=True)(fn)
+
+
+_members_parallel = _compiled_as(_advance_members, "_members_parallel", parallel=True)
+_members_serial = _compiled_as(_advance_members, "_members_serial", parallel=False)
+
+
+def advance_members_parallel(
+    k0: int, k1: int, loop: ClosedLoop, state: BatchState, gains: np.ndarray, noise: NoiseDraw, traces: Traces,
 ) -> None:
-    """:func:`advance_sliding_mode` on one thread: for the short periods of DIISMC's policy
-    loop, where a parallel launch per period costs more than the period itself (and much more
-    when another process holds the other core)."""
-    for b in range(state.x.shape[0]):
-        advance_member(b, k0, k1, state, gains[b], switching, compensation, plant, ctrl_model, thrusters, helix,
-                       disturbance, known_disturbance, sensor, process, sim, traces)
+    """The members through samples k0 ... k1 - 1 on all cores: a whole episode in one call (fixed gains)."""
+    _members_parallel(k0, k1, *loop, state, gains, noise, traces)
+
+
+def advance_members_serial(
+    k0: int, k1: int, loop: ClosedLoop, state: BatchState, gains: np.ndarray, noise: NoiseDraw, traces: Traces,
+) -> None:
+    """The members through samples k0 ... k1 - 1 on one thread: for the short periods of DIISMC's
+    policy loop (model.md §7.4), where a parallel launch per period costs more than the period
+    itself (and much more when another process holds the other core)."""
+    _members_serial(k0, k1, *loop, state, gains, noise, traces)

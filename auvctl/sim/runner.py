@@ -5,13 +5,12 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from auvctl.control.base import Controller
-from auvctl.control.diismc import ACTION_ROWS, DIISMC, tuning_observations_into
-from auvctl.control.sliding_mode import N_GAIN_ROWS, SlidingModeController
+from auvctl.control.sliding_mode import N_GAIN_ROWS, GainSchedule, SlidingModeController
 from auvctl.errors import ConfigError
 from auvctl.scenario.disturbance import SinusoidalDisturbance
 from auvctl.scenario.noise import NoiseDraw, NoiseModel
@@ -20,10 +19,11 @@ from auvctl.schema import DEFAULT_TRANSIENT_S, SimConfig, SimulateConfig, build_
 from auvctl.sim.episode import BatchResult, Episode, outcome_text
 from auvctl.sim.kernel import (
     RUNNING,
+    ClosedLoop,
     SimParams,
     ThrusterModel,
+    advance_members_parallel,
     advance_members_serial,
-    advance_sliding_mode,
     begin_sample,
     finish_sample,
     new_batch_state,
@@ -87,6 +87,15 @@ class Scenario:
         p = self.plant
         return ThrusterModel(p.thrust_matrix, p.thrust_matrix_inv, p.thrust_limit)
 
+    def closed_loop(self, controller: SlidingModeController) -> ClosedLoop:
+        """The constants of the compiled loop for this scenario under ``controller``'s law."""
+        return ClosedLoop(
+            sim=self.params, plant=self.plant.model, thrusters=self.thrusters, helix=self.trajectory.params,
+            disturbance=self.disturbance.params, model=controller.model,
+            known_disturbance=controller.disturbance.params, switching=int(controller.switching),
+            compensation=int(controller.compensation),
+        )
+
     @property
     def x0(self) -> np.ndarray:
         return np.concatenate([np.asarray(self.sim.eta0, dtype=np.float64), np.asarray(self.sim.nu0, dtype=np.float64)])
@@ -118,8 +127,8 @@ class Scenario:
 
 
 def run_episode(scenario: Scenario, controller: Controller, seed: int = 0) -> Episode:
-    """One recorded closed-loop episode; compiled for sliding-mode controllers, a Python loop otherwise."""
-    if isinstance(controller, SlidingModeController):
+    """One recorded closed-loop episode; compiled for a law that has a compiled form, a Python loop otherwise."""
+    if controller.compiled_law:
         return run_batch(scenario, controller, seeds=[seed], record=True).episodes[0]
     return _run_python_controller(scenario, controller, seed)
 
@@ -140,8 +149,12 @@ def run_batch(
     seed s equals ``run_episode`` with that seed, gains and state. Each member
     starts from a reset law (z = 0); ``controller`` itself is not changed.
     """
-    if isinstance(controller, DIISMC) and gains is not None:
-        raise ValueError("DIISMC's gains come from its policy; run_batch(gains=...) is for fixed-gain laws")
+    if not controller.compiled_law:
+        raise TypeError(f"run_batch runs compiled laws (sliding-mode controllers); {type(controller).__name__} "
+                        "runs step by step through run_episode")
+    if gains is not None and not controller.fixed_gains:
+        raise ValueError(f"{type(controller).__name__}'s gains come from its policy; run_batch(gains=...) is for "
+                         "fixed-gain laws")
     sizes = [len(a) for a in (seeds, gains, x0) if a is not None]
     n = max(sizes) if sizes else 1
     seeds_arr = _broadcast_members("seeds", np.asarray([0] if seeds is None else seeds, dtype=np.int64), n)
@@ -150,10 +163,11 @@ def run_batch(
     if x0 is None:  # each seed's own start (all x0 unless the start is randomized)
         x0 = scenario.initial_states(seeds_arr) if scenario.randomized_start else scenario.x0[None]
     x0_arr = _broadcast_members("x0", np.asarray(x0, dtype=np.float64), n)
+    loop = scenario.closed_loop(controller)
     buffers = scenario.noise.allocate(min(n, chunk), scenario.n_steps)
     results = [
-        _run_chunk(scenario, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk], record,
-                   buffers)
+        _run_chunk(scenario, loop, controller, seeds_arr[i:i + chunk], gains_arr[i:i + chunk], x0_arr[i:i + chunk],
+                   record, buffers)
         for i in range(0, n, chunk)
     ]
     return BatchResult(
@@ -174,7 +188,7 @@ def _broadcast_members(name: str, arr: np.ndarray, n: int) -> np.ndarray:
     return np.broadcast_to(arr, (n, *arr.shape[1:])).copy()
 
 
-def _draw_noise(scenario: Scenario, seeds: np.ndarray, out: NoiseDraw | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _draw_noise(scenario: Scenario, seeds: np.ndarray, out: NoiseDraw | None = None) -> NoiseDraw:
     """Each member's noise from its own seed; drawn on all cores (numpy's generators release the GIL).
 
     ``out`` (from an earlier chunk) is refilled rather than allocated: touching fresh pages
@@ -192,67 +206,32 @@ def _draw_noise(scenario: Scenario, seeds: np.ndarray, out: NoiseDraw | None = N
             list(pool.map(fill, range(len(seeds))))
     elif out.sensor.size or out.process.size:
         fill(0)
-    return out.sensor, out.process
+    return out
 
 
 def _run_chunk(
-    scenario: Scenario, controller: SlidingModeController, seeds: np.ndarray, gains: np.ndarray,
+    scenario: Scenario, loop: ClosedLoop, controller: SlidingModeController, seeds: np.ndarray, gains: np.ndarray,
     x0: np.ndarray, record: bool, noise_buffers: NoiseDraw | None = None,
 ) -> BatchResult:
-    if isinstance(controller, DIISMC):
-        return _run_tuned_chunk(scenario, controller, seeds, x0, record, noise_buffers)
+    """The members of one chunk, period by period of the law's gain schedule (one period, the whole
+    horizon, for fixed gains; DIISMC's policy periods, model.md §7.4)."""
+    n_steps = scenario.n_steps
+    schedule = controller.gain_schedule(gains, n_steps, scenario.dt, loop.helix, record)
     state = new_batch_state(x0)
-    traces = new_traces(len(seeds), scenario.n_steps, record)
-    sensor, process = _draw_noise(scenario, seeds, noise_buffers)
-    advance_sliding_mode(
-        0, scenario.n_steps + 1, state, gains, int(controller.switching), int(controller.compensation),
-        scenario.plant.model, controller.model, scenario.thrusters, scenario.trajectory.params,
-        scenario.disturbance.params, controller.disturbance.params, sensor, process, scenario.params, traces,
-    )
-    return _collect(scenario, state, traces, record)
+    traces = new_traces(len(seeds), n_steps, record or schedule.reads_traces)
+    noise = _draw_noise(scenario, seeds, noise_buffers)
+    k0, running = 0, state.outcome == RUNNING
+    while k0 <= n_steps and running.any():
+        k1, period_gains = schedule.next_period(k0, state.x, running, traces, noise.sensor)
+        # The whole episode in one call runs the members on all cores; a short period runs them
+        # on one thread, since a parallel launch per period costs more than the period's work.
+        advance = advance_members_parallel if k0 == 0 and k1 > n_steps else advance_members_serial
+        advance(k0, k1, loop, state, period_gains, noise, traces)
+        k0, running = k1, state.outcome == RUNNING
+    return _collect(scenario, state, traces, record, schedule)
 
 
-def _run_tuned_chunk(
-    scenario: Scenario, controller: DIISMC, seeds: np.ndarray, x0: np.ndarray, record: bool,
-    noise_buffers: NoiseDraw | None = None,
-) -> BatchResult:
-    """DIISMC: every policy period, Eq. 25 for all members (compiled), the policy (one batched
-    numpy forward pass), then the compiled law for the period under the new gains."""
-    policy, period, n = controller.policy, controller.period, len(seeds)
-    state = new_batch_state(x0)
-    traces = new_traces(n, scenario.n_steps, record or period > 1)  # the window's inner samples
-    sensor, process = _draw_noise(scenario, seeds, noise_buffers)
-    gains = np.repeat(controller.gains[None], n, axis=0)
-    obs, e_prev, e_dot_prev = np.empty((n, 36)), np.empty((n, 6)), np.empty((n, 6))
-    helix, dt, h = scenario.trajectory.params, scenario.dt, period * scenario.dt
-    k0 = 0
-    tuning_observations_into(True, 0, 0, dt, h, state.x, traces.eta, traces.nu, sensor, helix,
-                             state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
-    schedule = np.zeros((n, scenario.n_steps + 1, len(ACTION_ROWS))) if record else None
-    while k0 <= scenario.n_steps:
-        chosen = policy.gains(obs)
-        gains[:, ACTION_ROWS, :] = chosen[:, :, None]
-        k1 = min(k0 + period, scenario.n_steps + 1)
-        if schedule is not None:
-            schedule[:, k0:k1] = chosen[:, None, :]
-        advance_members_serial(
-            k0, k1, state, gains, int(controller.switching), int(controller.compensation),
-            scenario.plant.model, controller.model, scenario.thrusters, helix,
-            scenario.disturbance.params, controller.disturbance.params, sensor, process, scenario.params, traces,
-        )
-        if k1 > scenario.n_steps or not np.any(state.outcome == RUNNING):
-            break
-        tuning_observations_into(False, k0, k1, dt, h, state.x, traces.eta, traces.nu, sensor, helix,
-                                 state.outcome == RUNNING, policy.obs_scale, e_prev, e_dot_prev, obs)
-        k0 = k1
-    result = _collect(scenario, state, traces, record)
-    if not result.episodes:
-        return result
-    return replace(result, episodes=[replace(ep, gains=schedule[b, :len(ep.t)].copy())
-                                     for b, ep in enumerate(result.episodes)])
-
-
-def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
+def _collect(scenario: Scenario, state, traces, record: bool, schedule: GainSchedule | None = None) -> BatchResult:
     texts = [outcome_text(int(o), int(n), scenario.dt, float(f), scenario.limits)
              for o, n, f in zip(state.outcome, state.n_samples, state.fail_value, strict=True)]
     episodes = None
@@ -266,6 +245,7 @@ def _collect(scenario: Scenario, state, traces, record: bool) -> BatchResult:
                 tau=traces.tau[b, :n].copy(), u_p=traces.u_p[b, :n].copy(), errors=traces.errors[b, :n].copy(),
                 dt=scenario.dt, error_stats=state.error_stats[b].copy(), control_stats=state.control_stats[b].copy(),
                 tau_d_hat=traces.tau_d_hat[b, :n].copy(), tau_d=traces.tau_d[b, :n].copy(),
+                gains=None if schedule is None else schedule.episode_gains(b, n),
             ))
     return BatchResult(
         status=[t[0] for t in texts], reason=[t[1] for t in texts], n_samples=state.n_samples.copy(),
@@ -278,7 +258,8 @@ def _run_python_controller(scenario: Scenario, controller: Controller, seed: int
     """The same closed loop as the compiled kernel, with the command from ``controller.command``."""
     state = new_batch_state(scenario.initial_states([seed]))
     traces = new_traces(1, scenario.n_steps, True)
-    sensor, process = _draw_noise(scenario, np.array([seed]))
+    noise = _draw_noise(scenario, np.array([seed]))
+    sensor, process = noise.sensor, noise.process
     ss, ps = new_sample_scratch(), new_plant_scratch()
     params, thrusters = scenario.params, scenario.thrusters
     helix, dist, plant = scenario.trajectory.params, scenario.disturbance.params, scenario.plant.model
