@@ -127,6 +127,15 @@ def test_the_library_never_imports_the_application():
     assert upward == []
 
 
+def test_the_runner_knows_no_controller_by_type():
+    """sim/runner.py runs every law through the controller interface (``compiled_law``,
+    ``fixed_gains``, ``gain_schedule``): no isinstance, no import of a particular controller."""
+    tree = ast.parse((PACKAGE / "sim" / "runner.py").read_text())
+    calls = [ast.unparse(n) for n in ast.walk(tree) if isinstance(n, ast.Call) and ast.unparse(n.func) == "isinstance"]
+    assert calls == []
+    assert "auvctl.control.diismc" not in import_graph()["auvctl.sim.runner"]
+
+
 def test_every_package_and_data_folder_ships():
     """pyproject lists its packages by hand (conf/ ships as auvctl.conf): a new folder must be there."""
     import tomllib
