@@ -178,7 +178,7 @@ def _config_groups() -> set[str]:
 def config_error_message(exc: BaseException) -> str | None:
     """One line for a configuration error (key, value, rule); None if ``exc`` is not one."""
     from hydra.errors import HydraException, MissingConfigException
-    from omegaconf.errors import OmegaConfBaseException
+    from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
     from auvctl.errors import ConfigError
 
@@ -194,6 +194,11 @@ def config_error_message(exc: BaseException) -> str | None:
             group, _, option = err.missing_cfg_file.rpartition("/")
             options = ", ".join(sorted(err.options or [])) or "none"
             return f"{group}={option}: no such option in group '{group}' (available: {options})"
+    for err in chain:
+        if isinstance(err, MissingMandatoryValue) and getattr(err, "full_key", None):
+            from auvctl.schema import MISSING_RULE
+
+            return f"{err.full_key}: {MISSING_RULE}"
     for err in chain:
         if isinstance(err, OmegaConfBaseException):
             key = getattr(err, "full_key", None)

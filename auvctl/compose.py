@@ -1,9 +1,19 @@
-"""Compose configs from the package's YAML tree (``pkg://auvctl.conf``) with Hydra's Compose API."""
+"""Compose configs from the package's YAML tree (``pkg://auvctl.conf``) with Hydra's Compose API.
+
+That tree is the one home of the paper's numbers (the schema gives those fields no default):
+:func:`option_config` reads one group option as its schema object, :func:`paper_vehicle` is
+Table 2's vehicle and :func:`controller_options` the numbers ``SMC.paper``/``IISMC.paper`` take.
+"""
 
 from __future__ import annotations
 
+import copy
+import functools
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from auvctl.vehicle import AUV
 
 from auvctl.schema import register_configs, validate
 
@@ -37,3 +47,44 @@ def launcher_choice(config_name: str, overrides: Sequence[str] = ()) -> str:
     (``experiment=...``) that overrides it (``basic`` when nothing does)."""
     cfg = compose_raw(config_name, overrides, return_hydra_config=True)
     return str(cfg.hydra.runtime.choices.get("hydra/launcher") or "basic")
+
+
+# The root config each group is composed in (its interpolations, e.g. ${compensation}, resolve
+# against that root's values): the groups only training has, the rest in simulate.
+_ROOT_OF_GROUP = {"env": "train", "trainer": "train"}
+
+
+@functools.cache
+def _option_config(group: str, option: str) -> Any:
+    from omegaconf import OmegaConf
+
+    root = _ROOT_OF_GROUP.get(group, "simulate")
+    return OmegaConf.to_object(compose_raw(root, [f"{group}={option}"])[group])
+
+
+def option_config(group: str, option: str = "paper") -> Any:
+    """One option of a config group of the package's YAML as its schema object, e.g.
+    ``option_config("vehicle")`` (Table 2), ``option_config("controller", "iismc")`` (Table 3),
+    ``option_config("trainer", "ddpg")`` (Table 1); a fresh copy each call (composed once a process)."""
+    return copy.deepcopy(_option_config(group, option))
+
+
+def paper_vehicle() -> AUV:
+    """The paper's AUV (Table 2), from conf/vehicle/paper.yaml."""
+    from auvctl.schema import build_vehicle
+
+    return build_vehicle(option_config("vehicle", "paper"))
+
+
+# Controller config fields that are not numbers of the law: what it is, whose model it computes
+# with, its policy, and what it is told of tau_d (the caller's choice, passed with the disturbance).
+_NOT_LAW_OPTIONS = ("name", "model", "policy", "compensation")
+
+
+def controller_options(option: str) -> dict[str, Any]:
+    """The keyword arguments of a law's class from ``conf/controller/<option>.yaml``: its gains,
+    boundary layer, switching and observer time constants (``IISMC(model, dt, **controller_options("iismc"))``)."""
+    import dataclasses
+
+    cfg = option_config("controller", option)
+    return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name not in _NOT_LAW_OPTIONS}

@@ -123,12 +123,12 @@ def gain_schedule(episodes: dict[str, Episode]) -> Figure:
     schedule are left out of the gain panels and drawn thin in the bottom row for reference."""
     import numpy as np
 
+    from auvctl.compose import option_config
     from auvctl.control.diismc import ACTION_NAMES
-    from auvctl.schema import EnvConfig
 
     fig, axes = _grid(4, 2, "DIISMC parameters set by the policy, beside the error and the chattering "
                       "(gain axes: Table 3's DIISMC ranges)")
-    table3 = EnvConfig()
+    table3 = option_config("env", "paper")
     colors = {name: f"C{i}" for i, name in enumerate(episodes)}
     for i, ax in enumerate(axes[:6]):
         ax.ticklabel_format(axis="y", style="plain", useOffset=False)  # values, not 1e-8 wiggles

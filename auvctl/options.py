@@ -24,10 +24,9 @@ class Compensation(IntEnum):
     observer = 2
 
 
-# The disturbance observer's time constants T [s] per DOF (compensation=observer). Its estimate
-# carries the sensor noise on nu times M / T: the translations (M 22-54 kg) filter for 0.5 s,
-# the rotations (0.15-1.7 kg m^2), whose unknown moments tumble the vehicle, for 0.05 s.
-OBSERVER_TIME_CONSTANT = (0.5, 0.5, 0.5, 0.05, 0.05, 0.05)
+# The six parameters of the integral sliding-mode law a policy sets, a search tunes or a front
+# trades off, in the order of the policy's action vector.
+GAIN_NAMES = ("lam1", "mu", "xi", "lam", "beta", "a")
 
 # Statistics of a controller's evaluation (auvctl.evaluation.Evaluation.summary) a sweep, a
 # tuning study, a front or a robustness grid can rank by.

@@ -3,7 +3,12 @@
 OmegaConf checks types, unknown keys and unknown group options when Hydra composes;
 value rules are checked by :func:`validate`, which walks a config object and raises one
 :class:`~auvctl.errors.ConfigError` naming the full key, the value and the rule.
-Defaults reproduce the paper (Table 2 vehicle, Table 3 gains, Sec. 4 simulation).
+
+The YAML under ``conf/`` owns the paper's numbers (Table 1 training, Table 2 vehicle, Table 3
+gains and ranges, Eqs. 27-28, Sec. 4's timing): a field holding one has no default here
+(``MISSING``, ``???``), so a config that does not come from a YAML option, or an option that
+forgets one, fails naming the key. What stays as a default is neutral (no disturbance, no noise,
+no randomization, the start at rest) or a generic setting (switching, limits, bookkeeping).
 """
 
 from __future__ import annotations
@@ -24,9 +29,10 @@ from auvctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from auvctl.vehicle import AUV
-from auvctl.options import OBJECTIVES, OBSERVER_TIME_CONSTANT, Compensation, Switching
+from auvctl.options import GAIN_NAMES, OBJECTIVES, Compensation, Switching
 
 Violation = tuple[str, Any, str]  # (field, value, rule)
+MISSING_RULE = "must be given: it has no default (the config's YAML option sets it)"
 
 MAX_SEED = 2**32 - 1  # seeds feed numpy's int64 arrays and torch's manual_seed, with room for offsets
 MAX_EVAL_SEEDS = 1_000_000
@@ -91,12 +97,12 @@ def _check_list(name: str, value: Any, width: int, rule: str, ok) -> Iterator[Vi
 class InertiaConfig:
     """Moments and products of inertia about the centre of gravity [kg m^2] (Table 2)."""
 
-    ixx: float = 0.01
-    iyy: float = 0.154
-    izz: float = 0.068
-    ixy: float = 0.0032
-    iyz: float = 0.0036
-    ixz: float = 0.0
+    ixx: float = MISSING
+    iyy: float = MISSING
+    izz: float = MISSING
+    ixy: float = MISSING
+    iyz: float = MISSING
+    ixz: float = MISSING
 
     def matrix(self) -> np.ndarray:
         """I_g, the products of inertia entering with a minus sign (model.md §1.3)."""
@@ -119,10 +125,10 @@ class InertiaConfig:
 class ThrusterConfig:
     """Six-thruster layout of model.md §2; alpha and the arms are assumptions (the paper gives none)."""
 
-    alpha_deg: float = 45.0  # tilt of T1, T2, T5, T6 from the body z-axis
-    l1: float = 0.10  # lateral arm of the tilted thrusters [m]
-    l2: float = 0.15  # longitudinal arm of the tilted thrusters [m]
-    l4: float = 0.10  # lateral arm of T3, T4 [m]
+    alpha_deg: float = MISSING  # tilt of T1, T2, T5, T6 from the body z-axis
+    l1: float = MISSING  # lateral arm of the tilted thrusters [m]
+    l2: float = MISSING  # longitudinal arm of the tilted thrusters [m]
+    l4: float = MISSING  # lateral arm of T3, T4 [m]
     full_geometry: bool = False  # keep the tilted thrusters' yaw moment the paper's matrix drops
     max_thrust: float | None = None  # per-thruster saturation [N]; null = off (the paper)
 
@@ -138,18 +144,19 @@ class ThrusterConfig:
 class VehicleConfig:
     """Rigid body, hydrodynamics and thrusters (model.md §1-2); all magnitudes positive, SI units."""
 
-    name: str = "paper"
-    mass: float = 10.0  # [kg]
-    gravity: float = 9.81  # [m/s^2]
-    rho: float = 1040.0  # water density [kg/m^3]
-    volume: float = 0.0145  # displaced volume Delta [m^3]
+    name: str = MISSING
+    mass: float = MISSING  # [kg]
+    gravity: float = MISSING  # [m/s^2]
+    rho: float = MISSING  # water density [kg/m^3]
+    volume: float = MISSING  # displaced volume Delta [m^3]
     inertia: InertiaConfig = field(default_factory=InertiaConfig)
-    r_g: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # centre of gravity [m]
-    r_b: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # centre of buoyancy [m]
-    added_mass: list[float] = field(default_factory=lambda: [11.68, 19.87, 43.6, 0.78, 1.53, 0.082])
-    linear_damping: list[float] = field(default_factory=lambda: [22.78, 26.8, 46.87, 1.56, 3.06, 0.82])
-    quadratic_damping: list[float] = field(default_factory=lambda: [22.89, 32.6, 55.6, 2.46, 3.06, 1.23])
-    size: list[float] = field(default_factory=lambda: [0.44, 0.3, 0.19])  # L x W x H [m], for figures
+    # no neutral centre: a vehicle that leaves r_b out is not one whose buoyancy acts at the origin
+    r_g: list[float] = MISSING  # centre of gravity [m]
+    r_b: list[float] = MISSING  # centre of buoyancy [m]
+    added_mass: list[float] = MISSING  # magnitudes X_u_dot ... N_r_dot
+    linear_damping: list[float] = MISSING  # X_u ... N_r
+    quadratic_damping: list[float] = MISSING  # X_uu ... N_rr
+    size: list[float] = MISSING  # L x W x H [m], for figures
     thrusters: ThrusterConfig = field(default_factory=ThrusterConfig)
 
     def check(self) -> Iterator[Violation]:
@@ -161,7 +168,8 @@ class VehicleConfig:
         found += _check_list("size", self.size, 3, "entries must be > 0", lambda a: a > 0)
         yield from found
         # The assembled model is only meaningful once every part of it is valid.
-        if not found and not any(True for _ in self.inertia.check()) and not any(True for _ in self.thrusters.check()):
+        parts = (self.inertia, self.thrusters)
+        if not found and not any(_missing(part) or any(True for _ in part.check()) for part in parts):
             yield from self._check_assembled()
 
     def _check_assembled(self) -> Iterator[Violation]:
@@ -182,9 +190,9 @@ class VehicleConfig:
 class HelixConfig:
     """The helix of Eq. 27 (model.md §3)."""
 
-    radius: float = 2.0  # R [m]
-    period: float = 20.0  # T2 [s]
-    sink_rate: float = 0.1  # v_z [m/s], positive = descending (NED)
+    radius: float = MISSING  # R [m]
+    period: float = MISSING  # T2 [s]
+    sink_rate: float = MISSING  # v_z [m/s], positive = descending (NED)
 
     def check(self) -> Iterator[Violation]:
         yield from _check_positive(self, "radius", "period")
@@ -194,14 +202,16 @@ class HelixConfig:
 
 @dataclass
 class DisturbanceConfig:
-    """tau_d,i = bias_i + sin_amplitude_i sin(sin_frequency_i t) + cos_amplitude_i cos(cos_frequency_i t) (Eq. 28)."""
+    """tau_d,i = bias_i + sin_amplitude_i sin(sin_frequency_i t) + cos_amplitude_i cos(cos_frequency_i t) (Eq. 28).
 
-    name: str = "paper"
-    bias: list[float] = field(default_factory=lambda: [0.4, 0.1, 0.1, 0.4, 0.4, 0.4])
-    sin_amplitude: list[float] = field(default_factory=lambda: [0.4, 0.3, 0.2, 0.2, 0.3, 0.4])
-    sin_frequency: list[float] = field(default_factory=lambda: [0.18, 0.12, 0.18, 0.06, 0.25, 0.18])
-    cos_amplitude: list[float] = field(default_factory=lambda: [0.2, 0.2, 0.3, 0.3, 0.2, 0.3])
-    cos_frequency: list[float] = field(default_factory=lambda: [0.25, 0.18, 0.06, 0.18, 0.12, 0.12])
+    The defaults are no disturbance (a true neutral); disturbance=paper gives Eq. 28's numbers."""
+
+    name: str = "none"
+    bias: list[float] = field(default_factory=lambda: [0.0] * 6)
+    sin_amplitude: list[float] = field(default_factory=lambda: [0.0] * 6)
+    sin_frequency: list[float] = field(default_factory=lambda: [0.0] * 6)
+    cos_amplitude: list[float] = field(default_factory=lambda: [0.0] * 6)
+    cos_frequency: list[float] = field(default_factory=lambda: [0.0] * 6)
 
     def check(self) -> Iterator[Violation]:
         for f in ("bias", "sin_amplitude", "sin_frequency", "cos_amplitude", "cos_frequency"):
@@ -212,7 +222,7 @@ class DisturbanceConfig:
 class NoiseConfig:
     """Gaussian noise (model.md §4): on the measured [eta, nu] (12 channels) and added to tau_d (6)."""
 
-    std: Any = 0.001  # sensor noise std, a number or 12 numbers
+    std: Any = 0.0  # sensor noise std, a number or 12 numbers (noise=paper: ours, the paper gives no size)
     process_std: Any = 0.0  # process noise std on tau_d [N, N m], a number or 6 numbers
 
     def check(self) -> Iterator[Violation]:
@@ -229,16 +239,16 @@ def _check_gains(obj: Any, positive: tuple[str, ...], non_negative: tuple[str, .
 
 @dataclass
 class SMCConfig:
-    """Sliding mode control, constant-rate reaching law (Table 3: lam1 5, xi 0.03, lam 10)."""
+    """Sliding mode control, constant-rate reaching law (gains: controller/smc.yaml, Table 3)."""
 
     name: str = "smc"
-    lam1: Any = 5.0
-    xi: Any = 0.03
-    lam: Any = 10.0
+    lam1: Any = MISSING
+    xi: Any = MISSING
+    lam: Any = MISSING
     switching: Switching = Switching.sign
     width: float = 0.1  # boundary width w of sat(s / w) and tanh(s / w)
     compensation: Compensation = Compensation.feedforward
-    observer_time_constant: Any = field(default_factory=lambda: list(OBSERVER_TIME_CONSTANT))  # T [s], 1 or 6
+    observer_time_constant: Any = MISSING  # T [s], 1 or 6 (controller/*.yaml: ours, model.md §6.6)
     model: VehicleConfig | None = None  # the controller's own vehicle model; null = the plant's
 
     def check(self) -> Iterator[Violation]:
@@ -250,11 +260,11 @@ class SMCConfig:
 class IntegralLawOptions:
     """What IISMC and DIISMC share besides the six parameters (lam1, mu, xi, lam, beta, a)."""
 
-    boundary_layer: Any = 1.0  # Phi of Eq. 13
+    boundary_layer: Any = MISSING  # Phi of Eq. 13
     switching: Switching = Switching.sign
     width: float = 0.1
     compensation: Compensation = Compensation.feedforward
-    observer_time_constant: Any = field(default_factory=lambda: list(OBSERVER_TIME_CONSTANT))  # T [s], 1 or 6
+    observer_time_constant: Any = MISSING  # T [s], 1 or 6 (controller/*.yaml: ours, model.md §6.6)
     model: VehicleConfig | None = None
 
     def check(self) -> Iterator[Violation]:
@@ -264,15 +274,15 @@ class IntegralLawOptions:
 
 @dataclass
 class IISMCConfig(IntegralLawOptions):
-    """Improved integral SMC (Table 3: lam1 5, mu 2, xi 0.03, lam 10, beta 0.03, a 0.2)."""
+    """Improved integral SMC (gains: controller/iismc.yaml, Table 3)."""
 
     name: str = "iismc"
-    lam1: Any = 5.0
-    mu: Any = 2.0
-    xi: Any = 0.03
-    lam: Any = 10.0
-    beta: Any = 0.03
-    a: Any = 0.2
+    lam1: Any = MISSING
+    mu: Any = MISSING
+    xi: Any = MISSING
+    lam: Any = MISSING
+    beta: Any = MISSING
+    a: Any = MISSING
 
     def check(self) -> Iterator[Violation]:
         yield from super().check()
@@ -300,8 +310,8 @@ class DIISMCConfig(IntegralLawOptions):
 class SimConfig:
     """Fixed-step simulation and its divergence limits (model.md §9)."""
 
-    dt: float = 0.01  # Ts [s]
-    duration: float = 20.0  # [s]; evaluation 20 s, training 10 s
+    dt: float = MISSING  # Ts [s] (sim/eval.yaml: Sec. 4's 0.01 s)
+    duration: float = MISSING  # [s] (sim/eval.yaml 20 s, sim/train.yaml 10 s: Sec. 4)
     pitch_limit_deg: float = 85.0  # |theta| at which the episode stops as diverged
     position_limit: float = 5.0  # position-error norm [m] at which it stops as diverged
     eta0: list[float] = field(default_factory=lambda: [0.0] * 6)
@@ -465,11 +475,11 @@ class RewardConfig:
     action change in action units ([-1, 1] per gain). A weight of 0 turns a term off. The paper
     gives no values; env/reward=paper (Eq. 26 alone) and env/reward=tradeoff are ours."""
 
-    chi: Any = field(default_factory=lambda: [0.05] * 6 + [0.1] * 6)  # a number or 12 thresholds
-    kappa: float = 10.0
-    iota: float = 0.1
-    time_bonus: float = 1.0  # k [1/s]
-    penalty: float = 1000.0  # for Omega = 1: an error left its limit or the plant diverged
+    chi: Any = MISSING  # a number or 12 thresholds
+    kappa: float = MISSING
+    iota: float = MISSING
+    time_bonus: float = MISSING  # k [1/s]
+    penalty: float = MISSING  # for Omega = 1: an error left its limit or the plant diverged (Eq. 26: 1000)
     chattering: float = 0.0  # per newton of |u_p[k] - u_p[k-1]| summed over the thrusters
     effort_net: float = 0.0  # per N^2 s of the thrust net of the hover wrench
     gain_rate: float = 0.0  # per unit of |a_t - a_{t-1}| summed over the six actions
@@ -501,12 +511,12 @@ class EnvConfig:
     """The DIISMC tuning environment (model.md §8.1): observation Eq. 25, action onto Table 3's ranges."""
 
     policy_period: int = 1  # control steps per policy step (h = policy_period * dt)
-    # Table 3's DIISMC ranges, in the action order lam1, mu, xi, lam, beta, a.
-    action_low: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.01, 1.0, 0.01, 0.01])
-    action_high: list[float] = field(default_factory=lambda: [10.0, 5.0, 0.05, 10.0, 0.1, 0.5])
-    error_limits: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 0.5, 0.5, 1.0])  # |e| pose
-    obs_scale_e: list[float] = field(default_factory=lambda: [0.1] * 6)  # [m, rad]
-    obs_scale_e_dot: list[float] = field(default_factory=lambda: [0.5] * 6)  # [m/s, rad/s]
+    # the ranges the action maps onto, in the action order lam1, mu, xi, lam, beta, a (env/paper.yaml: Table 3's)
+    action_low: list[float] = MISSING
+    action_high: list[float] = MISSING
+    error_limits: list[float] = MISSING  # |e| pose
+    obs_scale_e: list[float] = MISSING  # [m, rad]
+    obs_scale_e_dot: list[float] = MISSING  # [m/s, rad/s]
     reward: RewardConfig = field(default_factory=RewardConfig)
     randomize: DomainRandomization = field(default_factory=DomainRandomization)
 
@@ -528,22 +538,22 @@ class TrainerConfig:
     """The agent and its training (Table 1 for DDPG; TD3 adds twin critics, delay, smoothing)."""
 
     name: str = "ddpg"
-    actor_hidden: list[int] = field(default_factory=lambda: [128, 64])
-    critic_hidden: list[int] = field(default_factory=lambda: [128, 64])
-    lr_actor: float = 1e-3
-    lr_critic: float = 1e-3
-    gamma: float = 0.99
-    tau: float = 0.005
-    batch_size: int = 128
-    buffer_size: int = 1_000_000
+    actor_hidden: list[int] = MISSING
+    critic_hidden: list[int] = MISSING
+    lr_actor: float = MISSING
+    lr_critic: float = MISSING
+    gamma: float = MISSING
+    tau: float = MISSING
+    batch_size: int = MISSING
+    buffer_size: int = MISSING
     twin_critics: bool = False
     policy_delay: int = 1
     target_noise: float = 0.0
     target_noise_clip: float = 0.5
-    episodes: int = 200
-    warmup_steps: int = 5000  # env steps (experiment=paper_training: 1000)
-    noise_start: float = 0.2
-    noise_end: float = 0.1
+    episodes: int = MISSING
+    warmup_steps: int = MISSING  # env steps (experiment=paper_training: 1000)
+    noise_start: float = MISSING
+    noise_end: float = MISSING
     updates_per_step: int = 1
     threads: int = 1
     checkpoint_every: int = 10  # episodes
@@ -590,11 +600,6 @@ class Direction(enum.Enum):
     maximize = "maximize"
 
 
-# Table 3's DIISMC ranges: what `auvctl tune` searches by default (the controller's own keys only).
-TABLE3_RANGES = {"lam1": [1.0, 10.0], "mu": [0.0, 5.0], "xi": [0.01, 0.05], "lam": [1.0, 10.0],
-                 "beta": [0.01, 0.1], "a": [0.01, 0.5]}
-
-
 @dataclass
 class TuneSettings:
     """Optuna's search of a controller's gains (`auvctl tune`); one trial = one evaluation over
@@ -605,7 +610,7 @@ class TuneSettings:
     study: str | None = None  # the Optuna study's name; null: tune_<controller>_<objective>
     storage: str = "sqlite:///runs/optuna.db"  # where the study lives: the same command resumes it
     sampler_seed: int = 0  # TPE's seed: the same study, seed and trials give the same search
-    search: dict[str, list[float]] = field(default_factory=lambda: {k: list(v) for k, v in TABLE3_RANGES.items()})
+    search: dict[str, list[float]] = MISSING  # tune.yaml: Table 3's DIISMC ranges
     output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
 
     def check(self) -> Iterator[Violation]:
@@ -616,8 +621,8 @@ class TuneSettings:
         if not self.search:
             yield "search", self.search, "must name at least one gain"
         for name, bounds in self.search.items():
-            if name not in TABLE3_RANGES:
-                yield f"search.{name}", bounds, f"not a tunable gain ({', '.join(TABLE3_RANGES)})"
+            if name not in GAIN_NAMES:
+                yield f"search.{name}", bounds, f"not a tunable gain ({', '.join(GAIN_NAMES)})"
             elif (len(bounds) != 2 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
                   or not bounds[0] < bounds[1]):
                 yield f"search.{name}", bounds, "must be [low, high] with low < high"
@@ -645,9 +650,6 @@ class TuneConfig(EvalConfig):
 
 # The statistics a constant-gain front (`auvctl front`) trades off: two of them, both minimized.
 FRONT_OBJECTIVES = ("pose_rms", "mean_std_12", "chattering", "effort_net")
-# What `auvctl front` searches by default: wider than Table 3's ranges in every gain.
-FRONT_RANGES = {"lam1": [0.5, 20.0], "mu": [0.0, 10.0], "xi": [0.001, 0.2], "lam": [0.5, 20.0],
-                "beta": [0.001, 0.3], "a": [0.01, 0.99]}
 GAIN_DOMAINS = {"lam1": "> 0", "mu": ">= 0", "xi": "> 0", "lam": "> 0", "beta": "> 0", "a": "in (0, 1)"}
 DEFAULT_FRONT_TRIALS = 200  # n_trials of `auvctl front` when null and nothing is saved
 
@@ -674,7 +676,7 @@ class FrontSettings:
     study: str | None = None  # null: front_<controller>_<objective 1>_<objective 2>; the same name resumes it
     storage: str = "sqlite:///runs/optuna.db"
     sampler_seed: int = 0
-    search: dict[str, list[float]] = field(default_factory=lambda: {k: list(v) for k, v in FRONT_RANGES.items()})
+    search: dict[str, list[float]] = MISSING  # front.yaml: wider than Table 3's ranges in every gain
     log: list[str] = field(default_factory=lambda: ["lam1", "xi", "lam", "beta"])  # sampled log-uniformly
     save: list[int] = field(default_factory=list)  # completed trials to write as controller=front_<study>_<n>
     output_dir: str = "runs/conf/controller"
@@ -692,8 +694,8 @@ class FrontSettings:
         if not self.search:
             yield "search", self.search, "must name at least one gain"
         for name, bounds in self.search.items():
-            if name not in FRONT_RANGES:
-                yield f"search.{name}", bounds, f"not a searchable gain ({', '.join(FRONT_RANGES)})"
+            if name not in GAIN_NAMES:
+                yield f"search.{name}", bounds, f"not a searchable gain ({', '.join(GAIN_NAMES)})"
             elif (len(bounds) != 2 or not all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
                   or not bounds[0] < bounds[1]):
                 yield f"search.{name}", bounds, "must be [low, high] with low < high"
@@ -778,9 +780,19 @@ class RobustnessConfig(CompareConfig):
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig, "diismc": DIISMCConfig}
 
 
+def _missing(obj: Any) -> list[str]:
+    """The fields of a schema dataclass left MISSING (``???``): built directly, not from a YAML option."""
+    return [f.name for f in dataclasses.fields(obj) if isinstance(getattr(obj, f.name), str)
+            and getattr(obj, f.name) == MISSING]
+
+
 def violations(obj: Any, prefix: str = "") -> Iterator[Violation]:
-    """Every rule ``obj`` (a schema dataclass, nested ones included) breaks, with full keys."""
-    if hasattr(obj, "check"):
+    """Every rule ``obj`` (a schema dataclass, nested ones included) breaks, with full keys; a
+    field left MISSING is one (and its object's own rules, which read every field, wait for it)."""
+    missing = _missing(obj)
+    for name in missing:
+        yield f"{prefix}{name}", MISSING, MISSING_RULE
+    if hasattr(obj, "check") and not missing:
         for name, value, rule in obj.check():
             yield f"{prefix}{name}", value, rule
     for f in dataclasses.fields(obj):
@@ -799,18 +811,21 @@ def validate(obj: Any, prefix: str = "") -> None:
         raise ConfigError(key, value, rule)
 
 
-def build_vehicle(config: Any = None, checked: bool = True, key: str = "vehicle") -> AUV:
-    """The :class:`~auvctl.vehicle.AUV` of a VehicleConfig, or of a DictConfig/dict of one (None:
-    Table 2's); invalid values raise ConfigError naming ``key.<field>`` (``checked=False``: the
-    caller has checked them)."""
+def build_vehicle(config: Any, checked: bool = True, key: str = "vehicle") -> AUV:
+    """The :class:`~auvctl.vehicle.AUV` of a VehicleConfig, or of a DictConfig/dict of one (Table 2's:
+    :func:`auvctl.compose.paper_vehicle`); invalid values raise ConfigError naming ``key.<field>``
+    (``checked=False``: the caller has checked them)."""
     from omegaconf import OmegaConf
 
     from auvctl.vehicle import AUV
 
-    if config is None:
-        config = VehicleConfig()
-    elif not isinstance(config, VehicleConfig):
-        config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(VehicleConfig), config))
+    if not isinstance(config, VehicleConfig):
+        from omegaconf.errors import MissingMandatoryValue
+
+        try:
+            config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(VehicleConfig), config))
+        except MissingMandatoryValue as exc:  # a partial vehicle: the schema fills in no numbers
+            raise ConfigError(f"{key}.{exc.full_key}", MISSING, MISSING_RULE) from None
     if checked:
         validate(config, f"{key}.")
     return AUV(config)

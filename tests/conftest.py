@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvctl.schema import build_vehicle
+from auvctl.compose import paper_vehicle
 from auvctl.vehicle import AUV
 
 
 @pytest.fixture(scope="session")
 def auv() -> AUV:
-    return build_vehicle()
+    return paper_vehicle()
 
 
 @pytest.fixture()

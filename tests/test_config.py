@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from importlib import resources
 
 import pytest
@@ -146,13 +147,15 @@ def test_unknown_key_and_option_are_refused():
 
 
 def test_several_bad_fields_are_all_reported_without_crashing():
-    from auvctl.schema import VehicleConfig, violations
+    from auvctl.compose import option_config
+    from auvctl.schema import violations
 
-    found = {key for key, _, _ in violations(VehicleConfig(added_mass=[1.0, 2.0], mass=float("inf")), "vehicle.")}
+    table2 = option_config("vehicle", "paper")
+    bad = dataclasses.replace(table2, added_mass=[1.0, 2.0], mass=float("inf"))
+    found = {key for key, _, _ in violations(bad, "vehicle.")}
     assert {"vehicle.mass", "vehicle.added_mass"} <= found
-    from auvctl.schema import InertiaConfig
 
-    keys = [key for key, _, _ in violations(InertiaConfig(ixx=float("inf")))]
+    keys = [key for key, _, _ in violations(dataclasses.replace(table2.inertia, ixx=float("inf")))]
     assert keys == ["ixx"]
 
 

@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from auvctl import simulate
+from auvctl.compose import controller_options
 from auvctl.control import IISMC, Controller
 from auvctl.control.sliding_mode import (
     BETA,
@@ -21,7 +22,12 @@ from auvctl.control.sliding_mode import (
 from auvctl.sim import build, run_batch, run_episode
 from auvctl.vehicle.kinematics import J
 
-IISMC_TABLE3 = dict(lam1=5.0, mu=2.0, xi=0.03, lam=10.0, beta=0.03, a=0.2, layer=1.0)
+
+@pytest.fixture(scope="module")
+def iismc_gains() -> dict[str, float]:
+    """The IISMC law's numbers of controller/iismc.yaml (Table 3), with Phi as ``layer``."""
+    options = controller_options("iismc")
+    return {**{k: options[k] for k in ("lam1", "mu", "xi", "lam", "beta", "a")}, "layer": options["boundary_layer"]}
 QUIET = ("disturbance=none", "noise=none")
 
 
@@ -40,10 +46,10 @@ def iismc_scalar_ode(t, y, p):
     return [e_dot, (rl - p["lam"] * e_dot - p["mu"] * g) / p["lam1"], g]
 
 
-def test_iismc_linearization_is_hurwitz():
+def test_iismc_linearization_is_hurwitz(iismc_gains):
     # Inside the layer and |e| < beta, G(e) ~ (pi/2) e and each DOF obeys
     # lam1 e''' + (lam + xi lam1) e'' + (lam + xi lam + mu pi/2) e' + xi mu (pi/2) e = 0.
-    p = IISMC_TABLE3
+    p = iismc_gains
     k = math.pi / 2
     roots = np.roots([p["lam1"], p["lam"] + p["xi"] * p["lam1"], p["lam"] + p["xi"] * p["lam"] + p["mu"] * k,
                       p["xi"] * p["mu"] * k])
@@ -52,7 +58,7 @@ def test_iismc_linearization_is_hurwitz():
 
 
 @pytest.mark.parametrize("dt", [0.01, 0.005])
-def test_iismc_decouples_into_the_scalar_error_dynamics(dt):
+def test_iismc_decouples_into_the_scalar_error_dynamics(dt, iismc_gains):
     """With the plant's own model and no disturbance, computed torque leaves six independent
     scalar loops; the 6-DOF episode matches each (solved by scipy) to O(dt) (thrust held per step)."""
     _, scenario, _ = build("controller=iismc", *QUIET)
@@ -60,7 +66,7 @@ def test_iismc_decouples_into_the_scalar_error_dynamics(dt):
     assert ep.status == "completed"
     e, e_dot = ep.errors[:, :6], error_rates(ep, scenario.trajectory)
     for i in range(6):
-        sol = solve_ivp(iismc_scalar_ode, (0, 20), [e[0, i], e_dot[0, i], 0.0], t_eval=ep.t, args=(IISMC_TABLE3,),
+        sol = solve_ivp(iismc_scalar_ode, (0, 20), [e[0, i], e_dot[0, i], 0.0], t_eval=ep.t, args=(iismc_gains,),
                         rtol=1e-10, atol=1e-12, method="DOP853")
         deviation = np.max(np.abs(sol.y[0] - e[:, i]))
         assert deviation < 0.7 * dt, (i, deviation)
@@ -185,7 +191,7 @@ def test_batch_equals_loop():
     x0[3, 0] = 0.2
     batch = run_batch(scenario, ctrl, seeds=seeds, gains=gains, x0=x0, chunk=3)
     for b in range(4):
-        member = IISMC(scenario.plant.model, scenario.dt, lam=gains[b, LAM], disturbance=scenario.disturbance)
+        member = IISMC.paper(scenario.plant.model, scenario.dt, lam=gains[b, LAM], disturbance=scenario.disturbance)
         scenario.sim.eta0 = list(x0[b, :6])
         single = run_episode(scenario, member, seed=seeds[b])
         np.testing.assert_array_equal(batch.member_metrics(b).to_numpy(), single.metrics().to_numpy())
@@ -277,9 +283,9 @@ def test_feedforward_uses_the_disturbance_the_controller_was_given():
     from auvctl.scenario.disturbance import SinusoidalDisturbance
 
     _, scenario, _ = build("controller=iismc", "sim.duration=2", "noise=none")
-    told_nothing = IISMC(scenario.plant.model, scenario.dt, disturbance=SinusoidalDisturbance.none())
+    told_nothing = IISMC.paper(scenario.plant.model, scenario.dt, disturbance=SinusoidalDisturbance.none())
     unaware = simulate("controller=iismc", "sim.duration=2", "noise=none", "controller.compensation=none")
     ep = run_episode(scenario, told_nothing)
     np.testing.assert_array_equal(ep.tau, unaware.tau)
     with pytest.raises(ValueError, match="feedforward needs the disturbance"):
-        IISMC(scenario.plant.model, scenario.dt)
+        IISMC.paper(scenario.plant.model, scenario.dt)

@@ -2,23 +2,31 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
 
+from auvctl.compose import option_config  # noqa: E402
 from auvctl.rl.ddpg import Agent, ReplayBuffer  # noqa: E402
 from auvctl.schema import TrainerConfig  # noqa: E402
 
 torch.set_num_threads(1)
 
 
+def ddpg(**changes) -> TrainerConfig:
+    """conf/trainer/ddpg.yaml (Table 1) with ``changes``."""
+    return dataclasses.replace(option_config("trainer", "ddpg"), **changes)
+
+
 def small(**kw) -> TrainerConfig:
-    return TrainerConfig(**{"actor_hidden": [16, 16], "critic_hidden": [16, 16], "batch_size": 8, **kw})
+    return ddpg(**{"actor_hidden": [16, 16], "critic_hidden": [16, 16], "batch_size": 8, **kw})
 
 
 def test_architecture_follows_the_paper():
-    agent = Agent(TrainerConfig())
+    agent = Agent(ddpg())
     shapes = [tuple(p.shape) for p in agent.actor.parameters()]
     assert shapes == [(128, 36), (128,), (64, 128), (64,), (6, 64), (6,)]
     critic = agent.critics[0]
@@ -110,7 +118,7 @@ def test_same_seed_same_result():
 def test_act_is_the_actors_forward_pass_after_updates_and_loads():
     """act() runs the actor in numpy on views of its weights: they must follow every in-place
     change (optimiser steps, load_state_dict)."""
-    agent = Agent(TrainerConfig(), seed=1)
+    agent = Agent(ddpg(), seed=1)
     obs = np.random.default_rng(0).normal(size=(5, 36)).astype(np.float32)
 
     def torch_forward():
@@ -123,7 +131,7 @@ def test_act_is_the_actors_forward_pass_after_updates_and_loads():
     for _ in range(3):
         agent.update(batch)
     np.testing.assert_allclose(agent.act(obs), torch_forward(), rtol=1e-5, atol=1e-6)
-    agent.actor.load_state_dict(Agent(TrainerConfig(), seed=2).actor.state_dict())
+    agent.actor.load_state_dict(Agent(ddpg(), seed=2).actor.state_dict())
     np.testing.assert_allclose(agent.act(obs), torch_forward(), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(agent.act(obs[0]), torch_forward()[0], rtol=1e-5, atol=1e-6)
 
@@ -165,7 +173,7 @@ def autograd_update(agent: Agent, batch: tuple[torch.Tensor, ...]) -> tuple[list
 @pytest.mark.parametrize("twin", [False, True])
 def test_hand_written_gradients_equal_autograds(twin):
     """The update's chain rule, written out, gives autograd's gradients for both losses."""
-    agent = Agent(TrainerConfig(twin_critics=twin, target_noise=0.0), seed=3)
+    agent = Agent(ddpg(twin_critics=twin, target_noise=0.0), seed=3)
     gen = torch.Generator().manual_seed(0)
     batch = (torch.randn(128, 36, generator=gen), torch.rand(128, 6, generator=gen) * 2 - 1,
              torch.randn(128, generator=gen), torch.randn(128, 36, generator=gen),

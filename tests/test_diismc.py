@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvctl.compose import compose_config
+from auvctl.compose import compose_config, option_config
 from auvctl.control.diismc import (
     ACTION_ROWS,
     DIISMC,
@@ -21,8 +21,8 @@ from auvctl.errors import ConfigError
 from auvctl.sim import Scenario
 from auvctl.sim.runner import _run_python_controller, run_batch
 
-LOW = np.array([1.0, 0.0, 0.01, 1.0, 0.01, 0.01])
-HIGH = np.array([10.0, 5.0, 0.05, 10.0, 0.1, 0.5])
+TABLE3_ENV = option_config("env", "paper")  # the action onto Table 3's DIISMC ranges
+LOW, HIGH = np.array(TABLE3_ENV.action_low), np.array(TABLE3_ENV.action_high)
 
 
 def random_policy(period: int = 1, seed: int = 0, hidden=(128, 64)) -> GainPolicy:
@@ -58,11 +58,10 @@ def test_numpy_policy_is_the_torch_actor():
     import torch
 
     from auvctl.rl.ddpg import Actor
-    from auvctl.schema import EnvConfig
 
     torch.manual_seed(0)
     actor = Actor(36, 6, (128, 64))
-    policy = GainPolicy.from_actor(actor, EnvConfig(), dt=0.01)
+    policy = GainPolicy.from_actor(actor, TABLE3_ENV, dt=0.01)
     obs = np.random.default_rng(2).normal(size=(7, 36)).astype(np.float32)
     with torch.no_grad():
         expected = actor(torch.from_numpy(obs)).numpy()
@@ -126,7 +125,7 @@ def test_policy_trained_at_another_time_step_is_refused(scenario, tmp_path):
     policy = random_policy()
     policy.dt = 0.02
     with pytest.raises(ConfigError, match="trained at dt = 0.02"):
-        DIISMC(policy, scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
+        DIISMC.paper(policy, scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
     # the message names the policy as the user gave it, not the source its metadata records
     policy.meta = {"source": "runs:/0123/policy"}
     path = str(policy.save(tmp_path / "coarse.npz"))
@@ -143,7 +142,8 @@ def test_policy_trained_at_another_time_step_is_refused(scenario, tmp_path):
 def test_compiled_diismc_equals_its_python_reference(scenario, period):
     """The batched path (compiled Eq. 25, batched policy, compiled law) against DIISMC.command
     step by step: the same episode to rounding, with sensor noise and a policy that moves."""
-    controller = DIISMC(random_policy(period), scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
+    controller = DIISMC.paper(random_policy(period), scenario.plant.model, scenario.dt,
+                              disturbance=scenario.disturbance)
     batch = run_batch(scenario, controller, seeds=[0, 1], record=True)
     python = _run_python_controller(scenario, controller, seed=0)
     assert batch.status[0] == python.status == "completed"
@@ -155,9 +155,9 @@ def test_compiled_diismc_equals_its_python_reference(scenario, period):
 def test_a_constant_policy_is_iismc_with_those_gains(scenario):
     action = np.array([-0.5, 0.2, 0.0, 0.9, -0.3, 0.1])
     lam1, mu, xi, lam, beta, a = gains_from_action(action, LOW, HIGH)
-    diismc = DIISMC(constant_policy(action), scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
-    iismc = IISMC(scenario.plant.model, scenario.dt, lam1=lam1, mu=mu, xi=xi, lam=lam, beta=beta, a=a,
-                  disturbance=scenario.disturbance)
+    diismc = DIISMC.paper(constant_policy(action), scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
+    iismc = IISMC.paper(scenario.plant.model, scenario.dt, lam1=lam1, mu=mu, xi=xi, lam=lam, beta=beta, a=a,
+                        disturbance=scenario.disturbance)
     tuned = run_batch(scenario, diismc, seeds=[3], record=True).episodes[0]
     fixed = run_batch(scenario, iismc, seeds=[3], record=True).episodes[0]
     np.testing.assert_allclose(tuned.eta, fixed.eta, rtol=0, atol=1e-12)
@@ -167,7 +167,7 @@ def test_a_constant_policy_is_iismc_with_those_gains(scenario):
 
 
 def test_run_batch_refuses_gains_for_diismc(scenario):
-    controller = DIISMC(random_policy(), scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
+    controller = DIISMC.paper(random_policy(), scenario.plant.model, scenario.dt, disturbance=scenario.disturbance)
     with pytest.raises(ValueError, match="policy"):
         run_batch(scenario, controller, gains=np.zeros((1, 9, 6)))
 
@@ -187,8 +187,7 @@ def test_the_shipped_policy_is_a_schedule_and_paper_eq26_the_corner():
         controller = build_controller(cfg.controller, sc)
         gains[name] = run_episode(sc, controller, seed=0).gains
         assert controller.period == (10 if name == "shipped" else 1)
-    corner = np.array([1.0, 5.0, 0.01, 10.0, 0.01, 0.5])
+    corner = np.where([False, True, False, True, False, True], HIGH, LOW)  # stiffest: low lam1, xi, beta
     np.testing.assert_allclose(gains["paper_eq26"], np.broadcast_to(corner, gains["paper_eq26"].shape), atol=1e-6)
-    moved = np.ptp(gains["shipped"], axis=0) / (np.array([10.0, 5.0, 0.05, 10.0, 0.1, 0.5]) -
-                                                 np.array([1.0, 0.0, 0.01, 1.0, 0.01, 0.01]))
+    moved = np.ptp(gains["shipped"], axis=0) / (HIGH - LOW)
     assert np.sum(moved > 0.5) >= 3, moved  # at least three gains sweep over half of their range

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from auvctl.compose import option_config
 from auvctl.scenario.disturbance import SinusoidalDisturbance
-from auvctl.schema import DisturbanceConfig
 from auvctl.sim.integrator import rk4_step_into
 from auvctl.sim.plant import new_plant_scratch, state_derivative_into
 
 
 @pytest.fixture(scope="module")
 def paper_disturbance() -> SinusoidalDisturbance:
-    d = DisturbanceConfig()
+    d = option_config("disturbance", "paper")  # Eq. 28
     return SinusoidalDisturbance(d.bias, d.sin_amplitude, d.sin_frequency, d.cos_amplitude, d.cos_frequency)
 
 

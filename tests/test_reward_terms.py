@@ -78,17 +78,17 @@ def test_the_paper_preset_is_eq26_alone():
 
 
 def test_the_decision_period_holds_the_gains():
-    from auvctl.compose import compose_config
+    from auvctl.compose import compose_config, option_config
     from auvctl.control.diismc import DIISMC, GainPolicy
     from auvctl.sim import Scenario, run_episode
 
+    table3 = option_config("env", "paper")
     cfg = compose_config("eval", ["experiment=paper_table4", "sim.duration=1"])
     sc = Scenario.from_config(cfg)
     rng = np.random.default_rng(0)
     weights = [rng.normal(0, 0.5, s) for s in ((8, 36), (8,), (8, 8), (8,), (6, 8), (6,))]
-    policy = GainPolicy(weights, np.full(36, 0.1), [1, 0, 0.01, 1, 0.01, 0.01], [10, 5, 0.05, 10, 0.1, 0.5], 10,
-                        sc.dt)
-    ep = run_episode(sc, DIISMC(policy, sc.plant.model, sc.dt, disturbance=sc.disturbance), seed=1)
+    policy = GainPolicy(weights, np.full(36, 0.1), table3.action_low, table3.action_high, 10, sc.dt)
+    ep = run_episode(sc, DIISMC.paper(policy, sc.plant.model, sc.dt, disturbance=sc.disturbance), seed=1)
     blocks = ep.gains[:100].reshape(10, 10, 6)
     assert np.all(blocks == blocks[:, :1, :])  # constant within each policy period
     assert np.any(np.diff(blocks[:, 0, :], axis=0) != 0)  # and the policy does move them

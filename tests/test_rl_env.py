@@ -33,10 +33,13 @@ def test_spaces(env):
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
 
 
-def test_action_maps_onto_table3_ranges(env):
-    np.testing.assert_allclose(env.gains_from_action(-np.ones(6)), [1.0, 0.0, 0.01, 1.0, 0.01, 0.01])
-    np.testing.assert_allclose(env.gains_from_action(np.ones(6)), [10.0, 5.0, 0.05, 10.0, 0.1, 0.5])
-    np.testing.assert_allclose(env.gains_from_action(np.zeros(6)), [5.5, 2.5, 0.03, 5.5, 0.055, 0.255])
+def test_action_maps_onto_the_configured_ranges(env):
+    """Onto env.action_low/high (Table 3's DIISMC ranges, test_paper_numbers pins them)."""
+    low, high = np.array(env.config.env.action_low), np.array(env.config.env.action_high)
+    assert np.all(high > low)
+    np.testing.assert_allclose(env.gains_from_action(-np.ones(6)), low)
+    np.testing.assert_allclose(env.gains_from_action(np.ones(6)), high)
+    np.testing.assert_allclose(env.gains_from_action(np.zeros(6)), (low + high) / 2)
     np.testing.assert_allclose(env.gains_from_action(3 * np.ones(6)), env.gains_from_action(np.ones(6)))
 
 

@@ -2,17 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("gymnasium")
 
+from auvctl.compose import option_config  # noqa: E402
 from auvctl.rl import TrackingEnv  # noqa: E402
 from auvctl.rl.train import Trainer  # noqa: E402
-from auvctl.schema import TrainerConfig  # noqa: E402
 
-SETTINGS = TrainerConfig(actor_hidden=[16, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=500, episodes=4,
+
+def ddpg(**changes):
+    """conf/trainer/ddpg.yaml (Table 1) with ``changes``."""
+    return dataclasses.replace(option_config("trainer", "ddpg"), **changes)
+
+
+SETTINGS = ddpg(actor_hidden=[16, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=500, episodes=4,
                          warmup_steps=20)
 
 
@@ -26,7 +34,7 @@ def actor_params(trainer: Trainer) -> list[np.ndarray]:
 
 def test_noise_decays_from_0_2_to_0_1():
     t = Trainer.__new__(Trainer)
-    t.settings = TrainerConfig(episodes=200)
+    t.settings = ddpg(episodes=200)
     assert t.noise_sigma(0) == pytest.approx(0.2)
     assert t.noise_sigma(199) == pytest.approx(0.1)
     assert t.noise_sigma(99) == pytest.approx(0.2 - 0.1 * 99 / 199)
@@ -126,12 +134,12 @@ def test_a_checkpoint_of_another_agent_is_refused(tmp_path):
     trainer = make_trainer()
     trainer.train(2)
     trainer.save(tmp_path / "c.pt")
-    wide = TrainerConfig(actor_hidden=[32, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=500, episodes=4,
+    wide = ddpg(actor_hidden=[32, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=500, episodes=4,
                          warmup_steps=20)
     other = Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), wide, seed=7)
     with pytest.raises(CheckpointError, match="not a checkpoint of this trainer"):
         other.load(tmp_path / "c.pt")
-    small = TrainerConfig(actor_hidden=[16, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=10, episodes=4,
+    small = ddpg(actor_hidden=[16, 16], critic_hidden=[16, 16], batch_size=16, buffer_size=10, episodes=4,
                           warmup_steps=20)
     with pytest.raises(CheckpointError, match="does not fit"):
         Trainer(TrackingEnv(("sim.duration=0.3", "env.policy_period=2")), small, seed=7).load(tmp_path / "c.pt")

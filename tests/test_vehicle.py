@@ -2,16 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from auvctl.schema import VehicleConfig, build_vehicle
+from auvctl.compose import option_config
+from auvctl.schema import build_vehicle
 from auvctl.vehicle import AUV
 from auvctl.vehicle.kinematics import J, J_dot
 from auvctl.vehicle.kinetics import skew
 from auvctl.vehicle.thrusters import thruster_matrix
+
+
+def paper_config(**changes):
+    """conf/vehicle/paper.yaml (Table 2) with ``changes``."""
+    return dataclasses.replace(option_config("vehicle", "paper"), **changes)
 
 
 def random_states(rng, n=50):
@@ -24,17 +31,18 @@ def test_mass_matrix_symmetric_positive_definite(auv):
     m = auv.mass_matrix()
     np.testing.assert_allclose(m, m.T, atol=0)
     assert np.all(np.linalg.eigvalsh(m) > 0)
-    # Rigid body plus added mass on the diagonal: 10 + 11.68 in surge, 0.01 + 0.78 in roll.
-    assert m[0, 0] == pytest.approx(21.68)
-    assert m[3, 3] == pytest.approx(0.79)
-    assert m[3, 4] == pytest.approx(-0.0032)  # products of inertia enter with a minus sign
+    cfg = auv.config
+    # Rigid body plus added mass on the diagonal: m + X_u_dot in surge, I_xx + K_p_dot in roll.
+    assert m[0, 0] == pytest.approx(cfg.mass + cfg.added_mass[0])
+    assert m[3, 3] == pytest.approx(cfg.inertia.ixx + cfg.added_mass[3])
+    assert m[3, 4] == pytest.approx(-cfg.inertia.ixy) and cfg.inertia.ixy > 0  # products enter with a minus sign
 
 
 def test_mass_matrix_with_offset_centre_of_gravity_stays_symmetric():
-    cfg = VehicleConfig(r_g=[0.01, -0.02, 0.03])
+    cfg = paper_config(r_g=[0.01, -0.02, 0.03])
     m = AUV(cfg).mass_matrix()
     np.testing.assert_allclose(m, m.T, atol=1e-15)
-    np.testing.assert_allclose(m[:3, 3:], -10.0 * skew(np.array([0.01, -0.02, 0.03])))
+    np.testing.assert_allclose(m[:3, 3:], -cfg.mass * skew(np.array([0.01, -0.02, 0.03])))
 
 
 def test_coriolis_is_skew_in_the_quadratic_form(auv, rng):
@@ -55,7 +63,8 @@ def test_damping_dissipates(auv, rng):
 
 def test_restoring_vanishes_when_neutral_with_coinciding_centres(rng):
     # B = W: choose the volume so that rho g Delta = m g; centres both at (0.01, 0, 0.02).
-    cfg = VehicleConfig(volume=10.0 / 1040.0, r_g=[0.01, 0.0, 0.02], r_b=[0.01, 0.0, 0.02])
+    table2 = option_config("vehicle", "paper")
+    cfg = paper_config(volume=table2.mass / table2.rho, r_g=[0.01, 0.0, 0.02], r_b=[0.01, 0.0, 0.02])
     auv = AUV(cfg)
     eta, _ = random_states(rng)
     np.testing.assert_allclose(auv.restoring(eta), 0.0, atol=1e-12)
@@ -64,12 +73,15 @@ def test_restoring_vanishes_when_neutral_with_coinciding_centres(rng):
 def test_net_buoyancy_of_table2(auv):
     assert auv.buoyancy - auv.weight == pytest.approx(49.83, abs=0.01)
     g0 = auv.restoring(np.zeros(6))
-    np.testing.assert_allclose(g0, [0, 0, 1040 * 9.81 * 0.0145 - 98.1, 0, 0, 0], atol=1e-9)  # W - B on -z: pushes up
+    cfg = auv.config
+    lift = (cfg.rho * cfg.volume - cfg.mass) * cfg.gravity
+    np.testing.assert_allclose(g0, [0, 0, lift, 0, 0, 0], atol=1e-9)  # W - B on -z: pushes up
 
 
 def test_restoring_moments_with_metacentric_height():
     # Centre of buoyancy 2 cm above gravity (NED: smaller z): roll moment -z_b B sin(phi) (righting).
-    cfg = VehicleConfig(volume=10.0 / 1040.0, r_g=[0, 0, 0.0], r_b=[0, 0, -0.02])
+    table2 = option_config("vehicle", "paper")
+    cfg = paper_config(volume=table2.mass / table2.rho, r_g=[0, 0, 0.0], r_b=[0, 0, -0.02])
     auv = AUV(cfg)
     phi = 0.3
     g = auv.restoring(np.array([0, 0, 0, phi, 0, 0]))
@@ -158,8 +170,13 @@ def test_from_config_accepts_dictconfig_and_validates():
 
     from auvctl.errors import ConfigError
 
-    auv = build_vehicle(OmegaConf.create({"mass": 12.0}))
-    assert auv.mass_matrix()[0, 0] == pytest.approx(12.0 + 11.68)
-    assert build_vehicle({"name": "x"}).weight == pytest.approx(98.1)
+    table2 = OmegaConf.structured(option_config("vehicle", "paper"))
+    auv = build_vehicle(OmegaConf.merge(table2, {"mass": 12.0}))
+    assert auv.mass_matrix()[0, 0] == pytest.approx(12.0 + table2.added_mass[0])
+    assert build_vehicle(OmegaConf.to_container(table2)).weight == pytest.approx(table2.mass * table2.gravity)
     with pytest.raises(ConfigError, match=r"vehicle\.mass=-1\.0: must be > 0"):
-        build_vehicle({"mass": -1.0})
+        build_vehicle(OmegaConf.merge(table2, {"mass": -1.0}))
+    # a partial vehicle is not completed with anyone's numbers: the key it lacks is named
+    with pytest.raises(ConfigError, match=r"^controller\.model\.added_mass='\?\?\?': must be given"):
+        build_vehicle(OmegaConf.masked_copy(table2, [k for k in table2 if k != "added_mass"]),
+                      key="controller.model")

@@ -115,8 +115,10 @@ class DIISMC(IISMC):
     same law step by step in Python (the reference implementation the tests compare with).
     """
 
-    def __init__(self, policy: GainPolicy, model, dt: float, boundary_layer: float = 1.0, source: str | None = None,
-                 **kwargs: Any) -> None:
+    config_option = "diismc"  # DIISMC.paper(policy, model, dt, ...): Phi and the options of controller/diismc.yaml
+
+    def __init__(self, policy: GainPolicy, model, dt: float, *, boundary_layer: float | list[float],
+                 source: str | None = None, **kwargs: Any) -> None:
         """``source``: what the user named the policy by (controller.policy), for error messages."""
         if abs(policy.dt - dt) > 1e-12:
             raise ConfigError("controller.policy", source or policy.meta.get("source", "policy"),

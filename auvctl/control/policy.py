@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from auvctl.errors import ArtifactError, ConfigError
+from auvctl.options import GAIN_NAMES
 
-ACTION_NAMES = ("lam1", "mu", "xi", "lam", "beta", "a")
+ACTION_NAMES = GAIN_NAMES
 OBS_SIZE = 36
 ACT_SIZE = 6
 POLICY_FILE = "policy.npz"

@@ -12,17 +12,21 @@ so that the commanded error acceleration is
 
 and the force is computed torque, tau = M nu_dot_cmd + C nu + D nu + g - tau_d_hat (Eq. 15).
 SMC is the case mu = 0, a = 0, Phi = 0, c = 0 (constant-rate reaching law s_dot = -xi sw(s));
-IISMC is c = 1 with Table 3's mu, beta, a and Phi = 1. tau_d_hat is zero, the true Eq. 28
+IISMC is c = 1 with mu, beta, a and Phi > 0. tau_d_hat is zero, the true Eq. 28
 value or a disturbance observer's estimate (``compensation``, :mod:`auvctl.control.observer`).
 The numbers, the observer's time constants T included, live in one (10, 6) gain array whose
 rows are indexed by the constants below, so that a batch of controllers is one (B, 10, 6)
 array and DIISMC can rewrite the gains between policy steps.
+
+The classes take every gain as a required keyword: the paper's values (Table 3) live in
+``conf/controller/*.yaml`` alone, and ``SMC.paper(model, dt)`` / ``IISMC.paper(model, dt)`` read
+them from there (:func:`auvctl.compose.controller_options`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -34,7 +38,7 @@ from auvctl.control.observer import (
 )
 from auvctl.control.tracking_error import tracking_errors_into
 from auvctl.jit import inline_njit
-from auvctl.options import OBSERVER_TIME_CONSTANT, Compensation, Switching
+from auvctl.options import Compensation, Switching
 from auvctl.scenario.disturbance import (
     DisturbanceParams,
     SinusoidalDisturbance,
@@ -217,6 +221,8 @@ class SlidingModeController(Controller):
     as applied as commanded.
     """
 
+    config_option = ""  # the conf/controller option holding this law's numbers (see :meth:`paper`)
+
     def __init__(
         self, gains: np.ndarray, model: VehicleModel, dt: float,
         switching: Switching = Switching.sign,
@@ -224,6 +230,8 @@ class SlidingModeController(Controller):
         disturbance: SinusoidalDisturbance | None = None,
     ) -> None:
         self.gains = np.ascontiguousarray(gains, dtype=np.float64).reshape(N_GAIN_ROWS, 6)
+        if Compensation(compensation) == Compensation.observer and np.isnan(self.gains[OBSERVER_TIME]).any():
+            raise ValueError("compensation=observer needs the observer's time constants (observer_time_constant=...)")
         self.model = model
         self.dt = float(dt)
         self.switching = Switching(switching)
@@ -239,15 +247,29 @@ class SlidingModeController(Controller):
         self._started = False
         self._pending: np.ndarray | None = None  # a command the observer has not integrated yet
 
+    @classmethod
+    def paper(cls, *args: Any, **options: Any) -> SlidingModeController:
+        """This law with the numbers of ``conf/controller/<config_option>.yaml`` (Table 3's gains,
+        whose one home that file is); ``options`` override any of them or add the rest
+        (``disturbance=...``, ``compensation=...``). ``IISMC.paper(model, dt, disturbance=d)``."""
+        if not cls.config_option:
+            raise TypeError(f"{cls.__name__} has no controller option of its own to read numbers from")
+        from auvctl.compose import controller_options
+
+        return cls(*args, **{**controller_options(cls.config_option), **options})
+
     @staticmethod
     def gain_array(
         lam: float | list[float], lam1: float | list[float], xi: float | list[float],
         mu: float | list[float] = 0.0, beta: float | list[float] = 1.0, power: float | list[float] = 0.0,
         layer: float | list[float] = 0.0, error_feedback: float = 0.0, width: float | list[float] = 0.1,
-        observer_time_constant: float | tuple[float, ...] | list[float] = OBSERVER_TIME_CONSTANT,
+        observer_time_constant: float | tuple[float, ...] | list[float] | None = None,
     ) -> np.ndarray:
-        """The (10, 6) gain array; scalars apply to every DOF."""
-        rows = [lam, lam1, mu, xi, beta, power, layer, error_feedback, width, observer_time_constant]
+        """The (10, 6) gain array; scalars apply to every DOF. The defaults are those that make
+        a term vanish (mu = 0, a = 0, Phi = 0, c = 0: the SMC law), not tuned numbers; without
+        ``observer_time_constant`` its row is NaN, which only compensation=observer would read."""
+        observer = math.nan if observer_time_constant is None else observer_time_constant
+        rows = [lam, lam1, mu, xi, beta, power, layer, error_feedback, width, observer]
         return np.stack([_per_dof(r) for r in rows])
 
     @property
@@ -291,28 +313,34 @@ class SlidingModeController(Controller):
 
 
 class SMC(SlidingModeController):
-    """Sliding mode control with the constant-rate reaching law s_dot = -xi sw(s) (paper Eqs. 4-7)."""
+    """Sliding mode control with the constant-rate reaching law s_dot = -xi sw(s) (paper Eqs. 4-7);
+    ``SMC.paper(model, dt, ...)``: Table 3's gains from conf/controller/smc.yaml."""
+
+    config_option = "smc"
 
     def __init__(
-        self, model: VehicleModel, dt: float, lam1: float | list[float] = 5.0, xi: float | list[float] = 0.03,
-        lam: float | list[float] = 10.0, switching: Switching = Switching.sign, width: float = 0.1,
+        self, model: VehicleModel, dt: float, *, lam1: float | list[float], xi: float | list[float],
+        lam: float | list[float], switching: Switching = Switching.sign, width: float = 0.1,
         compensation: Compensation = Compensation.feedforward, disturbance: SinusoidalDisturbance | None = None,
-        observer_time_constant: float | tuple[float, ...] | list[float] = OBSERVER_TIME_CONSTANT,
+        observer_time_constant: float | tuple[float, ...] | list[float] | None = None,
     ) -> None:
         gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, width=width, observer_time_constant=observer_time_constant)
         super().__init__(gains, model, dt, switching, compensation, disturbance)
 
 
 class IISMC(SlidingModeController):
-    """Improved integral SMC (paper Eqs. 8-15) with Table 3's representative gains as defaults."""
+    """Improved integral SMC (paper Eqs. 8-15); ``IISMC.paper(model, dt, ...)``: Table 3's
+    representative gains from conf/controller/iismc.yaml."""
+
+    config_option = "iismc"
 
     def __init__(
-        self, model: VehicleModel, dt: float, lam1: float | list[float] = 5.0, mu: float | list[float] = 2.0,
-        xi: float | list[float] = 0.03, lam: float | list[float] = 10.0, beta: float | list[float] = 0.03,
-        a: float | list[float] = 0.2, boundary_layer: float | list[float] = 1.0,
+        self, model: VehicleModel, dt: float, *, lam1: float | list[float], mu: float | list[float],
+        xi: float | list[float], lam: float | list[float], beta: float | list[float],
+        a: float | list[float], boundary_layer: float | list[float],
         switching: Switching = Switching.sign, width: float = 0.1,
         compensation: Compensation = Compensation.feedforward, disturbance: SinusoidalDisturbance | None = None,
-        observer_time_constant: float | tuple[float, ...] | list[float] = OBSERVER_TIME_CONSTANT,
+        observer_time_constant: float | tuple[float, ...] | list[float] | None = None,
     ) -> None:
         gains = self.gain_array(lam=lam, lam1=lam1, xi=xi, mu=mu, beta=beta, power=a, layer=boundary_layer,
                                 error_feedback=1.0, width=width, observer_time_constant=observer_time_constant)

@@ -1,7 +1,4 @@
-# Noise-free measurement and process.
+# Noise-free measurement and process: the schema's neutral zeros.
 defaults:
   - /schema/noise@_here_: noise
   - _self_
-
-std: 0.0
-process_std: 0.0

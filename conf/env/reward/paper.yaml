@@ -1,5 +1,5 @@
 # @package env
-# Eq. 26 exactly (printed conditions corrected; the paper gives no values, these are ours),
+# Eq. 26 exactly (printed conditions corrected; the paper gives only the penalty, 1000: the rest are ours),
 # evaluated after every control step as the paper does. It pays only for small errors, so the
 # stiffest corner of Table 3's box wins: a policy trained on it learns a constant.
 policy_period: 1          # control steps per policy step
