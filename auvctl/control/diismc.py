@@ -154,9 +154,10 @@ class DIISMC(IISMC):
     """
 
     fixed_gains = False  # the policy's: run_batch(gains=...) is refused
+    config_option = "diismc"  # DIISMC.paper(policy, model, dt, ...): Phi and the options of controller/diismc.yaml
 
-    def __init__(self, policy: GainPolicy, model, dt: float, boundary_layer: float = 1.0, source: str | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(self, policy: GainPolicy, model, dt: float, *, boundary_layer: float | list[float],
+                 source: str | None = None, **kwargs: Any) -> None:
         """``source``: what the user named the policy by (controller.policy), for error messages."""
         if abs(policy.dt - dt) > 1e-12:
             raise ConfigError("controller.policy", source or policy.meta.get("source", "policy"),
