@@ -244,8 +244,8 @@ def _check_job(command: str, job: list[str], jobs: list[list[str]]) -> Any:
         cfg = compose_config(command, job)
         scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
         fetch = artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies and runs are
-        for controller in COMMANDS[command].controllers(cfg):
-            build_controller(controller, scenario, fetch)  # its own model; a DIISMC policy that loads
+        for key, controller in COMMANDS[command].controllers(cfg).items():
+            build_controller(controller, scenario, fetch, key)  # its own model; a policy that loads; a _target_
         COMMANDS[command].run_checks(cfg, scenario)
     except Exception as exc:  # noqa: BLE001 - every composition error becomes one message
         message = config_error_message(exc) or _null_parent_message(command, job, exc)

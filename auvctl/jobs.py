@@ -20,7 +20,7 @@ from auvctl.control import build_controller
 from auvctl.control.tracking_error import CHANNELS
 from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
 from auvctl.options import redact_text
-from auvctl.schema import validate
+from auvctl.schema import controller_name, validate
 from auvctl.sim import Scenario
 from auvctl.tracking import (
     PARENT_ENV,
@@ -37,8 +37,13 @@ if TYPE_CHECKING:
 
 def config_objects(cfg: Any) -> tuple[Any, dict[str, Any]]:
     """(schema object, resolved plain dict) of a composed DictConfig, every value rule checked."""
+    from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
+    from auvctl.compose import name_user_controllers
+
+    if HydraConfig.initialized():  # in the job hydra.main runs: name a user's controller by its option
+        name_user_controllers(cfg, HydraConfig.get().runtime.choices)
     container = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     container.pop("hydra", None)
     obj = OmegaConf.to_object(cfg)
@@ -177,7 +182,7 @@ def single_controller_job(command: str, cfg_node: Any, overrides: list[str]) -> 
     scenario = Scenario.from_config(cfg)
     controller = build_controller(cfg.controller, scenario, artifact_fetcher(cfg.mlflow.tracking_uri))
     seeds = cfg.eval.seed_list() if command == "eval" else [cfg.seed]
-    name = cfg.controller.name
+    name = controller_name(cfg.controller)
     with_spread = command == "eval"
     # Simulate first, then render the figures in the background while MLflow is loaded and
     # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
@@ -256,7 +261,7 @@ def compare_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, 
     scenario = Scenario.from_config(cfg)
     seeds, fetch = cfg.eval.seed_list(), artifact_fetcher(cfg.mlflow.tracking_uri)
     evaluations, error = _attempt(lambda: {
-        name: evaluate(scenario, build_controller(ctrl_cfg, scenario, fetch), seeds, name)
+        name: evaluate(scenario, build_controller(ctrl_cfg, scenario, fetch, f"controllers.{name}"), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
     with _figures(cfg, episodes) as log_figures:

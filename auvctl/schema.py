@@ -13,7 +13,7 @@ import enum
 import functools
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -296,6 +296,54 @@ class DIISMCConfig(IntegralLawOptions):
             yield "policy", self.policy, "must be 'shipped', 'paper_eq26', runs:/<run_id>/policy or a path"
 
 
+# A user's controller (docs/extending.md): a composed mapping whose `_target_` names a Controller
+# subclass or a function returning one. No schema of ours types its keys: they are the target's
+# parameters, checked against its signature when it is built (auvctl.control.user).
+TARGET_KEY = "_target_"
+ENGINE_ARGUMENTS = ("model", "dt", "disturbance")  # what auvctl passes the target, where its signature names them
+_DOTTED_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)+")
+
+
+def is_user_controller(node: Any) -> bool:
+    """A controller config that names its class by ``_target_`` (a mapping: no schema types it)."""
+    return isinstance(node, Mapping) and TARGET_KEY in node
+
+
+def controller_name(node: Any) -> str:
+    """A controller config's label: its ``name``; a user's without one, its target's last part."""
+    if is_user_controller(node):
+        return str(node.get("name") or str(node[TARGET_KEY]).rpartition(".")[2])
+    return node.name
+
+
+def controller_rules(key: str, node: Any) -> Iterator[Violation]:
+    """What the controller config at ``key`` must be besides its schema's own rules: an option of
+    the controller group, or a user's whose ``_target_`` is a dotted path and which leaves dt and
+    the disturbance to auvctl."""
+    if dataclasses.is_dataclass(node):
+        return
+    if not is_user_controller(node):
+        yield (key, dict(node) if isinstance(node, Mapping) else node,
+               "must be an option of the controller group (smc, iismc, diismc, or a file of your own) "
+               "or name a Controller by _target_ (docs/extending.md)")
+        return
+    target = node[TARGET_KEY]
+    if not (isinstance(target, str) and _DOTTED_PATH.fullmatch(target)):
+        yield (f"{key}.{TARGET_KEY}", target,
+               "must be a dotted path module.Name to a Controller subclass or a function returning one")
+    name = node.get("name")
+    if name is not None and not (isinstance(name, str) and name.strip()):
+        yield f"{key}.name", name, "must be a non-empty label (or left out: the option's file name)"
+    for provided in ("dt", "disturbance"):
+        if provided in node:
+            yield (f"{key}.{provided}", node[provided],
+                   "is passed by auvctl (sim.dt and the scenario's disturbance): remove it from the config")
+    model = node.get("model")
+    if model is not None and not isinstance(model, (Mapping, VehicleConfig)):
+        yield (f"{key}.model", model,
+               "must be a vehicle config (e.g. +vehicle@controller.model=paper) or null (the plant's)")
+
+
 @dataclass
 class SimConfig:
     """Fixed-step simulation and its divergence limits (model.md §9)."""
@@ -427,6 +475,7 @@ class SimulateConfig(ScenarioConfig):
     def check(self) -> Iterator[Violation]:
         yield from super().check()
         yield from _check_transient(self)
+        yield from controller_rules("controller", self.controller)
 
 
 @dataclass
@@ -445,6 +494,8 @@ class CompareConfig(ScenarioConfig):
     def check(self) -> Iterator[Violation]:
         yield from super().check()
         yield from _check_transient(self)
+        for name, node in self.controllers.items():
+            yield from controller_rules(f"controllers.{name}", node)
         if not self.controllers:
             yield "controllers", self.controllers, "must name at least one controller"
         elif self.baseline not in self.controllers:
@@ -581,7 +632,10 @@ class TrainConfig(ScenarioConfig):
     def check(self) -> Iterator[Violation]:
         yield from super().check()
         name = getattr(self.controller, "name", None)
-        if name == "diismc":
+        if is_user_controller(self.controller):
+            yield ("controller", controller_name(self.controller),
+                   "train sets the gains of the iismc law: a controller of your own (_target_) has none")
+        elif name == "diismc":
             yield "controller", name, "diismc's gains come from a policy already: train the iismc law's"
 
 
@@ -637,7 +691,10 @@ class TuneConfig(EvalConfig):
         if self.n_trials < 1:
             yield "n_trials", self.n_trials, "must be >= 1"
         name = getattr(self.controller, "name", None)
-        if name == "diismc":
+        if is_user_controller(self.controller):
+            yield ("controller", controller_name(self.controller),
+                   "tune searches the gains of smc or iismc: a controller of your own (_target_) has none")
+        elif name == "diismc":
             yield "controller", name, "diismc's gains come from its policy: tune smc or iismc"
         elif not any(hasattr(self.controller, k) for k in self.tune.search):
             yield "tune.search", list(self.tune.search), f"names none of {name}'s gains"
@@ -731,7 +788,10 @@ class FrontConfig(EvalConfig):
         if self.n_trials is not None and self.n_trials < 0:
             yield "n_trials", self.n_trials, "must be >= 0 (0: no new trials, the front as it is)"
         name = getattr(self.controller, "name", None)
-        if name == "diismc":
+        if is_user_controller(self.controller):
+            yield ("controller", controller_name(self.controller),
+                   "front searches the constant gains of smc or iismc: a controller of your own (_target_) has none")
+        elif name == "diismc":
             yield "controller", name, "diismc's gains come from its policy: search smc or iismc (policy= places it)"
         elif not any(hasattr(self.controller, k) for k in self.front.search):
             yield "front.search", list(self.front.search), f"names none of {name}'s gains"
@@ -773,6 +833,14 @@ class RobustnessConfig(CompareConfig):
     model mismatch x thruster saturation."""
 
     robustness: RobustnessSettings = field(default_factory=RobustnessSettings)
+
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        for name, node in self.controllers.items():
+            if is_user_controller(node):
+                yield (f"controllers.{name}", node[TARGET_KEY],
+                       "robustness varies what the sliding-mode laws are told of tau_d, on the compiled path: "
+                       "compare a controller of your own instead (auvctl compare)")
 
 
 CONTROLLER_SCHEMAS: dict[str, type] = {"smc": SMCConfig, "iismc": IISMCConfig, "diismc": DIISMCConfig}

@@ -161,7 +161,26 @@ def stored_config(run_id: str, store: str | None) -> Any:
         raise ConfigError("--resume", run_id, f"is not a training run of this store ({exc})") from None
     if "trainer" not in stored or "env" not in stored:
         raise ConfigError("--resume", run_id, "is not a training run (its config has no trainer)")
+    if (where := _target_in(OmegaConf.to_container(stored, resolve=False))) is not None:
+        # a run's files are data, never a class to build: even before the merge would refuse the key
+        raise ConfigError("--resume", run_id, f"its config.yaml names a _target_ at {where}: auvctl builds a "
+                                              "_target_ only from your own config tree, never from a run's files")
     return stored
+
+
+def _target_in(node: Any, path: str = "") -> str | None:
+    """The key of the first ``_target_`` anywhere in a plain (loaded) config, or None."""
+    from auvctl.schema import TARGET_KEY
+
+    if isinstance(node, dict):
+        if TARGET_KEY in node:
+            return f"{path}{TARGET_KEY}"
+        children = [(f"{path}{key}.", value) for key, value in node.items()]
+    elif isinstance(node, list):
+        children = [(f"{path}{i}.", value) for i, value in enumerate(node)]
+    else:
+        return None
+    return next((found for key, child in children if (found := _target_in(child, key)) is not None), None)
 
 
 def _resumed_config(cfg_node: Any, overrides: list[str]) -> Any:

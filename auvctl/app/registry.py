@@ -23,27 +23,28 @@ def _resolve(ref: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), name)
 
 
-def _controller(cfg: Any) -> list[Any]:
-    return [cfg.controller]
+def _controller(cfg: Any) -> dict[str, Any]:
+    return {"controller": cfg.controller}
 
 
-def _controllers(cfg: Any) -> list[Any]:
-    return list(cfg.controllers.values())
+def _controllers(cfg: Any) -> dict[str, Any]:
+    return {f"controllers.{name}": node for name, node in cfg.controllers.items()}
 
 
-def _none(cfg: Any) -> list[Any]:
-    return []
+def _none(cfg: Any) -> dict[str, Any]:
+    return {}
 
 
 @dataclass(frozen=True)
 class Command:
-    """One run command. ``controllers`` gives the controller configs its checks build (each with its
-    own model; a DIISMC's policy loaded); ``check`` (``"module:function"`` taking the config and its
-    scenario) refuses what the job would refuse only later."""
+    """One run command. ``controllers`` gives the controller configs its checks build, by their key
+    (each with its own model; a DIISMC's policy loaded; a user's ``_target_`` instantiated);
+    ``check`` (``"module:function"`` taking the config and its scenario) refuses what the job
+    would refuse only later."""
 
     name: str
     job: str  # "module:function", a Job
-    controllers: Callable[[Any], list[Any]] = _controller
+    controllers: Callable[[Any], dict[str, Any]] = _controller
     check: str | None = None
     figures: bool = False  # draws figures (in the figure server, forked before numpy loads)
     sweepable: bool = False  # `auvctl sweep --command` takes it

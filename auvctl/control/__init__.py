@@ -37,11 +37,17 @@ def _diismc(cfg: Any, model, dt: float, disturbance, fetch: Fetch | None) -> Con
                   observer_time_constant=cfg.observer_time_constant)
 
 
-def build_controller(cfg: Any, scenario: Scenario, fetch: Fetch | None = None) -> Controller:
+def build_controller(cfg: Any, scenario: Scenario, fetch: Fetch | None = None, key: str = "controller") -> Controller:
     """The controller a controller config describes, computing with its own model (the plant's if
-    null); ``fetch`` resolves a DIISMC's ``runs:/`` policy (see :func:`~auvctl.control.policy.load_policy`)."""
-    from auvctl.schema import DIISMCConfig, IISMCConfig, SMCConfig, build_vehicle
+    null); ``fetch`` resolves a DIISMC's ``runs:/`` policy (see :func:`~auvctl.control.policy.load_policy`).
+    A user's config (``_target_``) is built by :mod:`auvctl.control.user`; ``key``, where the
+    config sits (``controllers.my_pid``), names its entries in errors."""
+    from auvctl.schema import DIISMCConfig, IISMCConfig, SMCConfig, build_vehicle, is_user_controller
 
+    if is_user_controller(cfg):
+        from auvctl.control.user import build_user_controller
+
+        return build_user_controller(cfg, scenario, key)
     builders = {SMCConfig: _smc, IISMCConfig: _iismc, DIISMCConfig: _diismc}
     build = builders.get(type(cfg))
     if build is None:
