@@ -41,6 +41,7 @@ import pandas as pd
 from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
+from auvctl.schema import controller_name
 from auvctl.sim import Scenario
 from auvctl.tracking import artifact_fetcher
 
@@ -144,7 +145,7 @@ def check_front(cfg: Any, scenario: Scenario | None = None) -> None:
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:
-            build_controller(ctrl, scenario, artifact_fetcher(cfg.mlflow.tracking_uri))
+            build_controller(ctrl, scenario, artifact_fetcher(cfg.mlflow.tracking_uri), f"references.{ref_name}")
         except ConfigError as exc:  # named as the references' key, not the searched controller's
             key = exc.key.replace("controller.", f"references.{ref_name}.", 1) if exc.key.startswith(
                 "controller.") else exc.key
@@ -387,7 +388,7 @@ def front_job(command: str, cfg_node: Any, overrides: list[str]) -> dict[str, An
         refs = {}
         for ref_name, (ctrl, ev) in references.items():
             summary = ev.summary()
-            entry: dict[str, Any] = {"label": reference_label(ref_name, ctrl), "controller": ctrl.name,
+            entry: dict[str, Any] = {"label": reference_label(ref_name, ctrl), "controller": controller_name(ctrl),
                                      "policy": getattr(ctrl, "policy", None), "status": ev.status,
                                      "reason": ev.reason, **{k: json_number(summary[k]) for k in STATISTICS}}
             if ev.status == "completed":

@@ -189,6 +189,13 @@ def test_compare_with_a_user_controller_among_the_builtins(user_cli, user_tree):
     assert run["controllers"]["factory"]["summary"]["pose_rms"] != run["controllers"]["my_pid"]["summary"]["pose_rms"]
 
 
+def test_a_user_controller_placed_on_a_front_as_a_reference(user_cli):
+    report = parse(user_cli("front", "+controller@references.my_pid=my_pid", "--trials", "2", "front.population=2",
+                            "eval.seeds=1", SHORT, "--json"))
+    references = report["runs"][0]["front"]["references"]
+    assert references["my_pid"]["controller"] == "my_pid" and references["my_pid"]["status"] == "completed"
+
+
 def test_a_controller_config_shipped_in_a_package(user_cli):
     report = parse(user_cli("simulate", "controller=pkg_pid", "hydra.searchpath=[pkg://user_pkg.conf]", SHORT,
                             "--json"))
@@ -240,6 +247,7 @@ REFUSED = [
     (["train", "controller=my_pid"], "train sets the gains of the iismc law: a controller of your own"),
     (["tune", "controller=my_pid"], "tune searches the gains of smc or iismc: a controller of your own"),
     (["front", "controller=my_pid"], "front searches the constant gains of smc or iismc"),
+    (["front", "+controller@references.mine=typo"], "references.mine.kpp=3.0: is not a parameter"),
     (["robustness", "+controller@controllers.my_pid=my_pid"],
      "controllers.my_pid='my_pid.PIDController': robustness varies what the sliding-mode laws are told"),
 ]
