@@ -40,6 +40,7 @@ import pandas as pd
 from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
+from auvctl.schema import controller_name
 from auvctl.sim import Scenario
 from auvctl.tracking import artifact_fetcher  # (in-process: the library's calls; jobs pass their session's)
 
@@ -147,7 +148,8 @@ def check_front(cfg: Any, scenario: Scenario | None = None, fetch: Fetch | None 
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:
-            build_controller(ctrl, scenario, fetch or artifact_fetcher(cfg.mlflow.tracking_uri))
+            build_controller(ctrl, scenario, fetch or artifact_fetcher(cfg.mlflow.tracking_uri),
+                             f"references.{ref_name}")
         except ConfigError as exc:  # named as the references' key, not the searched controller's
             key = exc.key.replace("controller.", f"references.{ref_name}.", 1) if exc.key.startswith(
                 "controller.") else exc.key
@@ -391,7 +393,7 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
         refs = {}
         for ref_name, (ctrl, ev) in references.items():
             summary = ev.summary()
-            entry: dict[str, Any] = {"label": reference_label(ref_name, ctrl), "controller": ctrl.name,
+            entry: dict[str, Any] = {"label": reference_label(ref_name, ctrl), "controller": controller_name(ctrl),
                                      "policy": getattr(ctrl, "policy", None), "status": ev.status,
                                      "reason": ev.reason, **{k: json_number(summary[k]) for k in STATISTICS}}
             if ev.status == "completed":
