@@ -88,16 +88,13 @@ RECORD_ALL_UP_TO = 64  # seeds: DIISMC records them all rather than running seed
 
 def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name: str) -> Evaluation:
     """All seeds on the batched path (statistics only), plus the first seed recorded for figures."""
-    from auvctl.control import SlidingModeController
-    from auvctl.control.diismc import DIISMC
-
     t0 = time.perf_counter()
     separate = True  # the recorded episode is a run of its own
-    if isinstance(controller, DIISMC) and len(seeds) <= RECORD_ALL_UP_TO:
-        # its per-policy-step cost is Python's, not the members': record all in one pass
+    if controller.compiled_law and not controller.fixed_gains and len(seeds) <= RECORD_ALL_UP_TO:
+        # gains set online (DIISMC): its per-period cost is Python's, not the members': record all in one pass
         batch = run_batch(scenario, controller, seeds=seeds, record=True)
         episode, separate = batch.episodes[0], False
-    elif isinstance(controller, SlidingModeController):
+    elif controller.compiled_law:
         batch = run_batch(scenario, controller, seeds=seeds)
         episode = run_episode(scenario, controller, seed=seeds[0])
     else:  # a Python controller: one recorded episode per seed
@@ -121,11 +118,8 @@ def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds:
     seed), then a recorded episode of each one's first seed (``record``; without it, statistics
     only: each Evaluation's episode is None, as a search's trials need). Equal, member for
     member, to evaluating each on its own (tested)."""
-    from auvctl.control import SlidingModeController
-    from auvctl.control.diismc import DIISMC
-
     first = controllers[0] if controllers else None
-    if not isinstance(first, SlidingModeController) or isinstance(first, DIISMC) or any(
+    if first is None or not (first.compiled_law and first.fixed_gains) or any(
             type(c) is not type(first) or (c.switching, c.compensation) != (first.switching, first.compensation)
             for c in controllers):
         raise ValueError("evaluate_gain_sets takes fixed-gain controllers of one law (same type, switching, "

@@ -458,12 +458,11 @@ def _stop_server(signum: int, frame: Any) -> None:
     os._exit(0)
 
 
-def _serve_figures(conn: Any, parents_end: Any) -> None:
+def _serve_figures(conn: Any) -> None:
     """The figure server's loop: import matplotlib, then (id, episodes, folder) in, (id, ok) out, until EOF."""
     import signal
 
     global _server_end
-    parents_end.close()  # EOF reaches this process when the CLI ends or dies
     _server_end = conn
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _stop_server)
@@ -497,14 +496,10 @@ class FigureServer:
     """
 
     def __init__(self) -> None:
-        import multiprocessing
+        from auvctl.forked import fork_server
 
-        ctx = multiprocessing.get_context("fork")
-        self._conn, child = ctx.Pipe()
         # not a daemon: daemonic processes may not start the renderers
-        self._process = ctx.Process(target=_serve_figures, args=(child, self._conn), name="auvctl-figures")
-        self._process.start()
-        child.close()
+        self._conn, self._process = fork_server(_serve_figures, "auvctl-figures", daemon=False)
         self._requests = 0
         self._pending: int | None = None
 

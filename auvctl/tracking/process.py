@@ -15,7 +15,6 @@ killed), it ends every run it still holds as KILLED itself.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import signal
 import weakref
@@ -25,6 +24,7 @@ from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from typing import Any
 
+from auvctl.forked import fork_server
 from auvctl.tracking.run import Interrupt, Run, outcome
 from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, prepare_store
 
@@ -33,18 +33,12 @@ DEFAULT_TIMEOUT_S = 60.0  # MLflowConfig.timeout_s
 _POSTED = "posted"  # in place of a key: the answer of a call nobody waits for (TrackingProcess.post)
 
 
-def _serve(conn: Connection, parents_end: Connection) -> None:
+def _serve(conn: Connection) -> None:
     """The worker's loop: (op, args) in, (ok, value) out, until 'close' or EOF.
 
     However it leaves, every run it still holds is ended KILLED first: a run whose parent died
     mid-call, or one whose opening the parent never saw (Ctrl-C while it waited for it).
     """
-    parents_end.close()  # else this process keeps the pipe open and never sees the parent die
-    try:  # named, for ps and top (Linux)
-        with open("/proc/self/comm", "w") as comm:
-            comm.write(PROCESS_NAME)
-    except OSError:
-        pass
     # Ctrl-C, kill and the terminal closing are the parent's: it ends the runs KILLED (were
     # this process to end them too, on a signal to the whole group, the parent would find it
     # gone and end them FAILED); when the parent itself dies, the pipe's EOF tells this one
@@ -140,11 +134,7 @@ class TrackingProcess:
 
     def __init__(self, interrupt: Interrupt | None = None) -> None:
         self.interrupt = interrupt if interrupt is not None else Interrupt()  # its command's (Tracker.interrupt)
-        ctx = multiprocessing.get_context("fork")
-        self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child, self._conn), name=PROCESS_NAME, daemon=True)
-        self._process.start()
-        child.close()
+        self._conn, self._process = fork_server(_serve, PROCESS_NAME)
         self.used = False
         # what the answers still in the pipe belong to, in order: a call sent ahead (its key),
         # or a call Ctrl-C interrupted while it waited (a token nobody waits for any more)
