@@ -12,20 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from store import all_runs, client
 
 SHORT = "sim.duration=1"
 
 
-def client(workdir: Path):
-    import mlflow
-
-    return mlflow.MlflowClient(f"sqlite:///{workdir}/runs/mlflow.db")
-
-
-def all_runs(workdir: Path):
-    c = client(workdir)
-    exp = c.get_experiment_by_name("auvctl")
-    return [] if exp is None else c.search_runs([exp.experiment_id], max_results=10_000)
 
 
 def parse(result, check: bool = True) -> dict:

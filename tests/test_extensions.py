@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from store import all_runs, client
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SHORT = "sim.duration=1"
@@ -121,16 +122,6 @@ def user_cli(cli, user_tree, monkeypatch):
     return cli
 
 
-def client(workdir: Path):
-    import mlflow
-
-    return mlflow.MlflowClient(f"sqlite:///{workdir}/runs/mlflow.db")
-
-
-def all_runs(workdir: Path):
-    c = client(workdir)
-    exp = c.get_experiment_by_name("auvctl")
-    return [] if exp is None else c.search_runs([exp.experiment_id], max_results=10_000)
 
 
 def parse(result) -> dict:
@@ -264,6 +255,7 @@ def test_bad_user_input_is_one_line_exit_2_and_no_run(user_cli, user_tree, args,
 
 
 def test_a_sliding_mode_subclass_that_overrides_command_is_refused(user_tree):
+    from auvctl.compose import controller_options
     from auvctl.control import SMC
     from auvctl.control.sliding_mode import LAM
     from auvctl.control.user import build_user_controller
@@ -271,7 +263,9 @@ def test_a_sliding_mode_subclass_that_overrides_command_is_refused(user_tree):
     from auvctl.sim import build, run_episode
 
     _, scenario, builtin = build(SHORT, "controller=smc", "controller.lam=8")
-    smc = build_user_controller({"_target_": "auvctl.control.SMC", "lam": 8.0}, scenario)
+    table3 = controller_options("smc")  # the gains a user's YAML would give (the schema has none of its own)
+    smc = build_user_controller({"_target_": "auvctl.control.SMC", "lam1": table3["lam1"], "xi": table3["xi"],
+                                 "lam": 8.0}, scenario)
     assert isinstance(smc, SMC) and smc.model is scenario.plant.model  # the law's own VehicleModel: compiled
     assert np.all(smc.gains[LAM] == 8.0)
     np.testing.assert_array_equal(run_episode(scenario, smc).errors, run_episode(scenario, builtin).errors)
@@ -287,7 +281,7 @@ def rewritten_smc(model, dt, disturbance):
         def command(self, t, eta, nu, ref):
             return np.zeros(6)
 
-    return Rewritten(model.model, dt, disturbance=disturbance)
+    return Rewritten.paper(model.model, dt, disturbance=disturbance)
 
 
 def test_the_python_api_composes_the_same_extension(user_tree, monkeypatch):

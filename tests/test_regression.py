@@ -75,8 +75,8 @@ def test_a_law_run_in_periods_equals_one_run_of_the_whole_horizon():
     fixed gains handed out 7 samples at a time give the same numbers as one call, to the last
     bits that a fresh call's scratch rounds differently (as test_diismc's constant policy)."""
     _, scenario, whole = build("controller=iismc", "compensation=observer", *SCENARIO)
-    periodic = _PeriodicIISMC(whole.model, scenario.dt, disturbance=whole.disturbance, compensation=whole.compensation,
-                              observer_time_constant=whole.gains[9])
+    periodic = _PeriodicIISMC.paper(whole.model, scenario.dt, disturbance=whole.disturbance,
+                                    compensation=whole.compensation, observer_time_constant=whole.gains[9])
     periodic.gains[:] = whole.gains
     a = run_batch(scenario, whole, seeds=SEEDS, record=True)
     b = run_batch(scenario, periodic, seeds=SEEDS, record=True)
