@@ -123,16 +123,17 @@ def gain_schedule(episodes: dict[str, Episode]) -> Figure:
     schedule are left out of the gain panels and drawn thin in the bottom row for reference."""
     import numpy as np
 
-    from auvctl.compose import option_config
     from auvctl.control.diismc import ACTION_NAMES
 
     fig, axes = _grid(4, 2, "DIISMC parameters set by the policy, beside the error and the chattering "
-                      "(gain axes: Table 3's DIISMC ranges)")
-    table3 = option_config("env", "paper")
+                      "(gain axes: the policy's action ranges, Table 3's for the shipped one)")
     colors = {name: f"C{i}" for i, name in enumerate(episodes)}
+    # (from the episodes, not the config: a renderer is a fresh fork, composing there costs ~0.5 s)
+    bounds = [ep.gain_bounds for ep in episodes.values() if ep.gain_bounds is not None]
     for i, ax in enumerate(axes[:6]):
         ax.ticklabel_format(axis="y", style="plain", useOffset=False)  # values, not 1e-8 wiggles
-        lo, hi = table3.action_low[i], table3.action_high[i]
+        lo = min((b[0, i] for b in bounds), default=np.inf)
+        hi = max((b[1, i] for b in bounds), default=-np.inf)
         for name, ep in episodes.items():
             if ep.gains is not None:
                 ax.plot(ep.t, ep.gains[:, i], lw=1.0, label=name, color=colors[name])

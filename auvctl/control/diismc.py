@@ -141,6 +141,10 @@ class PolicyGains(GainSchedule):
     def episode_gains(self, b: int, n_samples: int) -> np.ndarray | None:
         return None if self.schedule is None else self.schedule[b, :n_samples].copy()
 
+    def gain_bounds(self) -> np.ndarray | None:
+        """The policy's action range (the env's action_low/high it was trained with: Table 3's)."""
+        return np.stack([self.policy.action_low, self.policy.action_high])
+
 
 # --- the controller -----------------------------------------------------------------------
 

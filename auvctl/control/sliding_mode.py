@@ -240,6 +240,10 @@ class GainSchedule:
         """What a recorded Episode of member b keeps as its gain schedule (``Episode.gains``): none here."""
         return None
 
+    def gain_bounds(self) -> np.ndarray | None:
+        """(2, 6): the lowest and highest of the scheduled gains (``Episode.gain_bounds``); none here."""
+        return None
+
 
 class SlidingModeController(Controller):
     """A controller of the generalized law above. The simulator runs its law compiled.

@@ -66,6 +66,7 @@ class Episode:
     error_stats: np.ndarray
     control_stats: np.ndarray
     gains: np.ndarray | None = None  # DIISMC: (samples, 6) lam1, mu, xi, lam, beta, a in force at each sample
+    gain_bounds: np.ndarray | None = None  # DIISMC: (2, 6) the lowest and highest gains its schedule may set
     tau_d_hat: np.ndarray | None = None  # (samples, 6) what the law compensated (0: a Python controller without one)
     tau_d: np.ndarray | None = None  # (samples, 6) the disturbance acting from each sample (process noise included)
 

@@ -246,6 +246,7 @@ def _collect(scenario: Scenario, state, traces, record: bool, schedule: GainSche
                 dt=scenario.dt, error_stats=state.error_stats[b].copy(), control_stats=state.control_stats[b].copy(),
                 tau_d_hat=traces.tau_d_hat[b, :n].copy(), tau_d=traces.tau_d[b, :n].copy(),
                 gains=None if schedule is None else schedule.episode_gains(b, n),
+                gain_bounds=None if schedule is None else schedule.gain_bounds(),
             ))
     return BatchResult(
         status=[t[0] for t in texts], reason=[t[1] for t in texts], n_samples=state.n_samples.copy(),
