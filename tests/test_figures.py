@@ -8,10 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from auvctl import figures
 from auvctl.compose import compose_config
 from auvctl.control import build_controller
 from auvctl.evaluation import evaluate
+from auvctl.figures import plots, render
 from auvctl.sim import Scenario
 
 
@@ -28,48 +28,47 @@ def _names(paths) -> list[str]:
     return sorted(p.name for p in paths)
 
 
-ALL = sorted(f"{name}.png" for name in figures.FIGURES)
+ALL = sorted(f"{name}.png" for name in plots.FIGURES)
 
 
 def test_the_figure_server_draws_every_figure(episodes):
-    with figures.figure_server():
-        server = figures._server
+    with render.figure_server() as server:
         assert server is not None
         for _ in range(2):  # one server, several requests (the jobs of a multirun)
-            job = figures.BackgroundFigures(episodes)
+            job = render.BackgroundFigures(episodes, server)
             try:
                 assert job.server is server
                 assert _names(job.files()) == ALL
             finally:
                 job.cleanup()
-    assert figures._server is None
+    assert server.closed
 
 
 def test_without_a_server_the_figures_are_forked_from_here(episodes):
-    job = figures.BackgroundFigures(episodes)
+    job = render.BackgroundFigures(episodes)
     try:
-        assert job.server is None and len(job.processes) == len(figures.SHARES)
+        assert job.server is None and len(job.processes) == len(render.SHARES)
         assert _names(job.files()) == ALL
     finally:
         job.cleanup()
 
 
 def test_a_dead_figure_server_means_drawing_in_process(episodes):
-    with figures.figure_server():
-        server = figures._server
+    with render.figure_server() as server:
         server._process.kill()
         server._process.join()
-        job = figures.BackgroundFigures(episodes)
+        job = render.BackgroundFigures(episodes, server)
         try:
             assert _names(job.files()) == ALL  # drawn here after the server did not answer
         finally:
             job.cleanup()
-        assert figures._server is None  # not asked again
+        assert server.closed  # not asked again
+        assert render.BackgroundFigures({}, server).server is None
 
 
 def test_episodes_diverged_at_the_start_draw_nothing(episodes):
     empty = dataclasses.replace(next(iter(episodes.values())), t=np.zeros(1))
-    job = figures.BackgroundFigures({"smc": empty})
+    job = render.BackgroundFigures({"smc": empty})
     try:
         assert job.files() == []
     finally:
@@ -83,13 +82,13 @@ def test_a_request_nobody_waited_for_stops_the_server_not_the_next_job(episodes,
     import tempfile
 
     before = set(glob.glob(f"{tempfile.gettempdir()}/auvctl-figures-*"))
-    with figures.figure_server():
-        server = figures._server
-        failed = figures.BackgroundFigures(episodes)
+    with render.figure_server() as server:
+        failed = render.BackgroundFigures(episodes, server)
         assert failed.server is server
         failed.cleanup()  # no files() first: the job raised
-        assert not server._process.is_alive() and figures._server is None
-        job = figures.BackgroundFigures(episodes)
+        assert not server._process.is_alive() and server.closed
+        job = render.BackgroundFigures(episodes, server)
+        assert job.server is None  # forked from here: the stopped server is not asked
         try:
             assert _names(job.files()) == ALL
         finally:
@@ -101,15 +100,14 @@ def test_a_request_nobody_waited_for_stops_the_server_not_the_next_job(episodes,
 def test_closing_the_server_mid_request_stops_its_renderers(episodes, monkeypatch):
     """Renderers that would draw for a minute (forked from a server forked after this patch)
     end with the server's close, not a minute later as orphans."""
-    monkeypatch.setattr(figures, "save_all", lambda *args: time.sleep(60))
-    with figures.figure_server():
-        server = figures._server
-        job = figures.BackgroundFigures(episodes)
+    monkeypatch.setattr(render, "save_all", lambda *args: time.sleep(60))
+    with render.figure_server() as server:
+        job = render.BackgroundFigures(episodes, server)
         deadline = time.monotonic() + 10
-        while len(_children_of(server._process.pid)) < len(figures.SHARES) and time.monotonic() < deadline:
+        while len(_children_of(server._process.pid)) < len(render.SHARES) and time.monotonic() < deadline:
             time.sleep(0.05)
         renderers = _children_of(server._process.pid)
-        assert len(renderers) == len(figures.SHARES)
+        assert len(renderers) == len(render.SHARES)
         t0 = time.monotonic()
         server.close()
         job.cleanup()
@@ -121,9 +119,9 @@ def test_closing_the_server_mid_request_stops_its_renderers(episodes, monkeypatc
 
 def test_nothing_to_draw_sends_no_request(episodes):
     empty = {"smc": dataclasses.replace(next(iter(episodes.values())), t=np.zeros(1))}
-    with figures.figure_server():
-        job = figures.BackgroundFigures(empty)
-        assert job.server is None and not job.processes and figures._server._pending is None
+    with render.figure_server() as server:
+        job = render.BackgroundFigures(empty, server)
+        assert job.server is None and not job.processes and server._pending is None
         assert job.files() == []
         job.cleanup()
 
@@ -154,6 +152,6 @@ def _alive(pid: int) -> bool:
 
 def test_the_disturbance_figure_needs_a_law_not_handed_the_disturbance(episodes, tmp_path):
     fed = {"smc": episodes["smc"], "diismc": episodes["diismc"]}  # both feed the true tau_d forward
-    assert "disturbance_estimate.png" not in _names(figures.save_all(fed, tmp_path / "fed"))
-    drawn = _names(figures.save_all({"iismc": episodes["iismc"]}, tmp_path / "observed"))
+    assert "disturbance_estimate.png" not in _names(plots.save_all(fed, tmp_path / "fed"))
+    drawn = _names(plots.save_all({"iismc": episodes["iismc"]}, tmp_path / "observed"))
     assert "disturbance_estimate.png" in drawn

@@ -28,6 +28,7 @@ from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker
 from auvctl.options import redact_text
 
 if TYPE_CHECKING:
+    from auvctl.figures.render import FigureServer
     from auvctl.tracking import Interrupt, Tracker
 
 
@@ -133,16 +134,16 @@ def _exit_if_orphaned() -> None:
 
 
 @contextmanager
-def _figure_server(command: str) -> Iterator[None]:
+def _figure_server(command: str) -> Iterator[FigureServer | None]:
     """A figure server for the commands that draw (imported after the tracking process forked:
     auvctl.figures pulls in numpy)."""
     if not COMMANDS[command].figures:
-        yield
+        yield None
         return
-    from auvctl.figures import figure_server
+    from auvctl.figures.render import figure_server
 
-    with figure_server():
-        yield
+    with figure_server() as server:
+        yield server
 
 
 @contextmanager
@@ -204,8 +205,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         # MLflow and matplotlib load in forked processes while this one composes and simulates.
         # pandas (and numpy) first: the three processes all need it; imported once, shared.
         import pandas  # noqa: F401
-        with Tracker.forked(interrupt) as tracker, _figure_server(command):
-            session = Session(command, tracker, debug)
+        with Tracker.forked(interrupt) as tracker, _figure_server(command) as figures:
+            session = Session(command, tracker, debug, figures=figures)
             configs = check_jobs(command, jobs, tracker)
             uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
             check_workspace()

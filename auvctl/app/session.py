@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from auvctl.figures.render import FigureServer
     from auvctl.tracking import Interrupt, Tracker
 
 RUNS_DIR = Path("runs")  # outputs, checkpoints, auvctl's own configs and the default store, in the working folder
@@ -37,16 +38,19 @@ def is_local_worker() -> bool:
 class Session:
     """What a run command hands its checks and each of its jobs, in place of module globals:
     the command, the store's calls (``tracker``, with the command's interrupt flag), how errors
-    show (``debug``) and the working folder's ``runs/``.
+    show (``debug``), the working folder's ``runs/`` and the figure server (``figures``; None:
+    the figures' renderers are forked from the job's process).
 
     Hydra's launchers pickle the job function, and this with it, to worker processes: there it
-    arrives as a session of that worker (:func:`_worker_session`), with the worker's own tracker.
+    arrives as a session of that worker (:func:`_worker_session`), with the worker's own tracker
+    and no figure server.
     """
 
     command: str
     tracker: Tracker
     debug: bool = False
     runs_dir: Path = RUNS_DIR
+    figures: FigureServer | None = None
 
     @property
     def interrupt(self) -> Interrupt:

@@ -116,15 +116,15 @@ def evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool, timeseries: b
 
 
 @contextmanager
-def _figures(cfg: Any, episodes: dict[str, Any]) -> Iterator[Any]:
-    """Start rendering the figures in a forked process (before mlflow is imported); the block
-    calls ``log(run)`` once the run exists, which waits for them and logs them."""
+def _figures(session: Session, cfg: Any, episodes: dict[str, Any]) -> Iterator[Any]:
+    """Start rendering the figures in forked processes (the session's figure server's, if it
+    has one); the block calls ``log(run)`` once the run exists, which waits for them and logs them."""
     if not cfg.mlflow.log_figures:
         yield lambda run: None
         return
-    from auvctl.figures import BackgroundFigures
+    from auvctl.figures.render import BackgroundFigures
 
-    job = BackgroundFigures(episodes)
+    job = BackgroundFigures(episodes, session.figures)
     try:
         yield lambda run: run.log_files(job.files(), "figures")
     finally:
@@ -182,7 +182,7 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
     # Simulate first, then render the figures in the background while MLflow is loaded and
     # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
     ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
-    with _figures(cfg, {name: ev.episode} if ev else {}) as log_figures:
+    with _figures(session, cfg, {name: ev.episode} if ev else {}) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             record, error = _attempt(lambda: evaluation_record(ev, cfg, with_spread))
         with open_job_run(session, cfg, f"{command}-{name}", overrides, {"controller": name},
@@ -260,7 +260,7 @@ def compare_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[s
         name: evaluate(scenario, build_controller(ctrl_cfg, scenario, fetch, f"controllers.{name}"), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
-    with _figures(cfg, episodes) as log_figures:
+    with _figures(session, cfg, episodes) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             prepared, error = _attempt(lambda: _compare_records(cfg, container, evaluations))
         with open_job_run(session, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},

@@ -456,7 +456,7 @@ def _log_figure(run: Any, table: pd.DataFrame, refs: dict[str, Any], objectives:
                 n_seeds: int, saved: list[int]) -> None:
     import tempfile
 
-    from auvctl.figures import pareto_front, save_figure
+    from auvctl.figures.plots import pareto_front, save_figure
 
     points = {entry["label"]: (entry[objectives[0]], entry[objectives[1]]) if entry["status"] == "completed"
               else None for entry in refs.values()}

@@ -195,7 +195,7 @@ def robustness_job(session: Session, cfg_node: Any, overrides: list[str]) -> dic
 def _log_figures(run: Any, table: pd.DataFrame, metric: str) -> None:
     import tempfile
 
-    from auvctl.figures import robustness_divergence, robustness_metric, save_figure
+    from auvctl.figures.plots import robustness_divergence, robustness_metric, save_figure
 
     with tempfile.TemporaryDirectory(prefix="auvctl-robustness-") as folder:
         paths = [save_figure(robustness_metric(table, metric), Path(folder) / f"robustness_{metric}.png"),

@@ -242,7 +242,7 @@ def _log_history(run: Any, trials: list[dict[str, Any]], objective: str, directi
                  space: dict[str, tuple[float, float]]) -> None:
     import tempfile
 
-    from auvctl.figures import save_figure, tuning_history
+    from auvctl.figures.plots import save_figure, tuning_history
 
     with tempfile.TemporaryDirectory(prefix="auvctl-tune-") as folder:
         fig = tuning_history(trials, objective, direction, {k: list(v) for k, v in space.items()})
