@@ -196,11 +196,13 @@ class Run:
         self._client.log_text(self.run_id, text, path)
 
     def log_table(self, frame, path: str) -> None:
-        """The table as an MLflow table (for the UI's comparison) and as CSV."""
+        """The table as an MLflow table (for the UI's comparison) and as CSV, with column names
+        that hold no dot (:func:`table_column`)."""
         flat = frame.copy()
         if hasattr(flat.columns, "levels"):
-            flat.columns = [".".join(str(c) for c in col) for col in flat.columns]
+            flat.columns = [" ".join(str(c) for c in col) for col in flat.columns]
         flat = flat.reset_index()
+        flat.columns = [table_column(c) for c in flat.columns]
         if self._staged is not None:
             # the file mlflow.log_table writes (orient split, no index); flush() adds its tag
             flat.to_json(self._staged.path(f"{path}.json"), orient="split", index=False, date_format="iso")
@@ -217,6 +219,14 @@ class Run:
                 shutil.copyfile(path, self._staged.path(f"{folder}/{Path(path).name}"))
             else:
                 self._client.log_artifact(self.run_id, str(path), folder)
+
+
+def table_column(name: object) -> str:
+    """A logged table's column name: dots become spaces (``smc.std`` -> ``smc std``). The MLflow
+    UI's table view keys each column by its name as a TanStack Table ``accessorKey``, which
+    reads a dotted key as a path into nested objects (``row["smc"]["std"]``): every cell of such
+    a column shows empty (seen in Chromium against MLflow 3.18; tests/test_ui.py)."""
+    return str(name).replace(".", " ")
 
 
 def _root_cause(exc: BaseException) -> str:

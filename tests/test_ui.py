@@ -1,0 +1,129 @@
+"""The MLflow UI shows what auvctl logs: a real browser (headless Chromium, driven by Playwright)
+against a live `auvctl ui` on a store that a compare wrote.
+
+Skipped, with the reason, where Chromium or Playwright is missing (`.ci/run` installs both).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+from store import client
+
+CHROMIUM = os.environ.get("AUVCTL_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt install chromium; or AUVCTL_CHROMIUM)")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _numbers(frame: dict, columns: list[str]) -> list[float]:
+    index = [frame["columns"].index(c) for c in columns]
+    return [float(row[i]) for row in frame["data"] for i in index]
+
+
+def _as_number(text: str) -> float | None:
+    try:
+        return float(text)  # (the UI writes JSON.stringify's form: 0 for 0.0, 0.0000536 for 5.36e-05)
+    except ValueError:
+        return None
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    """A short compare in a fresh folder, and a live `auvctl ui` on its store."""
+    pytest.importorskip("playwright", reason="no Playwright (pip install playwright)")
+    workdir = tmp_path_factory.mktemp("ui")
+    done = subprocess.run([sys.executable, "-m", "auvctl", "compare", "--seeds", "2", "sim.duration=2", "--json"],
+                          cwd=workdir, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    parent = json.loads(done.stdout)["runs"][0]
+    port = _free_port()
+    ui = subprocess.Popen([sys.executable, "-m", "auvctl", "ui", "--port", str(port)], cwd=workdir,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2)
+                break
+            except OSError:
+                assert time.monotonic() < deadline and ui.poll() is None, "auvctl ui never answered"
+                time.sleep(0.5)
+        yield workdir, parent, f"http://127.0.0.1:{port}"
+    finally:
+        os.killpg(ui.pid, signal.SIGTERM)
+        try:
+            ui.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(ui.pid, signal.SIGKILL)
+            ui.wait()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        launched = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        yield launched
+        launched.close()
+
+
+@pytest.fixture
+def page(browser):
+    """A fresh page per test (the UI is one page: a new hash alone would not reload it)."""
+    page = browser.new_page(viewport={"width": 1800, "height": 1100})
+    yield page
+    page.close()
+
+
+def _artifact_url(base: str, run) -> str:
+    return f"{base}/#/experiments/{run.info.experiment_id}/runs/{run.info.run_id}/artifacts"
+
+
+def test_a_compare_table_shows_its_numbers_in_the_ui(compared, page):
+    """Table 4 of a compare: the channel and every number on the page. (Column names with dots,
+    `smc.std`, showed empty cells: the UI reads them as nested paths; tracking.run.table_column.)"""
+    workdir, parent, base = compared
+    run = client(workdir).get_run(parent["run_id"])
+    table = json.loads(Path(client(workdir).download_artifacts(run.info.run_id, "tables/table4.json")).read_text())
+    numbers = [c for c in table["columns"] if c != "channel"]
+    assert numbers and not any("." in c for c in table["columns"])
+    page.goto(f"{_artifact_url(base, run)}/tables/table4.json")
+    page.wait_for_selector("[role=cell]", timeout=60_000)
+    page.wait_for_timeout(500)
+    shown = page.locator("[role=cell]").all_inner_texts()
+    assert {"x", "y", "z", "phi", "theta", "psi"} <= set(shown)
+    on_page = [n for n in map(_as_number, shown) if n is not None]
+    expected = _numbers(table, numbers)
+    missing = [v for v in expected if not any(math.isclose(v, n, rel_tol=1e-12, abs_tol=0.0) for n in on_page)]
+    assert not missing, f"{len(missing)} of {len(expected)} numbers not on the page, e.g. {missing[:3]}"
+
+
+def test_a_figure_of_a_compare_loads_in_the_ui(compared, page):
+    workdir, parent, base = compared
+    run = client(workdir).get_run(parent["run_id"])
+    page.goto(f"{_artifact_url(base, run)}/figures/pose_tracking.png")
+    image = page.locator("img[src^='blob:'], img[src*='pose_tracking']").first
+    image.wait_for(timeout=60_000)
+    deadline = time.monotonic() + 30
+    while page.evaluate("(img) => img.naturalWidth", image.element_handle()) == 0:
+        assert time.monotonic() < deadline, "the figure never loaded"
+        time.sleep(0.2)
+    assert page.evaluate("(img) => img.naturalWidth", image.element_handle()) >= 400
