@@ -406,6 +406,20 @@ def test_eval_jobs_that_differ_only_in_gains_run_as_one_batch(cli, workdir):
         assert child.data.tags["mlflow.parentRunId"] == batched["parent_run_id"]
         assert float(child.data.params["controller.lam"]) == float(a["overrides"][1].split("=")[1])
     assert batched["sweep"]["best_job"] == one_each["sweep"]["best_job"]
+    # each child named by what tells it apart, the same both ways: "eval iismc lam=2 xi=0.01", ...
+    names = [[client(workdir).get_run(r["run_id"]).info.run_name for r in report["runs"]]
+             for report in (batched, one_each)]
+    assert names[0] == names[1] == [f"eval iismc lam={lam} xi={xi}" for lam in (2, 10) for xi in (0.01, 0.03)]
+    assert client(workdir).get_run(batched["parent_run_id"]).info.run_name == "eval multirun"
+
+
+def test_compare_children_are_named_by_controller_and_sweep(cli, workdir):
+    report = parse(cli("sweep", "--command", "compare", "--no-batch", "controllers.smc.lam=2,5", "eval.seeds=1",
+                       SHORT, "--json"))
+    for job, lam in zip(report["runs"], (2, 5), strict=True):
+        assert client(workdir).get_run(job["run_id"]).info.run_name == f"compare smc.lam={lam}"
+        children = {client(workdir).get_run(c["run_id"]).info.run_name for c in job["controllers"].values()}
+        assert children == {f"compare {name} smc.lam={lam}" for name in ("smc", "iismc", "diismc")}
 
 
 def test_jobs_differing_in_more_than_gains_are_hydra_jobs(cli):

@@ -21,7 +21,7 @@ import typer
 
 from auvctl.app.checks import check_jobs, check_launcher, check_objective, check_workspace, launcher_of
 from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, fail
-from auvctl.app.jobs.sweep import Objective, log_sweep_summary, overall_status
+from auvctl.app.jobs.sweep import SWEPT_ENV, Objective, log_sweep_summary, overall_status, swept_keys
 from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options, with_local_configs
 from auvctl.app.registry import COMMANDS
 from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker
@@ -314,14 +314,16 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
         return _collect_results(run_dir, None, single=True), None, None
     # A multirun creates the store and its parent run once, before any job can touch them.
     experiment_id = tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
-    with tracker.open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+    with tracker.open_run(experiment_id, f"{command} multirun", {"command": command, "overrides": " ".join(overrides),
                                                              "multirun": "true"}) as parent:
         # Hydra sets it in each job's process, wherever the launcher runs it (a joblib worker,
         # a SLURM node, a Ray worker), for that job only: the jobs' runs become its children.
         # (quoted: an id of digits only would otherwise become a number)
         parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
+        swept = " ".join(swept_keys(jobs))  # each job's run is named by its values of these
+        swept_env = [f"+hydra.job.env_set.{SWEPT_ENV}='{swept}'"] if swept and "'" not in swept else []
         try:
-            _hydra_run(session, [*argv, parent_env, "--multirun"])
+            _hydra_run(session, [*argv, parent_env, *swept_env, "--multirun"])
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
         results = _collect_results(sweep_dir, jobs)
@@ -364,7 +366,7 @@ def _launch_batched(session: Session, overrides: list[str], jobs: list[list[str]
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     experiment_id = tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
     shown = [[o for o in job if not o.startswith("hydra.")] for job in jobs]  # as Hydra shows a job's overrides
-    with tracker.open_run(experiment_id, f"{command}-multirun", {"command": command, "overrides": " ".join(overrides),
+    with tracker.open_run(experiment_id, f"{command} multirun", {"command": command, "overrides": " ".join(overrides),
                                                              "multirun": "true", "batched": "true"}) as parent:
         results = batched_jobs(session, configs, shown, parent)
         for result in results:

@@ -63,6 +63,19 @@ class Session:
 
         return os.environ.get(PARENT_ENV)
 
+    @property
+    def swept(self) -> tuple[str, ...]:
+        """The keys a multirun's jobs differ in (the launcher sets them in each job's environment)."""
+        from auvctl.app.jobs.sweep import SWEPT_ENV
+
+        return tuple(os.environ.get(SWEPT_ENV, "").split())
+
+    def run_name(self, *words: str, overrides: list[str]) -> str:
+        """A run's name that says what differs from its siblings: ``eval iismc lam=2 xi=0.01``."""
+        from auvctl.app.jobs.sweep import run_label
+
+        return " ".join(w for w in (*words, run_label(overrides, self.swept)) if w)
+
     def fetcher(self, store: str | None) -> Callable[[str], Path]:
         """``runs:/`` URI -> local path from ``store``, through this session's tracker."""
         return self.tracker.artifact_fetcher(store)

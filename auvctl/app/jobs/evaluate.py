@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from auvctl.app.jobs.sweep import run_label, swept_keys
 from auvctl.control import build_controller
 from auvctl.control.tracking_error import CHANNELS
 from auvctl.evaluation import Comparison, Evaluation, channel_stats, evaluate, json_number
@@ -185,7 +186,8 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
     with _figures(session, cfg, {name: ev.episode} if ev else {}) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             record, error = _attempt(lambda: evaluation_record(ev, cfg, with_spread))
-        with open_job_run(session, cfg, f"{command}-{name}", overrides, {"controller": name},
+        with open_job_run(session, cfg, session.run_name(command, name, overrides=overrides), overrides,
+                          {"controller": name},
                           session.parent_run_id) as run:
             config_record(container).write(run)
             if error is not None:
@@ -237,13 +239,15 @@ def _compare_records(cfg: Any, container: dict[str, Any], evaluations: dict[str,
 
 
 def _log_compare(parent: Run, session: Session, evaluations: dict[str, Evaluation],
-                 prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]]) -> dict[str, Any]:
-    """Write a compare's child runs (one per controller) and its parent's record."""
+                 prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]], label: str = "") -> dict[str, Any]:
+    """Write a compare's child runs (one per controller, named ``compare <controller> <label>``)
+    and its parent's record."""
     children, parent_record, result = prepared
     result["controllers"] = {}
     for name, record in children.items():
         tags = {"command": session.command, "controller": name}
-        with session.tracker.open_run(parent.info.experiment_id, f"compare-{name}", tags, parent.run_id,
+        child_name = " ".join(w for w in ("compare", name, label) if w)
+        with session.tracker.open_run(parent.info.experiment_id, child_name, tags, parent.run_id,
                                       staged=True) as child:
             record.write(child)
         result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
@@ -263,12 +267,13 @@ def compare_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[s
     with _figures(session, cfg, episodes) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             prepared, error = _attempt(lambda: _compare_records(cfg, container, evaluations))
-        with open_job_run(session, cfg, "compare", overrides, {"controller": ",".join(cfg.controllers)},
-                          session.parent_run_id) as parent:
+        label = run_label(overrides, session.swept)
+        with open_job_run(session, cfg, session.run_name("compare", overrides=overrides), overrides,
+                          {"controller": ",".join(cfg.controllers)}, session.parent_run_id) as parent:
             config_record(container).write(parent)
             if error is not None:
                 raise error
-            result = _log_compare(parent, session, evaluations, prepared)
+            result = _log_compare(parent, session, evaluations, prepared, label)
             log_figures(parent)
     return {"run_id": parent.run_id, **result}
 
@@ -345,6 +350,7 @@ def batched_jobs(session: Session, configs: list[Any], job_overrides: list[list[
     from omegaconf import OmegaConf
 
     command = session.command
+    swept = swept_keys(job_overrides)
     scenario = Scenario.from_config(configs[0])
     seed_lists = [cfg.eval.seed_list() for cfg in configs]
     names = [configs[0].controller.name] if command == "eval" else list(configs[0].controllers)
@@ -364,7 +370,8 @@ def batched_jobs(session: Session, configs: list[Any], job_overrides: list[list[
         container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True)
         tags = {"command": command, "controller": ",".join(names), "overrides": " ".join(overrides),
                 "batched": "true"}
-        run_name = f"{command}-{names[0]}" if command == "eval" else "compare"
+        label = run_label(overrides, swept)
+        run_name = " ".join(w for w in (command, names[0] if command == "eval" else "", label) if w)
         with session.tracker.open_run(parent.info.experiment_id, run_name, tags, parent.run_id, staged=True) as run:
             config_record(container).write(run)
             if error is not None:
@@ -381,6 +388,6 @@ def batched_jobs(session: Session, configs: list[Any], job_overrides: list[list[
                           "controllers": {names[0]: {**_controller_result(ev, True), "run_id": run.run_id}}}
             else:
                 prepared = _compare_records(cfg, container, evaluations, timeseries=False)
-                result = _log_compare(run, session, evaluations, prepared)
+                result = _log_compare(run, session, evaluations, prepared, label)
         results.append({"job": job, "overrides": overrides, "run_id": run.run_id, "output_dir": None, **result})
     return results

@@ -381,8 +381,8 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
 
     tags = {"controller": cfg.controller.name, "study": name, "objectives": " vs ".join(objectives)}
     # the run is open while the search runs: an error or Ctrl-C there ends it FAILED or KILLED
-    with open_job_run(session, cfg, f"front-{cfg.controller.name}", overrides, tags,
-                      session.parent_run_id) as run:
+    run_name = session.run_name("front", cfg.controller.name, overrides=overrides)
+    with open_job_run(session, cfg, run_name, overrides, tags, session.parent_run_id) as run:
         config_record(container).write(run)
         if n_trials:
             t0 = time.perf_counter()

@@ -49,6 +49,35 @@ class Objective:
         return float(value) if value is not None and math.isfinite(value) else None
 
 
+SWEPT_ENV = "AUVCTL_SWEPT"  # in a multirun job's environment: the keys its jobs differ in (run names)
+
+
+def swept_keys(jobs: list[list[str]]) -> list[str]:
+    """The override keys whose values differ between the jobs, in the order first given."""
+    if len(jobs) < 2:
+        return []
+    everywhere = set.intersection(*(set(job) for job in jobs))
+    keys: list[str] = []
+    for job in jobs:
+        for override in job:
+            key = override.partition("=")[0].lstrip("+~")
+            if override not in everywhere and not key.startswith("hydra") and key not in keys:
+                keys.append(key)
+    return keys
+
+
+def run_label(overrides: list[str], swept: list[str] | tuple[str, ...]) -> str:
+    """What tells a job's run apart from its siblings: its swept overrides, short (``lam=2
+    xi=0.01``, ``smc.lam=2``: a controller's keys without ``controller.`` or ``controllers.``)."""
+    label = []
+    for override in overrides:
+        key, _, value = override.partition("=")
+        key = key.lstrip("+~")
+        if key in swept:
+            label.append(f"{key.removeprefix('controller.').removeprefix('controllers.')}={value}")
+    return " ".join(label)
+
+
 def summarise(results: list[dict[str, Any]], objective: Objective) -> dict[str, Any]:
     """The sweep's summary: every job with its objective, and the best job (None if none completed)."""
     everywhere = set.intersection(*(set(r.get("overrides", [])) for r in results)) if len(results) > 1 else set()

@@ -230,7 +230,8 @@ def train_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
     steps0 = trainer.state.global_step
     last_eval: dict[str, float] = {}
     aside = 0.0  # seconds spent evaluating and checkpointing: not the training loop's rate
-    with session.tracker.open_run(experiment_id, f"train-{cfg.trainer.name}", tags, session.parent_run_id,
+    with session.tracker.open_run(experiment_id, session.run_name("train", cfg.trainer.name, overrides=overrides),
+                                  tags, session.parent_run_id,
                                   resume) as run:
         if not resume:
             run.log_params(flatten(container))

@@ -173,8 +173,8 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
     study.sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before)
     tags = {"controller": cfg.controller.name, "study": name, "objective": f"{direction} {objective}"}
     # not staged: a long study's parent shows its config and tags in the UI from the start
-    with open_job_run(session, cfg, f"tune-{cfg.controller.name}", overrides, tags, session.parent_run_id,
-                      staged=False) as parent:
+    run_name = session.run_name("tune", cfg.controller.name, overrides=overrides)
+    with open_job_run(session, cfg, run_name, overrides, tags, session.parent_run_id, staged=False) as parent:
         config_record(container).write(parent)
 
         def trial_value(trial: optuna.Trial) -> float:
@@ -190,7 +190,7 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             pruned = ev.status != "completed" or not math.isfinite(value)
             if pruned:
                 record.failure = f"pruned: {ev.reason or f'{objective} is {value}'}"
-            with session.tracker.open_run(parent.info.experiment_id, f"trial-{trial.number}",
+            with session.tracker.open_run(parent.info.experiment_id, f"trial {trial.number}",
                                           {"command": session.command, "controller": cfg.controller.name},
                                           parent.run_id, staged=True) as child:
                 record.write(child)
