@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job: SMC and IISMC on the paper's evaluation scenario, beside the paper's Table 4,
+# The main job: SMC, IISMC and DIISMC on the paper's evaluation scenario, beside the paper's Table 4,
 # tracked in the local MLflow store.
 demo: install
 	$(BIN)/auvctl compare experiment=paper_table4

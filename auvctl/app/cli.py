@@ -173,7 +173,8 @@ def robustness(
 def train(
     ctx: typer.Context,
     resume: str = typer.Option(None, "--resume", help="Continue training run RUN_ID from its last checkpoint."),
-    episodes: int = typer.Option(None, "--episodes", help="trainer.episodes=<n>"),
+    episodes: int = typer.Option(None, "--episodes", help="trainer.episodes=<n>: the run's total (with --resume: "
+                                                            "train until the run has n episodes, not n more)"),
     seed: int = typer.Option(None, "--seed", help="seed=<n>: the run's seed (networks, noise, episodes)"),
     trainer: str = typer.Option(None, "--trainer", help="trainer=<name>: ddpg | td3"),
     seeds: int = typer.Option(None, "--seeds", min=1,

@@ -193,6 +193,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     # MLflow's own log lines ("Creating initial MLflow database tables...", an SQL error's
     # traceback) are not for a user: auvctl reports what fails in one line of its own
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "CRITICAL")
+    # nor its "Downloading artifacts" bars, drawn on stderr when a policy=runs:/ or --resume is fetched
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     try:
         overrides, flags = merge_options(args, options)
         overrides = with_local_configs(overrides)

@@ -1,4 +1,4 @@
-"""Reinforcement learning for DIISMC: the gain-tuning environment (and, next, the DDPG agent)."""
+"""Reinforcement learning for DIISMC: the gain-tuning environment, the DDPG/TD3 agent and its training loop."""
 
 from __future__ import annotations
 
