@@ -219,14 +219,33 @@ def test_interrupt_leaves_no_run_running(workdir, sig, command):
 
 
 def test_ui_serves_the_local_store_on_localhost(cli, monkeypatch):
+    """(tests/test_ui.py runs it for real, in a browser.)"""
+    import auvctl.app.browse
+
     calls = []
-    monkeypatch.setattr(os, "execv", lambda path, argv: calls.append(argv))
-    result = cli("ui", "--port", "5055")
+
+    class Server:  # a server that has exited at once, in a group that is gone
+        pid = 2**22 + 12345
+
+        def __init__(self, argv, env):
+            calls.append((argv, env))
+
+        def wait(self):
+            return 0
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(auvctl.app.browse, "start_server", Server)
+    result = cli("ui", "--port", "5055", "--no-open")
     assert result.exit_code == 0
-    (argv,) = calls
-    assert argv[1:4] == ["-m", "mlflow", "ui"]
+    ((argv, env),) = calls
+    assert argv[1:4] == ["-m", "mlflow", "server"]
     assert argv[argv.index("--backend-store-uri") + 1] == "sqlite:///runs/mlflow.db"
     assert argv[argv.index("--host") + 1] == "127.0.0.1" and argv[argv.index("--port") + 1] == "5055"
+    assert argv[argv.index("--workers") + 1] == "1" and env["MLFLOW_SERVER_ENABLE_JOB_EXECUTION"] == "false"
+    assert "http://127.0.0.1:5055/  (no auvctl runs yet" in result.stderr  # a fresh store: no experiment yet
+    assert "Creating initial MLflow database tables" not in result.stderr
 
 
 def test_joblib_launcher_runs_jobs_in_parallel_processes(cli, workdir):

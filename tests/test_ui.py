@@ -53,26 +53,38 @@ def compared(tmp_path_factory):
                           cwd=workdir, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     parent = json.loads(done.stdout)["runs"][0]
-    port = _free_port()
-    ui = subprocess.Popen([sys.executable, "-m", "auvctl", "ui", "--port", str(port)], cwd=workdir,
-                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    ui, port, said = _start_ui(workdir)
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2)
-                break
-            except OSError:
-                assert time.monotonic() < deadline and ui.poll() is None, "auvctl ui never answered"
-                time.sleep(0.5)
-        yield workdir, parent, f"http://127.0.0.1:{port}"
+        yield workdir, parent, f"http://127.0.0.1:{port}", said
     finally:
         os.killpg(ui.pid, signal.SIGTERM)
         try:
-            ui.wait(timeout=20)
+            ui.wait(timeout=30)
         except subprocess.TimeoutExpired:
             os.killpg(ui.pid, signal.SIGKILL)
             ui.wait()
+
+
+def _start_ui(workdir: Path) -> tuple[subprocess.Popen, int, Path]:
+    """`auvctl ui` in a process group of its own (so a test can count and end it), serving."""
+    port = _free_port()
+    said = workdir / f"ui-{port}.txt"
+    with said.open("w") as out:
+        ui = subprocess.Popen([sys.executable, "-m", "auvctl", "ui", "--no-open", "--port", str(port)], cwd=workdir,
+                              stdout=out, stderr=out, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2)
+            return ui, port, said
+        except OSError:
+            assert time.monotonic() < deadline and ui.poll() is None, f"auvctl ui never answered: {said.read_text()}"
+            time.sleep(0.5)
+
+
+def _group(pgid: int) -> list[str]:
+    out = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(pgid)], capture_output=True, text=True).stdout
+    return [line.strip() for line in out.splitlines() if line.strip()]
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +112,7 @@ def _artifact_url(base: str, run) -> str:
 def test_a_compare_table_shows_its_numbers_in_the_ui(compared, page):
     """Table 4 of a compare: the channel and every number on the page. (Column names with dots,
     `smc.std`, showed empty cells: the UI reads them as nested paths; tracking.run.table_column.)"""
-    workdir, parent, base = compared
+    workdir, parent, base, _ = compared
     run = client(workdir).get_run(parent["run_id"])
     table = json.loads(Path(client(workdir).download_artifacts(run.info.run_id, "tables/table4.json")).read_text())
     numbers = [c for c in table["columns"] if c != "channel"]
@@ -117,7 +129,7 @@ def test_a_compare_table_shows_its_numbers_in_the_ui(compared, page):
 
 
 def test_a_figure_of_a_compare_loads_in_the_ui(compared, page):
-    workdir, parent, base = compared
+    workdir, parent, base, _ = compared
     run = client(workdir).get_run(parent["run_id"])
     page.goto(f"{_artifact_url(base, run)}/figures/pose_tracking.png")
     image = page.locator("img[src^='blob:'], img[src*='pose_tracking']").first
@@ -127,3 +139,36 @@ def test_a_figure_of_a_compare_loads_in_the_ui(compared, page):
         assert time.monotonic() < deadline, "the figure never loaded"
         time.sleep(0.2)
     assert page.evaluate("(img) => img.naturalWidth", image.element_handle()) >= 400
+
+
+def test_ui_opens_on_the_experiments_runs(compared, page):
+    """The URL auvctl ui prints is the auvctl experiment's runs (not MLflow's GenAI landing page),
+    and the runs are listed there by their names."""
+    workdir, parent, base, said = compared
+    run = client(workdir).get_run(parent["run_id"])
+    url = next(word for word in said.read_text().split() if word.startswith("http://"))
+    assert url == f"{base}/#/experiments/{run.info.experiment_id}/runs"
+    experiment = client(workdir).get_experiment(run.info.experiment_id)
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"  # the UI's "Model training"
+    page.goto(url)
+    page.get_by_text("compare", exact=True).first.wait_for(timeout=60_000)  # the parent (children folded)
+
+
+def test_ui_runs_two_processes_and_sigterm_to_its_pid_ends_them_all(compared):
+    """No job runner or huey consumers (`mlflow ui` started ~15 processes, and 8 outlived a
+    SIGTERM to its pid): a SIGTERM to auvctl ui's own pid leaves nothing of its group."""
+    workdir, *_ = compared
+    ui, port, said = _start_ui(workdir)
+    try:
+        group = _group(ui.pid)
+        assert len(group) <= 3, group  # auvctl ui, mlflow server, one uvicorn worker
+        assert not any("huey" in line for line in group)
+        ui.send_signal(signal.SIGTERM)  # to its pid only, as `kill PID` does
+        assert ui.wait(timeout=30) == 0
+        deadline = time.monotonic() + 10
+        while _group(ui.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _group(ui.pid) == []
+    finally:
+        if ui.poll() is None:
+            os.killpg(ui.pid, signal.SIGKILL)

@@ -240,29 +240,15 @@ def ui(
     port: int = typer.Option(5000, "--port", help="Port of the MLflow UI."),
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on (local only by default)."),
     tracking_uri: str = typer.Option(None, "--tracking-uri", help="Store to show (default: the local store)."),
+    experiment: str = typer.Option("auvctl", "--experiment", help="The experiment whose runs the UI opens on."),
+    open_browser: bool = typer.Option(True, "--open/--no-open", help="Open the runs in a browser, if there is one."),
 ) -> None:
-    """The MLflow UI on the local store (runs/mlflow.db) at http://HOST:PORT."""
-    from auvctl.tracking import tracking_uri as resolve
+    """The MLflow UI on the local store (runs/mlflow.db), opened on the auvctl experiment's runs."""
+    from auvctl.app.browse import serve_ui
 
     if not 1 <= port <= 65535:
         fail(f"--port={port}: must be a TCP port in 1-65535", False, BadInput(str(port)))
-    uri = resolve(tracking_uri)
-    from auvctl.tracking import TrackingError, check_store, redact
-
-    try:
-        if uri.startswith(("http://", "https://")):
-            raise TrackingError(f"{redact(uri)} is a tracking server: it serves its own UI (open it in a browser); "
-                                "auvctl ui shows a local or database store")
-        check_store(uri)
-        if uri.startswith("sqlite:///"):
-            from auvctl.tracking import create_store
-
-            create_store(uri)  # under the lock other commands create the store with, not in the server
-    except TrackingError as exc:
-        fail(f"--tracking-uri: {exc}", False, exc)
-    typer.echo(f"MLflow UI for {redact(uri)} at http://{host}:{port} (Ctrl-C stops it)", err=True)
-    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port)]
-    os.execv(sys.executable, cmd)
+    raise typer.Exit(serve_ui(host, port, tracking_uri, experiment, open_browser))
 
 
 def main() -> None:

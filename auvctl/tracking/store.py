@@ -152,6 +152,28 @@ def create_store(uri: str) -> None:
         mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path else uri).search_experiments(max_results=1)
 
 
+# The MLflow UI opens an experiment of this kind on its runs ("Model training"), not on the
+# GenAI pages it shows an experiment of no kind.
+EXPERIMENT_KIND_TAG, EXPERIMENT_KIND = "mlflow.experimentKind", "custom_model_development"
+
+
+def experiment_id_in(uri: str, experiment: str) -> str | None:
+    """The id of the active experiment named so in a local sqlite store, read without MLflow
+    (for `auvctl ui`'s URL); None for another store, or none of that name."""
+    import sqlite3
+
+    path = _sqlite_path(uri)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5) as db:
+            row = db.execute("SELECT experiment_id FROM experiments WHERE name = ? AND lifecycle_stage = 'active'",
+                             (experiment,)).fetchone()
+    except sqlite3.Error:
+        return None
+    return None if row is None else str(row[0])
+
+
 def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
     """Create the store and the experiment once, safely; returns the experiment id."""
     import mlflow
@@ -162,9 +184,12 @@ def prepare_store(uri: str, experiment: str, artifact_root: str) -> str:
         client = mlflow.MlflowClient(uri)
         found = client.get_experiment_by_name(experiment)
         if found is not None:
+            if EXPERIMENT_KIND_TAG not in found.tags:  # (made before auvctl set it)
+                client.set_experiment_tag(found.experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND)
             return found.experiment_id
         location = Path(artifact_root).resolve().as_uri() if _sqlite_path(uri) is not None else None
-        return client.create_experiment(experiment, artifact_location=location)
+        return client.create_experiment(experiment, artifact_location=location,
+                                        tags={EXPERIMENT_KIND_TAG: EXPERIMENT_KIND})
 
 
 def fetch_artifacts(uri: str, store: str) -> str:
