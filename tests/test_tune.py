@@ -45,6 +45,8 @@ def test_five_trials_are_five_child_runs_and_the_best_gains_a_controller(cli, wo
     written = yaml.safe_load(Path(tune["controller_yaml"]).read_text())
     assert written["lam1"] == pytest.approx(tune["best_params"]["lam1"]) and written["name"] == "iismc"
     assert tune["use"] == "controller=tuned_five"
+    head = Path(tune["controller_yaml"]).read_text().splitlines()[1]  # the scenario its gains are tuned to
+    assert head.startswith("# tuned on: ") and all(o in head for o in FAST)
     again = json.loads(cli("eval", tune["use"], *FAST, "--json").stdout)["runs"][0]
     assert again["controllers"]["iismc"]["summary"]["mean_std_12"] == pytest.approx(tune["best_value"], rel=1e-12)
 

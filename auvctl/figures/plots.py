@@ -63,18 +63,27 @@ def _grid(rows: int, cols: int, title: str, height: float = 2.0):
 
 
 def _six_panels(episodes: dict[str, Episode], title: str, labels: tuple[str, ...], series: str,
-                desired: str | None = None, legend_title: str | None = None) -> Figure:
-    """One panel per DOF: each controller's ``series`` and, dashed, the matching ``desired`` one."""
+                desired: str | None = None) -> Figure:
+    """One panel per DOF: each controller's ``series`` and what it should be, dashed on top: the
+    pose reference once, in black (every controller tracks the same eta_d); the desired body
+    velocity per controller, in its colour (J(eta)^-1 eta_d_dot depends on its own eta)."""
     fig, axes = _grid(3, 2, title)
+    shared = desired == "pose"
     for name, ep in episodes.items():
         values = getattr(ep, series)
         target = None if desired is None else _desired(ep, desired)
         for i, ax in enumerate(axes):
             line = ax.plot(ep.t, values[:, i], lw=1.0, label=name)[0]
-            if target is not None:
-                ax.plot(ep.t, target[:, i], "--", lw=0.8, color=line.get_color(), alpha=0.7)
+            if target is not None and not shared:
+                ax.plot(ep.t, target[:, i], "--", lw=0.9, color=line.get_color(), zorder=3,
+                        label=f"{name} desired" if i == 0 else None)
             ax.set_ylabel(labels[i])
-    axes[0].legend(fontsize="small", title=legend_title)
+    if shared and episodes:
+        ep = max(episodes.values(), key=lambda e: len(e.t))  # the longest: a diverged one stops early
+        target = _desired(ep, desired)
+        for i, ax in enumerate(axes):
+            ax.plot(ep.t, target[:, i], "--", lw=1.0, color="black", zorder=3, label="reference" if i == 0 else None)
+    axes[0].legend(fontsize="small")
     return fig
 
 
@@ -87,13 +96,14 @@ def _desired(ep: Episode, kind: str):
 
 def pose_tracking(episodes: dict[str, Episode]) -> Figure:
     """eta against eta_d per DOF (Fig. 7)."""
-    return _six_panels(episodes, "Pose tracking", POSE_LABELS, "eta", "pose", "solid: eta, dashed: eta_d")
+    return _six_panels(episodes, "Pose tracking: eta (solid), the reference eta_d (dashed)", POSE_LABELS, "eta",
+                       "pose")
 
 
 def velocity_tracking(episodes: dict[str, Episode]) -> Figure:
     """nu against the desired body velocity J(eta)^-1 eta_d_dot (Fig. 8)."""
-    return _six_panels(episodes, "Velocity tracking (body frame)", VELOCITY_LABELS, "nu", "velocity",
-                       "solid: nu, dashed: desired")
+    return _six_panels(episodes, "Velocity tracking (body frame): nu (solid), the desired J(eta)^-1 eta_d_dot "
+                       "(dashed)", VELOCITY_LABELS, "nu", "velocity")
 
 
 def tracking_errors(episodes: dict[str, Episode]) -> Figure:

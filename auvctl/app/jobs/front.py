@@ -408,7 +408,9 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
             note = (f"auvctl front: study {name}, trial {number} of {len(trials)} "
                     f"({'on' if table.loc[number, 'on_front'] else 'off'} the front), {values} "
                     f"over {len(seeds)} seeds")
-            path = write_controller_yaml(container, trial.params, Path(cfg.front.output_dir), controller, note)
+            scenario = [o for o in overrides if not o.lstrip("+~").startswith(SEARCH_ONLY)]
+            path = write_controller_yaml(container, trial.params, Path(cfg.front.output_dir), controller, note,
+                                         scenario)
             saved.append({"trial": number, "controller_yaml": str(path.resolve()), "use": f"controller={controller}",
                           **{o: json_number(v) for o, v in zip(objectives, trial.values, strict=True)}})
             run.log_files([path], "controller")

@@ -123,11 +123,13 @@ def _progress_line(trial: Any, n: int, total: int, study: Any, objective: str) -
 
 
 def write_controller_yaml(container: dict[str, Any], params: dict[str, float], folder: Path, name: str,
-                          note: str) -> Path:
+                          note: str, scenario: list[str] | None = None) -> Path:
     """The controller the trials ran (``container``: the composed config, resolved) with the
     tuned gains, as the option ``controller=<name>``: every other setting (switching, width, a
     model of its own, per-DOF gains not searched) as composed. Its compensation follows the
-    root key again when it was the root's, as in the package's own controller configs."""
+    root key again when it was the root's, as in the package's own controller configs. The
+    overrides the trials ran with (``scenario``: sim.duration=5, eval.seeds=4, ...) are written
+    in its head, since the gains are tuned to that scenario and not to the defaults."""
     from omegaconf import OmegaConf
 
     controller = dict(container["controller"])
@@ -140,7 +142,8 @@ def write_controller_yaml(container: dict[str, Any], params: dict[str, float], f
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
     tmp = path.with_suffix(".yaml.tmp")  # written whole, then moved: never half a file
-    tmp.write_text(f"# {note}\n" + OmegaConf.to_yaml(base))
+    tuned_on = " ".join(scenario or []) or "(the command's defaults)"
+    tmp.write_text(f"# {note}\n# tuned on: {tuned_on}\n" + OmegaConf.to_yaml(base))
     os.replace(tmp, path)
     return path
 
@@ -222,7 +225,8 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             tuned = f"{TUNED_PREFIX}{name}"
             note = (f"auvctl tune: study {name}, trial {best.number} of {len(study.trials)}, "
                     f"{objective} {best.value:.6g} ({direction}) over {len(seeds)} seeds")
-            path = write_controller_yaml(container, best.params, Path(cfg.tune.output_dir), tuned, note)
+            scenario = [o for o in overrides if not o.lstrip("+~").startswith(("tune.", "n_trials=", "hydra."))]
+            path = write_controller_yaml(container, best.params, Path(cfg.tune.output_dir), tuned, note, scenario)
             parent.log_files([path], "controller")
             parent.log_metrics({f"best.{objective}": best.value})
             parent.set_tags({"best_trial": str(best.number), "best_run_id": str(best.user_attrs.get("run_id")),
