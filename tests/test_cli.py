@@ -466,3 +466,23 @@ def test_compare_jobs_differing_in_one_controllers_gains_run_as_one_batch(cli, w
             assert child.data.tags["mlflow.parentRunId"] == a["run_id"]  # job run -> controller runs
         assert client(workdir).get_run(a["run_id"]).data.tags["mlflow.parentRunId"] == batched["parent_run_id"]
     assert batched["sweep"]["best_job"] == one_each["sweep"]["best_job"]
+
+
+@pytest.mark.parametrize("command", ["compare", "eval"])
+def test_the_terminal_tables_fit_80_columns_whole(cli, command):
+    """At 80 columns no header or number is cut (rich's '…'); the units and the paper's numbers are shown."""
+    from rich.console import Console
+
+    from auvctl.app.report import print_report
+
+    report = parse(cli(command, "--seeds", "2", SHORT, "--json"))
+    console = Console(width=80, record=True, force_terminal=False, file=open(os.devnull, "w"))  # noqa: SIM115
+    print_report(report, console)
+    text = console.export_text()
+    assert "…" not in text and max(len(line) for line in text.splitlines()) <= 80
+    assert "x [m]" in text and "r [rad/s]" in text
+    if command == "compare":
+        assert "paper 0.043" in text and "paper 0.224 / 0.040" in text  # Table 4's SMC x: std and bounds
+        assert "headline_vs_smc_pct" in text and "channels_below_floor" in text  # summary names whole
+    else:
+        assert "spread: the standard deviation" in text

@@ -7,7 +7,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from auvctl.control.tracking_error import CHANNELS
+from auvctl.control.tracking_error import CHANNEL_UNITS, CHANNELS
 
 STATS = ("std", "min", "max", "rmse", "iae", "max_abs")
 
@@ -31,57 +31,102 @@ def _fmt(value: Any, digits: int = 4) -> str:
     return str(value)
 
 
+SPREAD = "spread: the standard deviation of a statistic over the seeds"
+
+
 def _statistics_table(name: str, result: dict[str, Any]) -> Table:
     seeds = result.get("seeds", [])
-    title = f"{name}: {result['status']}" + (f" over {len(seeds)} seeds (mean ± spread)" if len(seeds) > 1 else "")
-    table = Table(title=title, title_justify="left")
-    table.add_column("channel")
+    over = len(seeds) > 1
+    title = f"{name}: {result['status']}" + (f" over {len(seeds)} seeds (mean, and under it ± spread)" if over else "")
+    table = _table(title=title, caption=SPREAD if over else None)
+    table.add_column("channel", no_wrap=True)
     for stat in STATS:
-        table.add_column(stat, justify="right")
-    for channel in CHANNELS:
+        table.add_column(stat, justify="right", no_wrap=True)
+    for channel, unit in zip(CHANNELS, CHANNEL_UNITS, strict=True):
         stats = result["channels"][channel]
-        table.add_row(channel, *(_fmt(stats[s]) for s in STATS))
+        table.add_row(f"{channel} \\[{unit}]", *(_stat_cell(stats[s]) for s in STATS))
     return table
 
 
+def _stat_cell(value: Any) -> str:
+    if isinstance(value, dict):  # over seeds: the mean, its spread under it
+        return f"{_fmt(value['mean'])}\n[dim]± {_fmt(value['spread'])}[/dim]"
+    return _fmt(value)
+
+
+def _table(title: str, caption: str | None = None) -> Table:
+    """A report table that fits 80 columns where it can: no vertical rules, narrow padding."""
+    from rich import box
+
+    return Table(title=title, title_justify="left", caption=caption, caption_justify="left", box=box.SIMPLE_HEAD,
+                 padding=(0, 1), pad_edge=False)
+
+
 def _table4(run: dict[str, Any]) -> Table:
+    """Table 4's standard deviations: ours and, under each, the paper's; each law against the baseline."""
     names = list(run["controllers"])
-    table = Table(title="Tracking errors in the layout of Table 4 (std, bounds; mean over seeds) beside the paper",
-                  title_justify="left")
-    table.add_column("channel")
+    table = _table(title="Table 4: std of the tracking errors, ours (mean over the seeds); under each, the paper's",
+                   caption=f"vs {run['baseline']}: % reduction of the std (positive: better); * the baseline's std "
+                   "is below the 1e-3 floor")
+    table.add_column("channel", no_wrap=True)
     for name in names:
-        table.add_column(f"{name} std", justify="right")
-        table.add_column(f"{name} [min, max]", justify="right")
-    for name in names:
-        table.add_column(f"paper {name} std", justify="right")
+        table.add_column(name, justify="right", no_wrap=True)
     others = [n for n in names if n != run["baseline"]]
     for name in others:
-        table.add_column(f"{name} vs {run['baseline']} %", justify="right")
-    for channel in CHANNELS:
+        table.add_column(f"{name}\nvs {run['baseline']} %", justify="right", no_wrap=True)
+    for channel, unit in zip(CHANNELS, CHANNEL_UNITS, strict=True):
         row = run["table4"][channel]
-        cells = [channel]
+        cells = [f"{channel} \\[{unit}]"]
         for name in names:
-            cells += [_fmt(row[f"{name}.std"]), f"[{_fmt(row[f'{name}.min'], 3)}, {_fmt(row[f'{name}.max'], 3)}]"]
-        cells += [_fmt(row[f"{name}.paper_std"], 3) for name in names]
+            paper = row.get(f"{name}.paper_std")
+            theirs = "" if paper is None else f"\n[dim]paper {_fmt(paper, 3)}[/dim]"
+            cells.append(_fmt(row[f"{name}.std"]) + theirs)
         for name in others:
             imp = run["improvement"][channel]
             flag = " *" if imp[f"{name}.below_floor"] else ""
-            cells.append(_fmt(imp[f"{name}.improvement_pct"], 1) + flag)
+            pct = imp[f"{name}.improvement_pct"]
+            cells.append((_fmt(pct, 1) if pct is None or abs(pct) < 100 else f"{pct:.0f}") + flag)
+        table.add_row(*cells)
+    return table
+
+
+def _table4_bounds(run: dict[str, Any]) -> Table:
+    """Table 4's error bounds: ours [min, max], and under each the paper's printed magnitudes."""
+    from auvctl.metrics import paper_table4
+
+    paper = paper_table4()
+    names = list(run["controllers"])
+    table = _table(title="Table 4: error bounds, ours \\[min, max] (mean over the seeds); under each, the paper's",
+                   caption="paper: the two printed bound magnitudes, lower bound first (the text of the paper lost "
+                   "their signs)")
+    table.add_column("channel", no_wrap=True)
+    for name in names:
+        table.add_column(name, justify="right", no_wrap=True)
+    for channel, unit in zip(CHANNELS, CHANNEL_UNITS, strict=True):
+        row = run["table4"][channel]
+        cells = [f"{channel} \\[{unit}]"]
+        for name in names:
+            ours = f"\\[{_fmt(row[f'{name}.min'], 3)}, {_fmt(row[f'{name}.max'], 3)}]"
+            key = (name.upper(), channel)
+            theirs = (f"[dim]paper {paper.loc[key, 'bound_a']:.3f} / {paper.loc[key, 'bound_b']:.3f}[/dim]"
+                      if key in paper.index else "")
+            cells.append(f"{ours}\n{theirs}" if theirs else ours)
         table.add_row(*cells)
     return table
 
 
 def _summary(run: dict[str, Any]) -> Table:
-    table = Table(title="Summary (pose_rms mixes m and rad; * above: baseline std below the 1e-3 floor)",
-                  title_justify="left")
+    """The absolute figures, a row each (full names, whatever the terminal's width), a column a law."""
     rows = run["summary"]
-    keys = [k for k in next(iter(rows.values())) if k != "status"]
-    table.add_column("controller")
-    table.add_column("status")
-    for key in keys:
-        table.add_column(key, justify="right")
-    for name, row in rows.items():
-        table.add_row(name, row["status"], *(_fmt(row[k]) for k in keys))
+    names = list(rows)
+    table = Table(title="Summary", title_justify="left", caption="pose_rms mixes m and rad (the RMS of the six pose "
+                  "errors); effort and chattering in N", caption_justify="left")
+    table.add_column("statistic")
+    for name in names:
+        table.add_column(name, justify="right")
+    table.add_row("status", *(str(rows[n]["status"]) for n in names))
+    for key in (k for k in rows[names[0]] if k != "status"):
+        table.add_row(key, *(_fmt(rows[n].get(key)) for n in names))
     return table
 
 
@@ -252,6 +297,7 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
             console.print(f"policy: {run['policy']}  (auvctl eval --controller diismc policy={run['policy']})")
         elif report["command"] == "compare":
             console.print(_table4(run))
+            console.print(_table4_bounds(run))
             console.print(_summary(run))
             if run.get("pairs"):
                 console.print(_pairs(run))

@@ -11,6 +11,7 @@ from auvctl.vehicle.kinematics import eta_dot_into, j_inverse_apply_into
 
 CHANNELS: tuple[str, ...] = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 """The 12 reported channels of Table 4: e (pose) then e_nu (body velocity)."""
+CHANNEL_UNITS: tuple[str, ...] = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 
 
 @inline_njit

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from auvctl.control.tracking_error import CHANNELS
+from auvctl.control.tracking_error import CHANNEL_UNITS, CHANNELS
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 
 POSE_LABELS = ("x [m]", "y [m]", "z [m]", "phi [rad]", "theta [rad]", "psi [rad]")
 VELOCITY_LABELS = ("u [m/s]", "v [m/s]", "w [m/s]", "p [rad/s]", "q [rad/s]", "r [rad/s]")
-ERROR_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+ERROR_UNITS = CHANNEL_UNITS
 
 
 def _pyplot():
