@@ -244,7 +244,11 @@ def test_ui_serves_the_local_store_on_localhost(cli, monkeypatch):
     assert argv[argv.index("--backend-store-uri") + 1] == "sqlite:///runs/mlflow.db"
     assert argv[argv.index("--host") + 1] == "127.0.0.1" and argv[argv.index("--port") + 1] == "5055"
     assert argv[argv.index("--workers") + 1] == "1" and env["MLFLOW_SERVER_ENABLE_JOB_EXECUTION"] == "false"
-    assert "http://127.0.0.1:5055/  (no auvctl runs yet" in result.stderr  # a fresh store: no experiment yet
+    from auvctl.tracking.store import experiment_id_in
+
+    experiment = experiment_id_in("sqlite:///runs/mlflow.db", "auvctl")  # (earlier tests may have made it)
+    said = f"/#/experiments/{experiment}/runs  (the auvctl experiment's runs" if experiment else "/  (no auvctl runs yet"
+    assert f"http://127.0.0.1:5055{said}" in result.stderr
     assert "Creating initial MLflow database tables" not in result.stderr
 
 
