@@ -26,6 +26,12 @@ CHROMIUM = os.environ.get("AUVCTL_CHROMIUM") or shutil.which("chromium") or shut
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt install chromium; or AUVCTL_CHROMIUM)")
 
 
+def _env() -> dict[str, str]:
+    """This process's environment without the store an earlier in-process test set
+    (mlflow.set_tracking_uri exports MLFLOW_TRACKING_URI): the commands use their folder's."""
+    return {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -50,7 +56,7 @@ def compared(tmp_path_factory):
     pytest.importorskip("playwright", reason="no Playwright (pip install playwright)")
     workdir = tmp_path_factory.mktemp("ui")
     done = subprocess.run([sys.executable, "-m", "auvctl", "compare", "--seeds", "2", "sim.duration=2", "--json"],
-                          cwd=workdir, capture_output=True, text=True, timeout=600)
+                          cwd=workdir, capture_output=True, text=True, timeout=600, env=_env())
     assert done.returncode == 0, done.stderr
     parent = json.loads(done.stdout)["runs"][0]
     ui, port, said = _start_ui(workdir)
@@ -71,7 +77,7 @@ def _start_ui(workdir: Path) -> tuple[subprocess.Popen, int, Path]:
     said = workdir / f"ui-{port}.txt"
     with said.open("w") as out:
         ui = subprocess.Popen([sys.executable, "-m", "auvctl", "ui", "--no-open", "--port", str(port)], cwd=workdir,
-                              stdout=out, stderr=out, start_new_session=True)
+                              stdout=out, stderr=out, start_new_session=True, env=_env())
     deadline = time.monotonic() + 120
     while True:
         try:
