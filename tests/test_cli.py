@@ -247,7 +247,8 @@ def test_ui_serves_the_local_store_on_localhost(cli, monkeypatch):
     from auvctl.tracking.store import experiment_id_in
 
     experiment = experiment_id_in("sqlite:///runs/mlflow.db", "auvctl")  # (earlier tests may have made it)
-    said = f"/#/experiments/{experiment}/runs  (the auvctl experiment's runs" if experiment else "/  (no auvctl runs yet"
+    said = (f"/#/experiments/{experiment}/runs  (the auvctl experiment's runs" if experiment
+            else "/  (no auvctl runs yet")
     assert f"http://127.0.0.1:5055{said}" in result.stderr
     assert "Creating initial MLflow database tables" not in result.stderr
 
