@@ -435,9 +435,13 @@ def _trial_states(db: Path) -> dict[int, str]:
 def test_a_trial_killed_mid_tune_is_failed_by_the_next_tune(tmp_path):
     optuna_db = tmp_path / "runs" / "optuna.db"
     args = ("tune", "--trials", "50", "eval.seeds=20", "mlflow.log_figures=false")
+    # a trial under way: RUNNING and tagged with its owner (a kill in the moment between Optuna
+    # creating a trial and the objective tagging it leaves an untagged RUNNING trial, which no
+    # later tune can judge: the README's known gaps)
+    owned = ("SELECT t.number, t.state FROM trials t JOIN trial_user_attributes a ON a.trial_id = t.trial_id "
+             "WHERE t.state = 'RUNNING' AND a.key = 'auvctl.owner'")
     with _session(tmp_path, *args) as proc:
-        (number,) = _wait(lambda: [n for n, s in _trial_states(optuna_db).items() if s == "RUNNING"], 180,
-                          "a running trial")
+        (number,) = _wait(lambda: list(_pairs(optuna_db, owned)), 180, "a running trial")
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     assert _trial_states(optuna_db)[number] == "RUNNING"
