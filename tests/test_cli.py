@@ -71,6 +71,9 @@ def test_compare_has_a_child_per_controller_and_table4(cli, workdir):
     assert {"tables/table4.csv", "tables/table4.json", "tables/pairs.csv"} <= artifacts
     figures = {a.path for a in client(workdir).list_artifacts(run["run_id"], "figures")}
     assert "figures/gain_schedule.png" in figures  # the parameters DIISMC's policy chose
+    for child in children:  # its own, so MLflow's compare-runs view of the children finds them
+        own = [a.path for a in client(workdir).list_artifacts(child.info.run_id, "figures")]
+        assert own == ["figures/tracking_errors.png"]
 
 
 def test_multirun_two_jobs_are_two_children_of_one_parent(cli, workdir):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 
@@ -44,10 +45,59 @@ def test_the_figure_server_draws_every_figure(episodes):
     assert server.closed
 
 
+def test_each_law_apart_gets_its_own_figures_on_the_overlays_axes(episodes):
+    """A compare's child run carries its law's OWN_FIGURES: the overlay redrawn with that law's
+    lines alone, so the axes (and the image size) match the overlay's and each other's."""
+    from PIL import Image
+
+    apart = tuple(episodes)
+    for server_context in (render.figure_server, _no_server):
+        with server_context() as server:
+            job = render.BackgroundFigures(episodes, server, apart)
+            try:
+                assert _names(job.files()) == ALL
+                sizes = {Image.open(p).size for p in job.files() if p.name == "tracking_errors.png"}
+                for name in apart:
+                    own = job.own(name)
+                    assert _names(own) == sorted(f"{f}.png" for f in plots.OWN_FIGURES)
+                    sizes |= {Image.open(p).size for p in own}
+                    assert own[0].read_bytes() != job.folder.joinpath("tracking_errors.png").read_bytes()
+                assert len(sizes) == 1
+                assert job.own("not-a-law") == []
+            finally:
+                job.cleanup()
+
+
+def test_only_shows_one_law_and_its_legend(episodes):
+    fig = plots.tracking_errors(episodes)
+    try:
+        plots._only(fig, "iismc")
+        shown = {line.get_label() for ax in fig.axes for line in ax.get_lines() if line.get_visible()
+                 and line.get_gid()}
+        assert shown == {"iismc"}
+        assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["iismc"]
+    finally:
+        plots._pyplot().close(fig)
+
+
+def test_the_shares_balance_and_cover_every_figure(tmp_path):
+    shares = render.plan({"a": None, "b": None}, tmp_path, apart=("a", "b"))
+    assert len(shares) == render.RENDERERS
+    figures = sorted(name for share in shares for _, _, names, _ in share for name in names)
+    assert figures == sorted(plots.FIGURES)
+    own = [apart for share in shares for _, _, names, apart in share if names[0] in plots.OWN_FIGURES]
+    assert own == [{"a": tmp_path / "0", "b": tmp_path / "1"}]
+
+
+@contextlib.contextmanager
+def _no_server():
+    yield None
+
+
 def test_without_a_server_the_figures_are_forked_from_here(episodes):
     job = render.BackgroundFigures(episodes)
     try:
-        assert job.server is None and len(job.processes) == len(render.SHARES)
+        assert job.server is None and len(job.processes) == render.RENDERERS
         assert _names(job.files()) == ALL
     finally:
         job.cleanup()
@@ -104,10 +154,10 @@ def test_closing_the_server_mid_request_stops_its_renderers(episodes, monkeypatc
     with render.figure_server() as server:
         job = render.BackgroundFigures(episodes, server)
         deadline = time.monotonic() + 10
-        while len(_children_of(server._process.pid)) < len(render.SHARES) and time.monotonic() < deadline:
+        while len(_children_of(server._process.pid)) < render.RENDERERS and time.monotonic() < deadline:
             time.sleep(0.05)
         renderers = _children_of(server._process.pid)
-        assert len(renderers) == len(render.SHARES)
+        assert len(renderers) == render.RENDERERS
         t0 = time.monotonic()
         server.close()
         job.cleanup()

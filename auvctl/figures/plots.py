@@ -27,6 +27,25 @@ def _pyplot():
     return plt
 
 
+def _law(name: str) -> str:
+    """The gid of a law's own artists: :func:`_only` shows one law's of a figure of several."""
+    return f"law:{name}"
+
+
+def _only(fig: Figure, name: str) -> None:
+    """Show law ``name``'s artists alone (the others' hidden, the legends redrawn without them),
+    on the same axes as the figure of every law: one law's figures line up side by side."""
+    for artist in fig.findobj(lambda a: (a.get_gid() or "").startswith("law:")):
+        artist.set_visible(artist.get_gid() == _law(name))
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is None:
+            continue
+        handles, labels = ax.get_legend_handles_labels()
+        shown = [(h, lab) for h, lab in zip(handles, labels, strict=True) if h.get_visible()]
+        ax.legend(*zip(*shown, strict=True), loc=legend._loc, fontsize=legend.get_texts()[0].get_fontsize())
+
+
 def trajectory_3d(episodes: dict[str, Episode]) -> Figure:
     """3-D path of each controller against the reference (Fig. 6); NED, so z points down."""
     plt = _pyplot()
@@ -35,7 +54,7 @@ def trajectory_3d(episodes: dict[str, Episode]) -> Figure:
     ref = next(iter(episodes.values())).eta_d
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.5, label="reference")
     for name, ep in episodes.items():
-        ax.plot(ep.eta[:, 0], ep.eta[:, 1], ep.eta[:, 2], lw=1.2, label=name)
+        ax.plot(ep.eta[:, 0], ep.eta[:, 1], ep.eta[:, 2], lw=1.2, label=name, gid=_law(name))
     ax.set_xlabel("x (north) [m]")
     ax.set_ylabel("y (east) [m]")
     ax.set_zlabel("z (down) [m]")
@@ -73,10 +92,10 @@ def _six_panels(episodes: dict[str, Episode], title: str, labels: tuple[str, ...
         values = getattr(ep, series)
         target = None if desired is None else _desired(ep, desired)
         for i, ax in enumerate(axes):
-            line = ax.plot(ep.t, values[:, i], lw=1.0, label=name)[0]
+            line = ax.plot(ep.t, values[:, i], lw=1.0, label=name, gid=_law(name))[0]
             if target is not None and not shared:
                 ax.plot(ep.t, target[:, i], "--", lw=0.9, color=line.get_color(), zorder=3,
-                        label=f"{name} desired" if i == 0 else None)
+                        label=f"{name} desired" if i == 0 else None, gid=_law(name))
             ax.set_ylabel(labels[i])
     if shared and episodes:
         ep = max(episodes.values(), key=lambda e: len(e.t))  # the longest: a diverged one stops early
@@ -113,7 +132,7 @@ def tracking_errors(episodes: dict[str, Episode]) -> Figure:
     for slot, channel in enumerate(order):
         ax = axes[slot]
         for name, ep in episodes.items():
-            ax.plot(ep.t, ep.errors[:, channel], lw=0.9, label=name)
+            ax.plot(ep.t, ep.errors[:, channel], lw=0.9, label=name, gid=_law(name))
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(f"e_{CHANNELS[channel]} [{ERROR_UNITS[channel]}]")
     axes[0].legend(fontsize="small")
@@ -388,12 +407,20 @@ FIGURES = {
 }
 
 
+# The figures one law's own run carries besides the overlays of its compare: the one a user
+# compares across runs first (each costs a compare ~0.5 s here: measured, not all seven).
+OWN_FIGURES = ("tracking_errors",)
+
+
 def _drawable(episodes: dict[str, Episode]) -> dict[str, Episode]:
     return {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
 
 
-def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] | None = None) -> list[Path]:
-    """Render every figure (or those named) to ``folder/<name>.png``; returns the files written."""
+def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] | None = None,
+             apart: dict[str, Path] | None = None) -> list[Path]:
+    """Render every figure (or those named) to ``folder/<name>.png``; returns the files written.
+    Each law in ``apart`` also gets figures of its own in the folder it maps to (OWN_FIGURES
+    among ``names``, on the same axes: :func:`_only`); those files are not returned."""
     shown = _drawable(episodes)
     if not shown:  # diverged at t = 0: nothing to draw
         return []
@@ -410,6 +437,11 @@ def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] 
             path = folder / f"{name}.png"
             fig.savefig(path, dpi=100)
             paths.append(path)
+            for law, where in (apart or {}).items() if name in OWN_FIGURES else ():
+                if law in shown:
+                    _only(fig, law)
+                    where.mkdir(parents=True, exist_ok=True)
+                    fig.savefig(where / f"{name}.png", dpi=100)
         finally:
             plt.close(fig)
     return paths

@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from auvctl.figures.plots import _drawable, _pyplot, save_all
+from auvctl.figures.plots import OWN_FIGURES, _drawable, _pyplot, save_all
 from auvctl.forked import can_fork, fork_server
 
 if TYPE_CHECKING:
@@ -24,7 +24,11 @@ _server_end: Any = None  # in the figure server: its end of the CLI's pipe (rend
 _renderers: list[Any] = []  # in the figure server: the renderers of the request in hand
 
 
-def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...]) -> None:
+# (episodes, folder, figure names, {law: its own folder}) items: see plots.save_all
+Work = list[tuple[dict[str, "Episode"], Path, tuple[str, ...], dict[str, Path]]]
+
+
+def _save_quietly(work: Work) -> None:
     """A renderer: Ctrl-C and SIGTERM are the CLI's to handle (it ends the runs). An error is only
     its exit status: the CLI then renders in-process and meets the error there, with a trace."""
     import os
@@ -35,23 +39,48 @@ def _save_quietly(episodes: dict[str, Episode], folder: Path, names: tuple[str, 
     if _server_end is not None:
         _server_end.close()  # else the server would not see the CLI's end close while we draw
     try:
-        save_all(episodes, folder, names)
+        _save_work(work)
     except Exception:  # noqa: BLE001 - see the docstring
         os._exit(1)
 
 
-# Two children of about equal work (measured: the error and thruster figures cost the most).
-SHARES = (("tracking_errors", "trajectory_3d", "velocity_tracking"),
-          ("pose_tracking", "thruster_commands", "gain_schedule", "disturbance_estimate"))
+def _save_work(work: Work) -> None:
+    for episodes, folder, names, apart in work:
+        save_all(episodes, folder, names, apart)
 
 
-def _render_shares(episodes: dict[str, Episode], folder: Path) -> bool:
-    """Render SHARES in forked children, one each; True when every child succeeded."""
+# Seconds to draw each figure here (three laws on one axes), and to draw it again with one law
+# alone (measured); the renderers' shares are balanced by them.
+COST = {"tracking_errors": 0.55, "gain_schedule": 0.5, "pose_tracking": 0.3, "disturbance_estimate": 0.3,
+        "velocity_tracking": 0.24, "thruster_commands": 0.2, "trajectory_3d": 0.15}
+REDRAW_COST = 0.17
+RENDERERS = 2  # one per core here
+
+
+def plan(episodes: dict[str, Episode], folder: Path, apart: tuple[str, ...] = ()) -> list[Work]:
+    """The renderers' shares: every figure of ``episodes`` in ``folder``, and OWN_FIGURES of each
+    law named in ``apart`` alone in ``folder/<its index>`` (see :meth:`BackgroundFigures.own`),
+    longest first to the least loaded renderer."""
+    own = {name: folder / str(i) for i, name in enumerate(apart)}
+
+    def cost(figure: str) -> float:
+        return COST[figure] + (REDRAW_COST * len(own) if figure in OWN_FIGURES else 0.0)
+
+    shares: list[Work] = [[] for _ in range(RENDERERS)]
+    load = [0.0] * RENDERERS
+    for figure in sorted(COST, key=cost, reverse=True):
+        k = load.index(min(load))
+        shares[k].append((episodes, folder, (figure,), own if figure in OWN_FIGURES else {}))
+        load[k] += cost(figure)
+    return shares
+
+
+def _render_shares(shares: list[Work]) -> bool:
+    """Render the shares in forked children, one each; True when every child succeeded."""
     import multiprocessing
 
     ctx = multiprocessing.get_context("fork")
-    _renderers[:] = [ctx.Process(target=_save_quietly, args=(episodes, folder, names), daemon=True)
-                     for names in SHARES]
+    _renderers[:] = [ctx.Process(target=_save_quietly, args=(share,), daemon=True) for share in shares]
     for child in _renderers:
         child.start()
     for child in _renderers:
@@ -74,7 +103,7 @@ def _stop_server(signum: int, frame: Any) -> None:
 
 
 def _serve_figures(conn: Any) -> None:
-    """The figure server's loop: import matplotlib, then (id, episodes, folder) in, (id, ok) out, until EOF."""
+    """The figure server's loop: import matplotlib, then (id, shares) in, (id, ok) out, until EOF."""
     import signal
 
     global _server_end
@@ -87,11 +116,11 @@ def _serve_figures(conn: Any) -> None:
         pass
     while True:
         try:
-            request_id, episodes, folder = conn.recv()
+            request_id, shares = conn.recv()
         except (EOFError, OSError):
             return
         try:
-            ok = _render_shares(episodes, folder)
+            ok = _render_shares(shares)
         except Exception:  # noqa: BLE001 - the CLI renders in-process instead
             ok = False
         try:
@@ -116,7 +145,7 @@ class FigureServer:
         self._requests = 0
         self._pending: int | None = None
 
-    def request(self, episodes: dict[str, Episode], folder: Path) -> bool:
+    def request(self, shares: list[Work]) -> bool:
         """Send a request; False (and the server given up) when it cannot take one."""
         if self.closed:
             return False
@@ -125,7 +154,7 @@ class FigureServer:
             return False
         self._requests += 1
         try:
-            self._conn.send((self._requests, episodes, folder))
+            self._conn.send((self._requests, shares))
         except (OSError, ValueError):
             self.close()
             return False
@@ -187,48 +216,69 @@ def figure_server() -> Iterator[FigureServer | None]:
 class BackgroundFigures:
     """Render the figures in forked processes while the caller logs everything else.
 
-    Rendering six figures takes ~1.5 s here; split over two children it overlaps with the
-    MLflow logging. The children come from the :class:`FigureServer` when there is one, else
-    straight from this process; without ``fork`` (or if a child fails) it renders in-process.
+    Rendering the figures of a compare takes ~1.5 s here; split over two children it overlaps
+    with the MLflow logging. The children come from the :class:`FigureServer` when there is one,
+    else straight from this process; without ``fork`` (or if a child fails) it renders in-process.
+    Each law named in ``apart`` also gets OWN_FIGURES of its own (:meth:`own`): a compare's child
+    runs carry them, so MLflow's compare-runs view finds the same figures on each.
     """
 
-    def __init__(self, episodes: dict[str, Episode], server: FigureServer | None = None) -> None:
+    def __init__(self, episodes: dict[str, Episode], server: FigureServer | None = None,
+                 apart: tuple[str, ...] = ()) -> None:
         import multiprocessing
         import tempfile
 
-        self.episodes = episodes
         self.folder = Path(tempfile.mkdtemp(prefix="auvctl-figures-"))
+        self.episodes = _drawable(episodes)
+        self.apart = tuple(name for name in apart if name in self.episodes)
+        self.shares = plan(self.episodes, self.folder, self.apart) if self.episodes else []
         self.server = None
         self.processes = []
-        if not _drawable(episodes):  # nothing to draw: no request, no child
+        self._done = False
+        if not self.shares:  # nothing to draw: no request, no child
             return
-        if server is not None and server.request(episodes, self.folder):
+        if server is not None and server.request(self.shares):
             self.server = server
         elif "fork" in multiprocessing.get_all_start_methods():
             ctx = multiprocessing.get_context("fork")
-            self.processes = [ctx.Process(target=_save_quietly, args=(episodes, self.folder, names), daemon=True)
-                              for names in SHARES]
+            self.processes = [ctx.Process(target=_save_quietly, args=(share,), daemon=True) for share in self.shares]
             for process in self.processes:
                 process.start()
 
-    def files(self, timeout: float = 120.0) -> list[Path]:
-        """Wait for the figures; the PNG files, rendered here if a child did not deliver."""
+    def _wait(self, timeout: float) -> None:
+        """Wait for the renderers once; what they did not deliver is drawn here."""
         import time
 
+        if self._done:
+            return
+        self._done = True
         if self.server is not None:
             server, self.server = self.server, None
             if server.wait(timeout):
-                return sorted(self.folder.glob("*.png"))
-            return save_all(self.episodes, self.folder)
-        deadline = time.monotonic() + timeout
-        for process in self.processes:
-            process.join(max(deadline - time.monotonic(), 0.0))
-            if process.is_alive():
-                process.kill()
-                process.join()
-        if self.processes and all(p.exitcode == 0 for p in self.processes):
-            return sorted(self.folder.glob("*.png"))
-        return save_all(self.episodes, self.folder)
+                return
+        elif self.processes:
+            deadline = time.monotonic() + timeout
+            for process in self.processes:
+                process.join(max(deadline - time.monotonic(), 0.0))
+                if process.is_alive():
+                    process.kill()
+                    process.join()
+            if all(p.exitcode == 0 for p in self.processes):
+                return
+        for share in self.shares:
+            _save_work(share)
+
+    def files(self, timeout: float = 120.0) -> list[Path]:
+        """Wait for the figures; the PNG files of every law together."""
+        self._wait(timeout)
+        return sorted(self.folder.glob("*.png"))
+
+    def own(self, name: str, timeout: float = 120.0) -> list[Path]:
+        """Wait for the figures; the PNG files of law ``name`` alone (one of ``apart``; else none)."""
+        self._wait(timeout)
+        if name not in self.apart:
+            return []
+        return sorted((self.folder / str(self.apart.index(name))).glob("*.png"))
 
     def cleanup(self) -> None:
         """Remove the files; renderers still drawing (a job that failed first) are stopped first."""

@@ -117,17 +117,22 @@ def evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool, timeseries: b
 
 
 @contextmanager
-def _figures(session: Session, cfg: Any, episodes: dict[str, Any]) -> Iterator[Any]:
+def _figures(session: Session, cfg: Any, episodes: dict[str, Any], apart: tuple[str, ...] = ()) -> Iterator[Any]:
     """Start rendering the figures in forked processes (the session's figure server's, if it
-    has one); the block calls ``log(run)`` once the run exists, which waits for them and logs them."""
+    has one); the block calls ``log(run)`` once the run exists, which waits for them and logs
+    them, and ``log(run, name)`` for the figures of law ``name`` alone (one of ``apart``)."""
     if not cfg.mlflow.log_figures:
-        yield lambda run: None
+        yield lambda run, name=None: None
         return
     from auvctl.figures.render import BackgroundFigures
 
-    job = BackgroundFigures(episodes, session.figures)
+    job = BackgroundFigures(episodes, session.figures, apart)
+
+    def log(run: Run, name: str | None = None) -> None:
+        run.log_files(job.files() if name is None else job.own(name), "figures")
+
     try:
-        yield lambda run: run.log_files(job.files(), "figures")
+        yield log
     finally:
         job.cleanup()
 
@@ -239,9 +244,10 @@ def _compare_records(cfg: Any, container: dict[str, Any], evaluations: dict[str,
 
 
 def _log_compare(parent: Run, session: Session, evaluations: dict[str, Evaluation],
-                 prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]], label: str = "") -> dict[str, Any]:
-    """Write a compare's child runs (one per controller, named ``compare <controller> <label>``)
-    and its parent's record."""
+                 prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]], label: str = "",
+                 log_figures: Callable[[Run, str], None] | None = None) -> dict[str, Any]:
+    """Write a compare's child runs (one per controller, named ``compare <controller> <label>``,
+    each with its own figures where ``log_figures`` is given) and its parent's record."""
     children, parent_record, result = prepared
     result["controllers"] = {}
     for name, record in children.items():
@@ -250,6 +256,8 @@ def _log_compare(parent: Run, session: Session, evaluations: dict[str, Evaluatio
         with session.tracker.open_run(parent.info.experiment_id, child_name, tags, parent.run_id,
                                       staged=True) as child:
             record.write(child)
+            if log_figures is not None:
+                log_figures(child, name)
         result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
     parent_record.write(parent)
     return result
@@ -264,7 +272,7 @@ def compare_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[s
         name: evaluate(scenario, build_controller(ctrl_cfg, scenario, fetch, f"controllers.{name}"), seeds, name)
         for name, ctrl_cfg in cfg.controllers.items()})
     episodes = {name: ev.episode for name, ev in (evaluations or {}).items()}
-    with _figures(session, cfg, episodes) as log_figures:
+    with _figures(session, cfg, episodes, apart=tuple(episodes)) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             prepared, error = _attempt(lambda: _compare_records(cfg, container, evaluations))
         label = run_label(overrides, session.swept)
@@ -273,7 +281,7 @@ def compare_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[s
             config_record(container).write(parent)
             if error is not None:
                 raise error
-            result = _log_compare(parent, session, evaluations, prepared, label)
+            result = _log_compare(parent, session, evaluations, prepared, label, log_figures)
             log_figures(parent)
     return {"run_id": parent.run_id, **result}
 
