@@ -494,3 +494,16 @@ def test_the_terminal_tables_fit_80_columns_whole(cli, command):
         assert "headline_vs_smc_pct" in text and "channels_below_floor" in text  # summary names whole
     else:
         assert "spread: the standard deviation" in text
+
+
+def test_a_run_name_carries_its_experiment_preset(monkeypatch):
+    from auvctl.app.jobs.sweep import SWEPT_ENV
+    from auvctl.app.session import Session
+    from auvctl.tracking import Tracker
+
+    session = Session("compare", Tracker(), False, Path("runs"))
+    monkeypatch.delenv(SWEPT_ENV, raising=False)
+    assert session.run_name("compare", overrides=["experiment=observed_disturbance", "eval.seeds=2"]) == \
+        "compare observed_disturbance"
+    monkeypatch.setenv(SWEPT_ENV, "experiment")  # swept: named once, as the swept override
+    assert session.run_name("compare", overrides=["experiment=paper_table4"]) == "compare experiment=paper_table4"

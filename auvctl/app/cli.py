@@ -251,6 +251,31 @@ def ui(
     raise typer.Exit(serve_ui(host, port, tracking_uri, experiment, open_browser))
 
 
+@app.command()
+def report(
+    run_id: str = typer.Argument(None, help="A compare's run id (default: the latest compare in the store)."),
+    out: str = typer.Option(None, "--out", help="Where to write the HTML (default: runs/reports/<run id>.html)."),
+    log: bool = typer.Option(True, "--log/--no-log", help="Also log it as report.html of the run."),
+    tracking_uri: str = typer.Option(None, "--tracking-uri", help="Store to read (default: the local store)."),
+    experiment: str = typer.Option("auvctl", "--experiment", help="Where to look for the latest compare."),
+    debug: bool = DEBUG,
+) -> None:
+    """A compare's reproduction report: ours beside the paper's Table 4, the absolute figures, the
+    departures and the figures, in one self-contained HTML file (opens without network access)."""
+    from auvctl.app.reproduction import NotACompare, write_report
+    from auvctl.tracking import TrackingError
+
+    try:
+        path, run = write_report(run_id, tracking_uri, experiment, out, log)
+    except (TrackingError, LookupError, NotACompare) as exc:
+        where = "" if isinstance(exc, (LookupError, NotACompare)) or tracking_uri is None else "--tracking-uri: "
+        fail(f"{where}{exc}", debug, exc)
+    except OSError as exc:
+        fail(f"--out={out or 'runs/reports'}: cannot write the report: {exc.strerror or exc}", debug, exc)
+    logged = f"; logged as report.html of run {run.run_id}" if log else ""
+    typer.echo(f"report of compare run {run.run_id} ({run.name}): {path}{logged}")
+
+
 def main() -> None:
     lifetime = Lifetime()
     try:

@@ -71,10 +71,13 @@ class Session:
         return tuple(os.environ.get(SWEPT_ENV, "").split())
 
     def run_name(self, *words: str, overrides: list[str]) -> str:
-        """A run's name that says what differs from its siblings: ``eval iismc lam=2 xi=0.01``."""
+        """A run's name that says what differs from its siblings (``eval iismc lam=2 xi=0.01``) and
+        the experiment preset it ran (``compare observed_disturbance``)."""
         from auvctl.app.jobs.sweep import run_label
 
-        return " ".join(w for w in (*words, run_label(overrides, self.swept)) if w)
+        presets = [o.partition("=")[2] for o in overrides if o.lstrip("+").startswith("experiment=")
+                   and "experiment" not in self.swept]
+        return " ".join(w for w in (*words, *presets, run_label(overrides, self.swept)) if w)
 
     def fetcher(self, store: str | None) -> Callable[[str], Path]:
         """``runs:/`` URI -> local path from ``store``, through this session's tracker."""

@@ -1,0 +1,536 @@
+"""`auvctl report`: a compare run's reproduction report, one self-contained HTML file.
+
+Everything in it is read back from the store (the compare's tables, its children's statistics
+and time series, its figures, the latest constant-gain front of the same experiment), so a
+report can be made of any compare, old or new, and opens without network access: styles inline,
+figures embedded as data URIs. It is written to a file and logged as ``report.html`` of the run
+(MLflow shows HTML artifacts).
+
+:func:`gather` reads; :func:`render` is a pure function of what was read.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+from auvctl.control.tracking_error import CHANNEL_UNITS, CHANNELS
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from auvctl.tracking.reader import LoggedRun, RunReader
+
+# Ours against the paper: a std more than this factor away (either way) is flagged.
+FLAG_FACTOR = 2.0
+# The end of an episode: the window whose largest pose error says whether a law has converged.
+END_WINDOW_S = 1.0
+CONVERGED = {"m": 0.05, "rad": 0.05}  # (a pose error above this in that window: not converged)
+PAPER_SCENARIO = ("compare", ["experiment=paper_table4"])
+SCENARIO_KEYS = ("vehicle", "trajectory", "disturbance", "noise", "sim", "eval", "compensation", "baseline")
+FIGURE_ORDER = ("trajectory_3d.png", "pose_tracking.png", "tracking_errors.png", "velocity_tracking.png",
+                "thruster_commands.png", "gain_schedule.png", "disturbance_estimate.png")
+REPORT_ARTIFACT = "report.html"
+
+
+class NotACompare(ValueError):
+    """The run is not a compare's parent run (no Table 4 of its own)."""
+
+
+@dataclass
+class Front:
+    """The latest constant-gain front of the experiment (issue 7's yardstick)."""
+
+    run: LoggedRun
+    references: pd.DataFrame | None
+    figure: bytes | None
+    scenario_changes: list[tuple[str, Any, Any]]  # (key, the front's, the compare's)
+
+
+@dataclass
+class ReportData:
+    run: LoggedRun
+    config: dict[str, Any]
+    table4: pd.DataFrame  # columns "<law> std|min|max|paper_std", index the channel
+    summary: pd.DataFrame  # index the law
+    improvement: pd.DataFrame
+    pairs: pd.DataFrame | None
+    spread: dict[str, pd.DataFrame]  # law -> its child's statistics (mean and spread columns)
+    endings: dict[str, dict[str, float]]  # law -> channel -> largest |error| over the last END_WINDOW_S
+    end_time: float | None
+    figures: dict[str, bytes]
+    scenario_changes: list[tuple[str, Any, Any]]  # (key, this run's, experiment=paper_table4's)
+    departures: list[dict[str, str]]
+    front: Front | None = None
+    children: dict[str, str] = field(default_factory=dict)  # law -> its run id
+
+
+def laws_of(table4: pd.DataFrame) -> list[str]:
+    """The laws of a logged Table 4, in its column order."""
+    names: list[str] = []
+    for column in table4.columns:
+        name = str(column).rsplit(" ", 1)[0]
+        if name not in names:
+            names.append(name)
+    return names
+
+
+def departures() -> list[dict[str, str]]:
+    import yaml
+
+    with resources.files("auvctl.data").joinpath("departures.yaml").open() as fh:
+        return list(yaml.safe_load(fh))
+
+
+def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def scenario_changes(ours: dict[str, Any], reference: dict[str, Any],
+                     keys: tuple[str, ...] = SCENARIO_KEYS) -> list[tuple[str, Any, Any]]:
+    """The scenario keys whose values differ: (key, ours, the reference's)."""
+    a = {k: v for k, v in _flat(ours).items() if k.split(".")[0] in keys}
+    b = {k: v for k, v in _flat(reference).items() if k.split(".")[0] in keys}
+    return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+
+
+def paper_scenario() -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    from auvctl.compose import compose_raw
+
+    config = OmegaConf.to_container(compose_raw(*PAPER_SCENARIO), resolve=True, enum_to_str=True)
+    config.pop("hydra", None)
+    return config
+
+
+def _endings(reader: RunReader, run_id: str) -> tuple[dict[str, float], float | None]:
+    """Largest |pose error| per channel over the last END_WINDOW_S of the first seed's episode."""
+    import io
+
+    import pandas as pd
+
+    for path in reader.paths(run_id, "timeseries"):
+        text = reader.text(run_id, path)
+        if text is None:
+            continue
+        series = pd.read_csv(io.StringIO(text))
+        end = float(series["t"].iloc[-1])
+        last = series[series["t"] >= end - END_WINDOW_S]
+        return {ch: float(last[f"e_{ch}"].abs().max()) for ch in CHANNELS[:6]}, end
+    return {}, None
+
+
+def _latest_front(reader: RunReader, run: LoggedRun, config: dict[str, Any]) -> Front | None:
+    import yaml
+
+    fronts = reader.search(run.experiment_id, "tags.command = 'front' and attributes.status = 'FINISHED'",
+                           max_results=1)
+    if not fronts:
+        return None
+    front = fronts[0]
+    front_config = yaml.safe_load(reader.text(front.run_id, "config.yaml") or "{}") or {}
+    keys = tuple(k for k in SCENARIO_KEYS if k != "baseline")
+    ours = {k: v for k, v in config.items() if k != "eval"}
+    theirs = {k: v for k, v in front_config.items() if k != "eval"}
+    changes = scenario_changes(theirs, ours, keys)
+    seeds_front, seeds_ours = front_config.get("eval", {}).get("seeds"), config.get("eval", {}).get("seeds")
+    if seeds_front != seeds_ours:
+        changes.append(("eval.seeds", seeds_front, seeds_ours))
+    figure = reader.files(front.run_id, "figures").get("pareto_front.png")
+    return Front(front, reader.table(front.run_id, "tables/references"), figure, changes)
+
+
+def find_compare(reader: RunReader, run_id: str | None, experiment: str) -> LoggedRun:
+    """The compare's parent run: ``run_id``, or the latest compare of ``experiment`` that logged
+    its Table 4. LookupError when there is none; NotACompare for another kind of run."""
+    if run_id is not None:
+        run = reader.run(run_id)
+        if run is None:
+            raise LookupError(f"RUN_ID={run_id}: no such run in this store")
+        if "tables/table4.json" not in reader.paths(run.run_id, "tables"):
+            kind = run.tags.get("command", "unknown")
+            raise NotACompare(f"RUN_ID={run_id}: not a compare's parent run (a {kind} run, no tables/table4); "
+                              "auvctl report takes the run id auvctl compare prints")
+        return run
+    experiment_id = reader.experiment_id(experiment)
+    if experiment_id is not None:
+        for run in reader.search(experiment_id, "tags.command = 'compare' and attributes.status != 'RUNNING'"):
+            if "tables/table4.json" in reader.paths(run.run_id, "tables"):
+                return run
+    raise LookupError(f"--experiment={experiment}: no compare run in this store yet (run auvctl compare first)")
+
+
+def gather(reader: RunReader, run: LoggedRun) -> ReportData:
+    import yaml
+
+    config = yaml.safe_load(reader.text(run.run_id, "config.yaml") or "{}") or {}
+    table4 = reader.table(run.run_id, "tables/table4")
+    laws = laws_of(table4)
+    spread, endings, children, end_time = {}, {}, {}, None
+    for child in reader.children(run):
+        law = child.tags.get("controller")
+        if law not in laws or law in children:
+            continue
+        children[law] = child.run_id
+        statistics = reader.table(child.run_id, "tables/statistics")
+        if statistics is not None:
+            spread[law] = statistics
+        endings[law], t_end = _endings(reader, child.run_id)
+        end_time = t_end if t_end is not None else end_time
+    return ReportData(
+        run=run, config=config, table4=table4, summary=reader.table(run.run_id, "tables/summary"),
+        improvement=reader.table(run.run_id, "tables/improvement"), pairs=reader.table(run.run_id, "tables/pairs"),
+        spread=spread, endings=endings, end_time=end_time, figures=reader.files(run.run_id, "figures"),
+        scenario_changes=scenario_changes(config, paper_scenario()), departures=departures(),
+        front=_latest_front(reader, run, config), children=children)
+
+
+# ----------------------------------------------------------------------------- rendering
+
+STYLE = """
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;
+color:#222;line-height:1.45}
+h1{font-size:1.6em;margin-bottom:.2em}h2{font-size:1.25em;margin-top:2em;border-bottom:1px solid #ddd}
+table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
+th,td{padding:.25em .6em;border-bottom:1px solid #eee;text-align:right;vertical-align:top;white-space:nowrap}
+th[colspan]{text-align:center}
+th{background:#f6f6f6}td.l,th.l{text-align:left}
+.paper{color:#666}.flag{background:#fff2cc}.bad{color:#b00020}.good{color:#1b5e20}
+.meta td{text-align:left}.caption{color:#555;font-size:.88em;max-width:60em}
+figure{margin:1em 0}figure img{max-width:100%;border:1px solid #eee}code{background:#f3f3f3;padding:0 .2em}
+"""
+
+
+def _esc(value: Any) -> str:
+    return html.escape(str(value))
+
+
+def _num(value: Any, digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if isinstance(value, (int, float)):
+        value = float(value)
+        if value != 0 and (abs(value) >= 1e4 or abs(value) < 1e-3):
+            return f"{value:.{digits - 1}e}"
+        return f"{value:.{digits}f}"
+    return _esc(value)
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(float(value))
+
+
+def _paper():
+    from auvctl.evaluation import PAPER_NAMES
+    from auvctl.metrics import paper_table4
+
+    return paper_table4(), PAPER_NAMES
+
+
+def _std_table(data: ReportData) -> str:
+    """Table 4's standard deviations: ours (mean ± spread over the seeds), the paper's, the ratio."""
+    laws = laws_of(data.table4)
+    head = "".join(f"<th colspan=3>{_esc(law)}</th>" for law in laws)
+    sub = "".join("<th>ours</th><th>paper</th><th>ours / paper</th>" for _ in laws)
+    rows = []
+    for channel, unit in zip(CHANNELS, CHANNEL_UNITS, strict=True):
+        cells = [f"<td class=l>{channel} [{unit}]</td>"]
+        for law in laws:
+            ours = data.table4.loc[channel, f"{law} std"]
+            stats = data.spread.get(law)
+            spread = None if stats is None else stats.loc[channel].get("spread std")
+            theirs = data.table4.loc[channel].get(f"{law} paper_std")
+            ratio = ours / theirs if _finite(ours) and _finite(theirs) and theirs else None
+            flagged = ratio is not None and not (1 / FLAG_FACTOR <= ratio <= FLAG_FACTOR)
+            cells.append(f"<td>{_num(ours)}" + (f"<br><span class=paper>± {_num(spread)}</span>" if _finite(spread)
+                                                  else "") + "</td>")
+            cells.append(f"<td class=paper>{_num(theirs, 3) if _finite(theirs) else '(not in the paper)'}</td>")
+            cells.append(f"<td{' class=flag' if flagged else ''}>{_num(ratio, 2) if ratio is not None else '-'}"
+                         f"{' ⚑' if flagged else ''}</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return (f"<table><tr><th class=l rowspan=2>channel</th>{head}</tr><tr>{sub}</tr>{''.join(rows)}</table>"
+            f"<p class=caption>Ours: the mean over the {_esc(_seeds(data))} seeds of each seed's std, and under it "
+            "± the spread (the standard deviation of that std over the seeds). Paper: Table 4 (one run). "
+            f"⚑: ours differs from the paper's by more than a factor {FLAG_FACTOR:g}.</p>")
+
+
+def _bounds_table(data: ReportData) -> str:
+    """Table 4's error bounds: ours [min, max], the paper's two printed magnitudes."""
+    paper, names = _paper()
+    laws = laws_of(data.table4)
+    head = "".join(f"<th colspan=2>{_esc(law)}</th>" for law in laws)
+    sub = "".join("<th>ours [min, max]</th><th>paper |lower|, |upper|</th>" for _ in laws)
+    rows = []
+    for channel, unit in zip(CHANNELS, CHANNEL_UNITS, strict=True):
+        cells = [f"<td class=l>{channel} [{unit}]</td>"]
+        for law in laws:
+            row = data.table4.loc[channel]
+            cells.append(f"<td>[{_num(row[f'{law} min'])}, {_num(row[f'{law} max'])}]</td>")
+            key = (names.get(law), channel)
+            if key in paper.index:
+                cells.append(f"<td class=paper>{paper.loc[key, 'bound_a']:.3f}, {paper.loc[key, 'bound_b']:.3f}</td>")
+            else:
+                cells.append("<td class=paper>-</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return (f"<table><tr><th class=l rowspan=2>channel</th>{head}</tr><tr>{sub}</tr>{''.join(rows)}</table>"
+            "<p class=caption>Ours: the mean over the seeds of each seed's smallest and largest error. Paper: the "
+            "two printed bound magnitudes, lower bound first (its text lost their signs; its 6.27 rad yaw bound is "
+            "the 2 pi jump of an unwrapped psi_d, see D11).</p>")
+
+
+def _improvement_table(data: ReportData) -> str:
+    """Per channel, each law's % reduction of the std against the baseline: ours and the paper's."""
+    paper, names = _paper()
+    baseline = data.config.get("baseline", laws_of(data.table4)[0])
+    others = [law for law in laws_of(data.table4) if law != baseline]
+    if not others:
+        return ""
+    head = "".join(f"<th colspan=2>{_esc(law)} vs {_esc(baseline)} %</th>" for law in others)
+    sub = "".join("<th>ours</th><th>paper</th>" for _ in others)
+    rows, agree, total = [], 0, 0
+    for channel, unit in zip(CHANNELS, CHANNEL_UNITS, strict=True):
+        cells = [f"<td class=l>{channel} [{unit}]</td>"]
+        for law in others:
+            ours = data.improvement.loc[channel].get(f"{law} improvement_pct")
+            floor = bool(data.improvement.loc[channel].get(f"{law} below_floor", False))
+            theirs = None
+            if (names.get(law), channel) in paper.index and (names.get(baseline), channel) in paper.index:
+                b, c = paper.loc[(names[baseline], channel), "std"], paper.loc[(names[law], channel), "std"]
+                theirs = 100.0 * (b - c) / b if b else None
+            same_sign = _finite(ours) and _finite(theirs) and (ours > 0) == (theirs > 0)
+            if _finite(ours) and _finite(theirs):
+                total += 1
+                agree += same_sign
+            cls = "" if not (_finite(ours) and _finite(theirs)) else (" class=good" if same_sign else " class=flag")
+            cells.append(f"<td{cls}>{_num(ours, 1)}{' *' if floor else ''}{'' if same_sign or theirs is None else ' ⚑'}"
+                         "</td>")
+            cells.append(f"<td class=paper>{_num(theirs, 1)}</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    verdict = (f"<p>The sign of the improvement (better or worse than {_esc(baseline)}) agrees with the paper's in "
+               f"<b>{agree} of {total}</b> channel-law pairs.</p>") if total else ""
+    return (f"{verdict}<table><tr><th class=l rowspan=2>channel</th>{head}</tr><tr>{sub}</tr>{''.join(rows)}</table>"
+            "<p class=caption>% reduction of the std (positive: better than the baseline). ⚑: ours and the paper's "
+            "disagree in sign. *: the baseline's std is below the 1e-3 floor, where a relative figure says little "
+            "(y, phi, p, q stay near zero with the disturbance fed forward: D31).</p>")
+
+
+SUMMARY_ROWS = (
+    ("pose_rms", "pose RMS (m and rad mixed: the RMS of the six pose errors' RMSEs)"),
+    ("mean_std_12", "mean of the 12 stds"),
+    ("pose_rms_transient", "pose RMS, t < eval.transient_s"),
+    ("pose_rms_steady", "pose RMS, t >= eval.transient_s"),
+    ("chattering", "chattering [N] (total variation of the thruster commands)"),
+    ("effort", "effort [N² s] (sum of ||tau_p||² dt)"),
+    ("effort_net", "net effort [N² s] (the same, net of the hover wrench)"),
+)
+
+
+def _summary_table(data: ReportData) -> str:
+    laws = [law for law in data.summary.index]
+    head = "".join(f"<th>{_esc(law)}</th>" for law in laws)
+    statuses = "".join(f"<td>{_esc(data.summary.loc[law, 'status'])}</td>" for law in laws)
+    rows = [f"<tr><td class=l>status</td>{statuses}</tr>"]
+    for key, label in SUMMARY_ROWS:
+        if key not in data.summary.columns:
+            continue
+        values = [data.summary.loc[law, key] for law in laws]
+        finite = [v for v in values if _finite(v)]
+        best = min(finite) if finite else None
+        rows.append(f"<tr><td class=l>{_esc(label)}</td>" + "".join(
+            f"<td{' class=good' if v == best and len(finite) > 1 else ''}>{_num(v)}</td>" for v in values) + "</tr>")
+    pairs = ""
+    if data.pairs is not None and len(data.pairs):
+        from auvctl.evaluation import Comparison
+
+        prow = []
+        for pair, row in data.pairs.iterrows():
+            paper_note = ""
+            if pair == "diismc vs smc":
+                paper_note = f" <span class=paper>(paper: {Comparison.paper_headline():.1f})</span>"
+            prow.append(f"<tr><td class=l>{_esc(pair)}</td><td>{_num(row['pose_rms_reduction_pct'], 1)}</td>"
+                        f"<td>{_num(row['mean_std_12_reduction_pct'], 1)}</td>"
+                        f"<td>{_num(row['headline_pct'], 1)}{paper_note}</td></tr>")
+        pairs = ("<h3>Each law against the ones before it (% reduction, positive: better)</h3><table><tr>"
+                 "<th class=l>pair</th><th>pose RMS</th><th>mean of the 12 stds</th>"
+                 "<th>mean of the 12 per-channel std reductions (the paper's headline)</th></tr>"
+                 f"{''.join(prow)}</table><p class=caption>The paper's headline averages 12 relative "
+                 "reductions, some of channels whose std is near zero; the absolute figures beside it are the "
+                 "steadier measure (D31).</p>")
+    return (f"<table><tr><th class=l>statistic (mean over the seeds)</th>{head}</tr>{''.join(rows)}</table>"
+            "<p class=caption>Green: the smallest of the row. Definitions: docs/model.md §10 (eval.transient_s "
+            f"defaults to 2 s).</p>{pairs}")
+
+
+def _endings_section(data: ReportData) -> str:
+    if not data.endings:
+        return "<p>No time series were logged (mlflow.log_timeseries=false): convergence not assessed.</p>"
+    laws = list(data.endings)
+    head = "".join(f"<th>{_esc(law)}</th>" for law in laws)
+    rows, unconverged = [], []
+    for channel, unit in zip(CHANNELS[:6], CHANNEL_UNITS[:6], strict=True):
+        cells = []
+        for law in laws:
+            value = data.endings[law].get(channel)
+            over = _finite(value) and value > CONVERGED[unit]
+            if over:
+                unconverged.append(f"{law}: |e_{channel}| up to {_num(value, 3)} {unit}")
+            cells.append(f"<td{' class=flag' if over else ''}>{_num(value)}</td>")
+        rows.append(f"<tr><td class=l>|e_{channel}| [{unit}]</td>{''.join(cells)}</tr>")
+    end = f"t = {data.end_time:g} s" if data.end_time is not None else "the end"
+    verdict = ("<p class=bad>Not converged by " + _esc(end) + ": " + _esc("; ".join(unconverged)) +
+               ". Those laws' Table 4 numbers are driven by a transient still under way, not by steady tracking.</p>"
+               if unconverged else f"<p class=good>Every law has converged by {_esc(end)}.</p>")
+    return (f"{verdict}<table><tr><th class=l>largest error, last {END_WINDOW_S:g} s, seed "
+            f"{_esc(_first_seed(data))}</th>{head}</tr>{''.join(rows)}</table>"
+            f"<p class=caption>Flagged: above {CONVERGED['m']:g} m or {CONVERGED['rad']:g} rad.</p>")
+
+
+def _scenario_section(data: ReportData) -> str:
+    if not data.scenario_changes:
+        return "<p>The paper's scenario as auvctl reads it (<code>experiment=paper_table4</code>), unchanged.</p>"
+    rows = "".join(f"<tr><td class=l><code>{_esc(k)}</code></td><td class=l>{_esc(a)}</td><td class=l paper>"
+                   f"{_esc(b)}</td></tr>" for k, a, b in data.scenario_changes)
+    return ("<p>This run departs from the paper's scenario (<code>experiment=paper_table4</code>) in:</p>"
+            f"<table><tr><th class=l>key</th><th class=l>this run</th><th class=l>paper_table4</th></tr>{rows}"
+            "</table>")
+
+
+def _departures_section(data: ReportData) -> str:
+    items = "".join(f"<li><b>{_esc(d['id'])} {_esc(d['title'])}.</b> {_esc(d['why'])}</li>" for d in data.departures)
+    return (f"<ul>{items}</ul><p class=caption>The full list, with the reasoning, is docs/model.md §13 "
+            "(cite as \"model.md §13 D11\").</p>")
+
+
+def _figures_section(data: ReportData) -> str:
+    order = [name for name in FIGURE_ORDER if name in data.figures]
+    order += sorted(name for name in data.figures if name not in order)
+    if not order:
+        return "<p>No figures were logged (mlflow.log_figures=false).</p>"
+    return "".join(f"<figure><img alt='{_esc(name)}' src='data:image/png;base64,"
+                   f"{base64.b64encode(data.figures[name]).decode()}'><figcaption>{_esc(name)}</figcaption></figure>"
+                   for name in order)
+
+
+FRONT_COLUMNS = ("status", "pose_rms", "mean_std_12", "chattering", "effort", "dominated_by", "vs_front_pct")
+
+
+def _front_section(data: ReportData) -> str:
+    front = data.front
+    if front is None:
+        return ("<p>No constant-gain front in this experiment yet. <code>auvctl front</code> searches one: the "
+                "yardstick a tuned or learned law should be measured against, not Table 3's gains alone.</p>")
+    same = ("on the same scenario and seeds as this compare" if not front.scenario_changes else
+            "on a scenario that differs from this compare's in " + ", ".join(
+                f"{k} ({_esc(a)} vs {_esc(b)})" for k, a, b in front.scenario_changes[:6]) +
+            (" ..." if len(front.scenario_changes) > 6 else ""))
+    out = [f"<p>Front run <code>{_esc(front.run.run_id)}</code> ({_esc(front.run.name)}), {same}.</p>"]
+    if front.references is not None and len(front.references):
+        refs = front.references
+        columns = [c for c in FRONT_COLUMNS if c in refs.columns]
+        head = "".join(f"<th>{_esc(c)}</th>" for c in columns)
+        body = "".join(f"<tr><td class=l>{_esc(idx)}</td>" + "".join(
+            f"<td>{_esc(row[c]) if c in ('status', 'dominated_by') else _num(row[c])}</td>" for c in columns)
+            + "</tr>" for idx, row in refs.iterrows())
+        out.append(f"<table><tr><th class=l>reference</th>{head}</tr>{body}</table><p class=caption>dominated_by: "
+                   "how many of the front's trials are better in both objectives; vs_front_pct: the reference's first "
+                   "objective as a % reduction of the best trial's no worse in the second (> 0: it beats every "
+                   "constant gain there).</p>")
+    if front.figure is not None:
+        out.append(f"<figure><img alt='pareto_front.png' src='data:image/png;base64,"
+                   f"{base64.b64encode(front.figure).decode()}'><figcaption>pareto_front.png</figcaption></figure>")
+    return "".join(out)
+
+
+def _seeds(data: ReportData) -> Any:
+    seeds = data.config.get("eval", {}).get("seeds", "?")
+    return seeds if not isinstance(seeds, list) else f"{len(seeds)} ({', '.join(map(str, seeds[:5]))}" + (
+        ", ...)" if len(seeds) > 5 else ")")
+
+
+def _first_seed(data: ReportData) -> Any:
+    seeds = data.config.get("eval", {}).get("seeds", 1)
+    return seeds[0] if isinstance(seeds, list) and seeds else 0
+
+
+def _meta(data: ReportData) -> str:
+    import datetime
+
+    run = data.run
+    started = datetime.datetime.fromtimestamp(run.start_time_ms / 1000, datetime.UTC)
+    rows = [("run", f"{run.name} ({run.run_id})"), ("status", f"{run.status} ({run.tags.get('status', '')})"),
+            ("started", started.strftime("%Y-%m-%d %H:%M UTC")), ("overrides", run.tags.get("overrides") or "(none)"),
+            ("seeds", _seeds(data)), ("baseline", data.config.get("baseline", "")),
+            ("git commit", run.tags.get("git_commit", "-"))]
+    if run.tags.get("reason"):
+        rows.append(("reason", run.tags["reason"]))
+    return "<table class=meta>" + "".join(f"<tr><th class=l>{_esc(k)}</th><td>{_esc(v)}</td></tr>" for k, v in rows) \
+        + "</table>"
+
+
+def render(data: ReportData) -> str:
+    """The report: one HTML document, nothing fetched when it opens."""
+    sections = [
+        ("Table 4: standard deviations of the tracking errors", _std_table(data)),
+        ("Table 4: error bounds", _bounds_table(data)),
+        ("Against the baseline, channel by channel", _improvement_table(data)),
+        ("Absolute figures", _summary_table(data)),
+        ("Convergence at the end of the episode", _endings_section(data)),
+        ("Scenario", _scenario_section(data)),
+        ("Departures from the paper", _departures_section(data)),
+        ("Constant-gain front", _front_section(data)),
+        ("Figures (seed " + _esc(_first_seed(data)) + ")", _figures_section(data)),
+    ]
+    body = "".join(f"<h2>{title}</h2>{content}" for title, content in sections if content)
+    return ("<!doctype html><html lang=en><head><meta charset=utf-8>"
+            f"<title>auvctl reproduction report {_esc(data.run.run_id)}</title><style>{STYLE}</style></head><body>"
+            "<h1>Reproduction report: Zhang et al. 2026, Table 4</h1>"
+            "<p>Sliding mode control (SMC), improved integral SMC (IISMC) and DDPG-tuned IISMC (DIISMC) tracking "
+            "a helix under disturbances; ours beside the paper's numbers (J. Mar. Sci. Eng. 14, 103).</p>"
+            f"{_meta(data)}{body}<p class=caption>Made by <code>auvctl report {_esc(data.run.run_id)}</code>."
+            "</p></body></html>")
+
+
+def write_report(run_id: str | None, tracking_uri: str | None, experiment: str, out: str | None,
+                 log: bool = True) -> tuple[Any, LoggedRun]:
+    """Build the report of compare ``run_id`` (default: the latest), write it to ``out``
+    (default ``runs/reports/<run id>.html``) whole or not at all, and log it to the run."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    from auvctl.tracking import tracking_uri as resolve
+    from auvctl.tracking.reader import RunReader
+
+    reader = RunReader(resolve(tracking_uri))
+    run = find_compare(reader, run_id, experiment)
+    page = render(gather(reader, run))
+    path = Path(out) if out else Path("runs") / "reports" / f"{run.run_id}.html"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:  # (a full disk leaves the old report, not half a new one)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(page)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # (mkstemp's file is private; a report is for sending)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if log:
+        with tempfile.TemporaryDirectory(prefix="auvctl-report-") as folder:
+            staged = Path(folder) / REPORT_ARTIFACT
+            staged.write_text(page, encoding="utf-8")
+            reader.log_file(run.run_id, staged)
+    return path, run

@@ -1,0 +1,184 @@
+"""`auvctl report`: a compare's reproduction report, its numbers, its bad input, and that it opens offline."""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from store import all_runs, client
+
+from auvctl.app import reproduction
+from auvctl.control.tracking_error import CHANNELS
+from auvctl.metrics import paper_table4
+
+SHORT = "sim.duration=2"
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def compared(workdir):
+    """One compare (two seeds, 2 s) and one eval in the module's store; the compare's result."""
+    from typer.testing import CliRunner
+
+    from auvctl.app.cli import app
+
+    old = Path.cwd()
+    os.chdir(workdir)
+    os.environ.pop("MLFLOW_TRACKING_URI", None)
+    try:
+        runner = CliRunner()
+        result = runner.invoke(app, ["compare", "--seeds", "2", SHORT, "--json"], catch_exceptions=False)
+        assert result.exit_code == 0, result.output
+        evaluated = runner.invoke(app, ["eval", "--seeds", "1", "sim.duration=0.5", "--json"], catch_exceptions=False)
+        assert evaluated.exit_code == 0, evaluated.output
+    finally:
+        os.chdir(old)
+    return json.loads(result.stdout)["runs"][0], json.loads(evaluated.stdout)["runs"][0]
+
+
+def _text(page: str) -> str:
+    return re.sub(r"<[^>]+>", " ", page)
+
+
+def test_the_report_has_ours_and_the_papers_numbers_for_every_channel(cli, workdir, compared):
+    run, _ = compared
+    result = cli("report")  # the latest compare: an eval came after it
+    assert result.exit_code == 0, result.output
+    assert run["run_id"] in result.output
+    path = workdir / "runs" / "reports" / f"{run['run_id']}.html"
+    page = path.read_text()
+    text = _text(page)
+    paper = paper_table4()
+    for channel in CHANNELS:
+        for law, key in (("smc", "SMC"), ("iismc", "IISMC"), ("diismc", "DIISMC")):
+            ours = run["table4"][channel][f"{law}.std"]
+            assert reproduction._num(ours) in text, (channel, law)
+            assert f"{paper.loc[(key, channel), 'std']:.3f}" in text
+            assert f"{paper.loc[(key, channel), 'bound_a']:.3f}, {paper.loc[(key, channel), 'bound_b']:.3f}" in text
+            assert f"[{reproduction._num(run['table4'][channel][f'{law}.min'])}, " in text
+    for key, label in reproduction.SUMMARY_ROWS:
+        assert html.escape(label) in page
+        for law in ("smc", "iismc", "diismc"):
+            assert reproduction._num(run["summary"][law][key]) in text, (key, law)
+    assert "18.8" in text  # the paper's headline beside ours
+    assert "D11 Error frames and wrapping." in text
+    assert "Not converged by t = 2 s" in text or "Every law has converged by t = 2 s" in text
+    assert page.count("data:image/png;base64,") >= 5
+    assert "sim.duration" in text  # this run's departure from experiment=paper_table4 (20 s)
+    logged = [a.path for a in client(workdir).list_artifacts(run["run_id"])]
+    assert reproduction.REPORT_ARTIFACT in logged
+    assert client(workdir).get_run(run["run_id"]).info.status == "FINISHED"
+
+
+def test_the_report_opens_without_the_network(cli, workdir, compared, tmp_path):
+    """Every resource is in the file: a browser that may not fetch anything shows the whole page."""
+    chromium = os.environ.get("AUVCTL_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("no Chromium (apt install chromium; or AUVCTL_CHROMIUM)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="no Playwright (pip install playwright)")
+    run, _ = compared
+    out = tmp_path / "report.html"
+    assert cli("report", run["run_id"], "--out", str(out), "--no-log").exit_code == 0
+    fetched = []
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        try:
+            page = browser.new_page()
+
+            def only_local(route):
+                fetched.append(route.request.url)
+                if route.request.url.startswith(("file:", "data:")):
+                    route.continue_()
+                else:
+                    route.abort()
+
+            page.route("**/*", only_local)
+            page.goto(out.as_uri())
+            images = page.eval_on_selector_all("img", "els => els.map(e => e.complete && e.naturalWidth > 0)")
+            body = page.inner_text("body")
+        finally:
+            browser.close()
+    assert [u for u in fetched if not u.startswith(("file:", "data:"))] == []
+    assert images and all(images)
+    assert "Table 4: standard deviations" in body and run["run_id"] in body
+
+
+def test_a_run_that_is_not_a_compare_is_refused_in_one_line(cli, compared):
+    _, evaluated = compared
+    result = cli("report", evaluated["run_id"])
+    assert result.exit_code == 2
+    assert result.output.strip().count("\n") == 0
+    assert f"RUN_ID={evaluated['run_id']}: not a compare's parent run" in result.output
+
+
+def test_an_unknown_run_and_a_missing_store_are_refused(cli, workdir, tmp_path, monkeypatch):
+    result = cli("report", "0123456789abcdef0123456789abcdef")
+    assert result.exit_code == 2 and "no such run" in result.output
+    result = cli("report", "--tracking-uri", f"sqlite:///{tmp_path}/none.db")
+    assert result.exit_code == 2 and "no store" in result.output
+    assert not (tmp_path / "none.db").exists()  # not created by looking
+
+
+def test_no_compare_yet_says_so(cli, compared):
+    result = cli("report", "--experiment", "nothing-here")
+    assert result.exit_code == 2
+    assert "--experiment=nothing-here: no compare run in this store yet" in result.output
+
+
+def test_scenario_changes_name_the_key_and_both_values():
+    paper = reproduction.paper_scenario()
+    observed = json.loads(json.dumps(paper))
+    observed["compensation"] = "observer"
+    observed["sim"]["duration"] = 5.0
+    changes = reproduction.scenario_changes(observed, paper)
+    assert ("compensation", "observer", "feedforward") in changes
+    assert ("sim.duration", 5.0, paper["sim"]["duration"]) in changes
+    assert reproduction.scenario_changes(paper, paper) == []
+
+
+def test_the_departures_are_model_md_headings():
+    """Every departure the report lists is one of docs/model.md §13, under the same title."""
+    section = (REPO / "docs" / "model.md").read_text().split("## 13 Departures from the paper", 1)[1]
+    headings = dict(re.findall(r"- \*\*(D\d+) ([^*]+?)\.\*\*", section))
+    listed = reproduction.departures()
+    assert listed
+    for item in listed:
+        assert headings.get(item["id"]) == item["title"], item["id"]
+        assert item["why"].strip()
+
+
+def test_a_front_in_the_experiment_is_in_the_report(compared, workdir):
+    """render() with a front: its references and figure are shown, and where its scenario differs."""
+    import pandas as pd
+
+    from auvctl.tracking.reader import LoggedRun, RunReader
+
+    run, _ = compared
+    reader = RunReader(f"sqlite:///{workdir}/runs/mlflow.db")
+    data = reproduction.gather(reader, reader.run(run["run_id"]))
+    assert data.front is None
+    assert "No constant-gain front" in reproduction.render(data)
+    front_run = LoggedRun("f" * 32, "front iismc", data.run.experiment_id, "FINISHED", 0)
+    refs = pd.DataFrame({"pose_rms": [0.1], "chattering": [900.0]}, index=pd.Index(["Table 3 iismc"]))
+    data.front = reproduction.Front(front_run, refs, b"\x89PNG", [("sim.duration", 20.0, 2.0)])
+    page = reproduction.render(data)
+    assert "f" * 32 in page and "Table 3 iismc" in page and "sim.duration (20.0 vs 2.0)" in page
+    assert "pareto_front.png" in page
+
+
+def test_the_children_carry_the_figures_and_statistics_the_report_reads(compared, workdir):
+    run, _ = compared
+    children = [r for r in all_runs(workdir) if r.data.tags.get("mlflow.parentRunId") == run["run_id"]]
+    from auvctl.tracking.reader import RunReader
+
+    reader = RunReader(f"sqlite:///{workdir}/runs/mlflow.db")
+    data = reproduction.gather(reader, reader.run(run["run_id"]))
+    assert set(data.children) == {"smc", "iismc", "diismc"} == {c.data.tags["controller"] for c in children}
+    assert set(data.spread) == set(data.children)
+    assert all(set(e) == set(CHANNELS[:6]) for e in data.endings.values())
+    assert data.end_time == pytest.approx(2.0)
