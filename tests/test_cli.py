@@ -42,8 +42,9 @@ def test_simulate_json_and_what_the_run_logs(cli, workdir):
     for key in ("effort", "chattering", "wall_time_s", "steps_per_s", "pose_rms"):
         assert key in logged.data.metrics
     artifacts = {a.path for a in client(workdir).list_artifacts(run["run_id"])}
-    assert {"config.yaml", "tables", "figures", "timeseries"} <= artifacts
-    figures = {Path(a.path).name for a in client(workdir).list_artifacts(run["run_id"], "figures")}
+    assert {"config.yaml", "tables", "timeseries"} <= artifacts
+    # one law's figures at the root: MLflow's compare-runs view shows only root files
+    figures = {a for a in artifacts if a.endswith(".png")}
     assert figures == {"trajectory_3d.png", "pose_tracking.png", "velocity_tracking.png", "tracking_errors.png",
                        "thruster_commands.png"}
 
@@ -72,8 +73,8 @@ def test_compare_has_a_child_per_controller_and_table4(cli, workdir):
     figures = {a.path for a in client(workdir).list_artifacts(run["run_id"], "figures")}
     assert "figures/gain_schedule.png" in figures  # the parameters DIISMC's policy chose
     for child in children:  # its own, so MLflow's compare-runs view of the children finds them
-        own = [a.path for a in client(workdir).list_artifacts(child.info.run_id, "figures")]
-        assert own == ["figures/tracking_errors.png"]
+        own = [a.path for a in client(workdir).list_artifacts(child.info.run_id) if a.path.endswith(".png")]
+        assert own == ["tracking_errors.png"]  # at the root: see test_simulate_json_and_what_the_run_logs
 
 
 def test_multirun_two_jobs_are_two_children_of_one_parent(cli, workdir):

@@ -141,7 +141,7 @@ def test_simulate_a_controller_from_runs_conf_is_logged_like_a_builtin(user_cli,
     assert params["controller.kp"] == "[80.0, 80.0, 120.0, 30.0, 40.0, 10.0]"
     summary = run["controllers"]["my_pid"]["summary"]
     assert logged.data.metrics["pose_rms"] == pytest.approx(summary["pose_rms"])
-    figures = {Path(a.path).name for a in client(user_tree).list_artifacts(run["run_id"], "figures")}
+    figures = {Path(a.path).name for a in client(user_tree).list_artifacts(run["run_id"])}
     assert {"trajectory_3d.png", "pose_tracking.png", "tracking_errors.png"} <= figures
 
 

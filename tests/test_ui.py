@@ -147,6 +147,35 @@ def test_a_figure_of_a_compare_loads_in_the_ui(compared, page):
     assert page.evaluate("(img) => img.naturalWidth", image.element_handle()) >= 400
 
 
+def test_the_compare_runs_view_of_two_children_shows_their_figure(compared, page):
+    """Two compare children side by side: MLflow's compare-runs view lists only the root-level
+    files every run has, and each child's own tracking_errors.png is one; it loads as an image."""
+    workdir, parent, base, _ = compared
+    children = [parent["controllers"][name]["run_id"] for name in ("smc", "iismc")]
+    experiment = client(workdir).get_run(parent["run_id"]).info.experiment_id
+    page.goto(f"{base}/#/compare-runs?runs={json.dumps(children)}&experiments={json.dumps([experiment])}")
+    page.get_by_text("tracking_errors.png").first.wait_for(timeout=60_000)
+    assert page.get_by_text("No common artifacts to display").count() == 0
+    page.get_by_text("tracking_errors.png").first.click()
+    images = page.locator("img[alt='tracking_errors.png']")  # (blob: URLs, one per run)
+    deadline = time.monotonic() + 60
+    while sum(page.evaluate("(img) => img.naturalWidth", h) > 0 for h in images.element_handles()) < 2:
+        assert time.monotonic() < deadline, "the two runs' figures never loaded"
+        time.sleep(0.3)
+
+
+def test_a_report_logged_to_a_compare_shows_in_the_ui(compared, page):
+    """`auvctl report` logs report.html to the run; MLflow's artifact view renders it."""
+    workdir, parent, base, _ = compared
+    done = subprocess.run([sys.executable, "-m", "auvctl", "report", parent["run_id"]], cwd=workdir,
+                          capture_output=True, text=True, timeout=300, env=_env())
+    assert done.returncode == 0, done.stderr
+    run = client(workdir).get_run(parent["run_id"])
+    page.goto(f"{_artifact_url(base, run)}/report.html")
+    frame = page.frame_locator("iframe").first
+    frame.get_by_text("Table 4: standard deviations of the tracking errors").wait_for(timeout=60_000)
+
+
 def test_ui_opens_on_the_experiments_runs(compared, page):
     """The URL auvctl ui prints is the auvctl experiment's runs (not MLflow's GenAI landing page),
     and the runs are listed there by their names."""

@@ -214,11 +214,12 @@ class Run:
         self.log_text(flat.to_csv(index=False, float_format="%.6g"), f"{path}.csv")
 
     def log_files(self, paths: list[Path], folder: str) -> None:
+        """The files under ``folder`` of the run's artifacts ("": at their root)."""
         for path in paths:
             if self._staged is not None:
-                shutil.copyfile(path, self._staged.path(f"{folder}/{Path(path).name}"))
+                shutil.copyfile(path, self._staged.path(f"{folder}/{Path(path).name}" if folder else Path(path).name))
             else:
-                self._client.log_artifact(self.run_id, str(path), folder)
+                self._client.log_artifact(self.run_id, str(path), folder or None)
 
 
 def table_column(name: object) -> str:

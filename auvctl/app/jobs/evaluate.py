@@ -116,20 +116,29 @@ def evaluation_record(ev: Evaluation, cfg: Any, with_spread: bool, timeseries: b
                      failure=ev.reason if ev.status != "completed" else None)
 
 
+# Where a run's figures go. MLflow's compare-runs view shows only the files at the root of the
+# runs' artifacts that every run has (folders are skipped; MLflow 3.18), so the figures of one
+# law (simulate, eval, a compare's child) are at the root, and selecting two such runs shows them
+# side by side; a compare's overlays of every law are in its parent's figures/.
+OWN_FIGURES_AT = ""
+OVERLAYS_AT = "figures"
+
+
 @contextmanager
 def _figures(session: Session, cfg: Any, episodes: dict[str, Any], apart: tuple[str, ...] = ()) -> Iterator[Any]:
     """Start rendering the figures in forked processes (the session's figure server's, if it
-    has one); the block calls ``log(run)`` once the run exists, which waits for them and logs
-    them, and ``log(run, name)`` for the figures of law ``name`` alone (one of ``apart``)."""
+    has one); the block calls ``log(run, at)`` once the run exists, which waits for them and
+    logs them under ``at``, and ``log(run, at, name)`` for the figures of law ``name`` alone
+    (one of ``apart``)."""
     if not cfg.mlflow.log_figures:
-        yield lambda run, name=None: None
+        yield lambda run, at, name=None: None
         return
     from auvctl.figures.render import BackgroundFigures
 
     job = BackgroundFigures(episodes, session.figures, apart)
 
-    def log(run: Run, name: str | None = None) -> None:
-        run.log_files(job.files() if name is None else job.own(name), "figures")
+    def log(run: Run, at: str, name: str | None = None) -> None:
+        run.log_files(job.files() if name is None else job.own(name), at)
 
     try:
         yield log
@@ -198,7 +207,7 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
             if error is not None:
                 raise error
             record.write(run)
-            log_figures(run)
+            log_figures(run, OWN_FIGURES_AT)
     result = _controller_result(ev, with_spread)
     result["run_id"] = run.run_id
     return {"run_id": run.run_id, "status": ev.status, "reason": ev.reason, "controllers": {name: result}}
@@ -245,7 +254,7 @@ def _compare_records(cfg: Any, container: dict[str, Any], evaluations: dict[str,
 
 def _log_compare(parent: Run, session: Session, evaluations: dict[str, Evaluation],
                  prepared: tuple[dict[str, RunRecord], RunRecord, dict[str, Any]], label: str = "",
-                 log_figures: Callable[[Run, str], None] | None = None) -> dict[str, Any]:
+                 log_figures: Callable[[Run, str, str], None] | None = None) -> dict[str, Any]:
     """Write a compare's child runs (one per controller, named ``compare <controller> <label>``,
     each with its own figures where ``log_figures`` is given) and its parent's record."""
     children, parent_record, result = prepared
@@ -257,7 +266,7 @@ def _log_compare(parent: Run, session: Session, evaluations: dict[str, Evaluatio
                                       staged=True) as child:
             record.write(child)
             if log_figures is not None:
-                log_figures(child, name)
+                log_figures(child, OWN_FIGURES_AT, name)
         result["controllers"][name] = {**_controller_result(evaluations[name], True), "run_id": child.run_id}
     parent_record.write(parent)
     return result
@@ -282,7 +291,7 @@ def compare_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[s
             if error is not None:
                 raise error
             result = _log_compare(parent, session, evaluations, prepared, label, log_figures)
-            log_figures(parent)
+            log_figures(parent, OVERLAYS_AT)
     return {"run_id": parent.run_id, **result}
 
 
