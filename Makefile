@@ -21,9 +21,10 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 # The main job: SMC, IISMC and DIISMC on the paper's evaluation scenario, beside the paper's Table 4,
-# tracked in the local MLflow store.
+# tracked in the local MLflow store; then its reproduction report (HTML, also logged to the run).
 demo: install
 	$(BIN)/auvctl compare experiment=paper_table4
+	$(BIN)/auvctl report
 	@echo "Results: MLflow store runs/mlflow.db, artifacts in runs/artifacts, Hydra outputs in runs/outputs."
 	@echo "Open the UI with: $(BIN)/auvctl ui   (then http://127.0.0.1:5000)"
 

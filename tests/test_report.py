@@ -182,3 +182,16 @@ def test_the_children_carry_the_figures_and_statistics_the_report_reads(compared
     assert set(data.spread) == set(data.children)
     assert all(set(e) == set(CHANNELS[:6]) for e in data.endings.values())
     assert data.end_time == pytest.approx(2.0)
+
+
+def test_table4_loads_back_through_mlflow_with_its_numbers(compared, workdir):
+    """MLflow's own load_table reads the compare's Table 4 (columns without dots) with every
+    number the report and --json give."""
+    run, _ = compared
+    logged = client(workdir).get_run(run["run_id"])
+    table = client(workdir).load_table(logged.info.experiment_id, "tables/table4.json", run_ids=[run["run_id"]])
+    table = table.set_index("channel")
+    assert list(table.index) == list(CHANNELS)
+    for channel in CHANNELS:
+        for key, value in run["table4"][channel].items():
+            assert table.loc[channel, key.replace(".", " ")] == pytest.approx(value, rel=1e-9), (channel, key)

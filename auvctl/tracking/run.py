@@ -80,7 +80,7 @@ class Run:
         self._mlflow = mlflow
         self._client = mlflow.MlflowClient()
         self._staged = _Staged() if staged else None
-        self._tables: list[dict[str, str]] = []  # the loggedArtifacts tag's entries (staged runs)
+        self._tables: list[dict[str, str]] = []  # the loggedArtifacts tag's entries
         if resume_run_id:
             self._client.update_run(resume_run_id, status="RUNNING")
             resumed = self._client.get_run(resume_run_id)
@@ -203,14 +203,20 @@ class Run:
             flat.columns = [" ".join(str(c) for c in col) for col in flat.columns]
         flat = flat.reset_index()
         flat.columns = [table_column(c) for c in flat.columns]
-        if self._staged is not None:
-            # the file mlflow.log_table writes (orient split, no index); flush() adds its tag
-            flat.to_json(self._staged.path(f"{path}.json"), orient="split", index=False, date_format="iso")
-            entry = {"path": f"{path}.json", "type": "table"}
+        # The file mlflow.log_table writes (orient split, no index), but with 15 significant
+        # digits: pandas' default keeps 10 decimals, 4 digits of a 1e-6 std. Listed in the
+        # loggedArtifacts tag as mlflow.log_table lists it, so the UI and load_table find it.
+        text = flat.to_json(orient="split", index=False, date_format="iso", double_precision=15)
+        entry = {"path": f"{path}.json", "type": "table"}
+        if self._staged is not None:  # flush() adds the tag
+            self._staged.path(f"{path}.json").write_text(text)
             if entry not in self._staged.tables:  # (logged again: the file is replaced, listed once)
                 self._staged.tables.append(entry)
         else:
-            self._client.log_table(self.run_id, data=flat, artifact_file=f"{path}.json")
+            self._client.log_text(self.run_id, text, f"{path}.json")
+            if entry not in self._tables:
+                self._tables.append(entry)
+                self._client.set_tag(self.run_id, LOGGED_ARTIFACTS_TAG, json.dumps(self._tables))
         self.log_text(flat.to_csv(index=False, float_format="%.6g"), f"{path}.csv")
 
     def log_files(self, paths: list[Path], folder: str) -> None:
