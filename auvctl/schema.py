@@ -666,8 +666,14 @@ class TuneSettings:
     sampler_seed: int = 0  # TPE's seed: the same study, seed and trials give the same search
     search: dict[str, list[float]] = MISSING  # tune.yaml: Table 3's DIISMC ranges
     output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
+    workers: int = 1  # processes running trials at once on the study (needs a storage safe for them)
 
     def check(self) -> Iterator[Violation]:
+        if self.workers < 1:
+            yield "workers", self.workers, "must be >= 1"
+        elif self.workers > 1 and self.storage.startswith("sqlite:"):
+            yield ("workers", self.workers, "> 1 needs a storage safe for concurrent writers, not sqlite: "
+                   "tune.storage=journal:///runs/optuna.journal (one machine) or a database server URL")
         if self.objective not in OBJECTIVES:
             yield "objective", self.objective, f"must be one of {', '.join(OBJECTIVES)}"
         if self.sampler_seed < 0:

@@ -32,3 +32,4 @@ tune:
     beta: [0.01, 0.1]
     a: [0.01, 0.5]
   output_dir: runs/conf/controller   # the best gains, ready as controller=tuned_<study>
+  workers: 1              # trial processes on the study at once; > 1: storage journal:///... or a database URL

@@ -97,3 +97,36 @@ def test_the_runner_asks_the_controller_what_it_can_do():
     assert run_episode(scenario, _Hold(), seed=0).status == "completed"
     with pytest.raises(TypeError, match="compiled"):
         run_batch(scenario, _Hold(), seeds=[0])
+
+
+def test_a_process_forked_after_a_parallel_run_runs_batches_on_one_thread():
+    """Numba's OpenMP layer kills a forked child that launches it after its parent did (SIGTERM,
+    "fork() called from a process already using GNU OpenMP"): a tune worker, a forked job. The
+    child runs the members on one thread instead: the same numbers but for rounding (the serial
+    and the parallel kernel are compiled apart)."""
+    import os
+    import pickle
+
+    from auvctl.compose import compose_config
+    from auvctl.control import build_controller
+    from auvctl.sim import Scenario
+
+    cfg = compose_config("eval", ["controller=iismc", "sim.duration=0.5"])
+    scenario = Scenario.from_config(cfg)
+    controller = build_controller(cfg.controller, scenario)
+    parent = run_batch(scenario, controller, seeds=SEEDS)  # a parallel launch here
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # (the child: no pytest machinery past this point)
+        try:
+            os.close(read)
+            child = run_batch(scenario, controller, seeds=SEEDS)
+            os.write(write, pickle.dumps(child.error_stats))
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read, "rb") as fh:
+        data = fh.read()
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    np.testing.assert_allclose(pickle.loads(data), parent.error_stats, rtol=1e-12, atol=1e-15)

@@ -115,3 +115,34 @@ def test_a_study_made_with_other_settings_is_refused(cli):
     assert result.exit_code == 2 and "tune.study='fixed': was made with another seeds" in result.stderr
     result = cli("tune", "--trials", "1", "--study", "fixed", "--controller", "smc", *FAST)
     assert result.exit_code == 2 and "another controller" in result.stderr
+
+
+def test_two_workers_share_one_study_exactly_n_trials(cli, workdir):
+    """--workers 2 on a journal storage: the study gains exactly n_trials finished trials,
+    numbered without gaps or twins, each a FINISHED child run of the tune run; nothing RUNNING."""
+    import optuna
+
+    storage = f"journal:///{workdir}/runs/two.journal"
+    run = tuned(cli("tune", "--workers", "2", "--trials", "6", "--study", "two", f"tune.storage={storage}",
+                    "eval.seeds=2", "sim.duration=1", "--json"))
+    from auvctl.app.jobs.studies import open_storage
+
+    study = optuna.load_study(study_name="two", storage=open_storage(storage))
+    numbers = sorted(t.number for t in study.trials)
+    assert numbers == list(range(6))
+    assert all(t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED) for t in study.trials)
+    assert run["tune"]["trials_now"] == 6 and len(run["tune"]["trials"]) == 6
+    store = client(workdir)
+    parent = store.get_run(run["run_id"])
+    assert parent.info.status == "FINISHED", {k: v for k, v in parent.data.tags.items() if k in ("status", "reason")}
+    children = store.search_runs([parent.info.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
+    assert sorted(c.info.run_name for c in children) == sorted(f"trial {n}" for n in range(6))
+    assert all(c.info.status == "FINISHED" for c in children)
+    assert {t.user_attrs["run_id"] for t in study.trials} == {c.info.run_id for c in children}
+    assert not store.search_runs([parent.info.experiment_id], "attributes.status = 'RUNNING'")
+
+
+def test_workers_on_a_sqlite_study_are_refused_in_one_line(cli):
+    result = cli("tune", "--workers", "2", "--trials", "2", *FAST)
+    assert result.exit_code == 2
+    assert "tune.workers=2: > 1 needs a storage safe for concurrent writers" in result.output

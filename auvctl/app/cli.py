@@ -115,13 +115,15 @@ def tune(
     controller: str = typer.Option(None, "--controller", help="controller=<name>: smc | iismc"),
     trials: int = typer.Option(None, "--trials", help="n_trials=<n>: trials this command adds to the study"),
     study: str = typer.Option(None, "--study", help="tune.study=<name>: the study to create or resume"),
+    workers: int = typer.Option(None, "--workers", help="tune.workers=<n>: trial processes at once (with "
+                                "tune.storage=journal:///runs/optuna.journal or a database URL)"),
     as_json: bool = JSON,
     debug: bool = DEBUG,
 ) -> None:
     """Optuna searches the controller's gains (Table 3's ranges) on the evaluation scenario; each
     trial a child run, the best gains written as controller=tuned_<study> (conf/tune.yaml) [OVERRIDES]."""
-    execute("tune", ctx.args, {"controller": controller, "n_trials": trials, "tune.study": study}, False, as_json,
-            debug, lifetime=ctx.obj)
+    execute("tune", ctx.args, {"controller": controller, "n_trials": trials, "tune.study": study,
+                               "tune.workers": workers}, False, as_json, debug, lifetime=ctx.obj)
 
 
 SAVE = typer.Option(None, "--save", metavar="TRIAL", help="front.save=[N,...]: write completed trial N as "

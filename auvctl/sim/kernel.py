@@ -11,6 +11,7 @@ leaves its limits stops with an outcome code; nothing non-finite is ever recorde
 from __future__ import annotations
 
 import math
+import os
 import types
 from typing import NamedTuple
 
@@ -347,10 +348,34 @@ _members_parallel = _compiled_as(_advance_members, "_members_parallel", parallel
 _members_serial = _compiled_as(_advance_members, "_members_serial", parallel=False)
 
 
+class _ParallelLayer:
+    """Whether this process may launch numba's parallel kernels. Numba's default threading layer
+    here (GNU OpenMP) cannot run in a process forked from one that has used it: the child is
+    killed with SIGTERM ("fork() called from a process already using GNU OpenMP, this is
+    unsafe"). A process forked after a parallel launch (a tune worker, a forked job) therefore
+    runs the members on one thread: the same numbers but for rounding (the two kernels compile
+    apart), and one worker per core anyway."""
+
+    used = False  # a parallel kernel ran in this process
+    forbidden = False  # this process was forked from one where it ran
+
+
+def _after_fork_in_child() -> None:
+    _ParallelLayer.forbidden = _ParallelLayer.forbidden or _ParallelLayer.used
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def advance_members_parallel(
     k0: int, k1: int, loop: ClosedLoop, state: BatchState, gains: np.ndarray, noise: NoiseDraw, traces: Traces,
 ) -> None:
-    """The members through samples k0 ... k1 - 1 on all cores: a whole episode in one call (fixed gains)."""
+    """The members through samples k0 ... k1 - 1 on all cores: a whole episode in one call (fixed
+    gains); on one thread in a process where numba's threads cannot start (:class:`_ParallelLayer`)."""
+    if _ParallelLayer.forbidden:
+        _members_serial(k0, k1, *loop, state, gains, noise, traces)
+        return
+    _ParallelLayer.used = True
     _members_parallel(k0, k1, *loop, state, gains, noise, traces)
 
 

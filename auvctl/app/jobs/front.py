@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from auvctl.app.jobs.studies import local_file, open_storage
 from auvctl.control import build_controller
 from auvctl.errors import ConfigError
 from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
@@ -129,12 +130,12 @@ def _load_stored(cfg: Any) -> Any | None:
     import optuna
 
     url = cfg.front.storage
-    local = _local_file(url)
+    local = local_file(url)
     if local is not None and not local.is_file():
         return None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
-        return optuna.load_study(study_name=study_name(cfg), storage=_storage(url))
+        return optuna.load_study(study_name=study_name(cfg), storage=open_storage(url))
     except KeyError:
         return None
 
@@ -175,31 +176,6 @@ def check_front(cfg: Any, scenario: Scenario | None = None, fetch: Fetch | None 
                      f"study {name} has {len(trials)} trials, {len(complete)} of them completed")
             raise ConfigError("front.save", list(cfg.front.save),
                               f"trial {missing[0]} is not a completed trial ({where})")
-
-
-JOURNAL = "journal:///"  # front.storage=journal:///runs/front.log: Optuna's journal file, ~10x faster writes
-
-
-def _local_file(url: str) -> Path | None:
-    for prefix in ("sqlite:///", JOURNAL):
-        if url.startswith(prefix):
-            return Path(url.removeprefix(prefix))
-    return None
-
-
-def _storage(url: str) -> Any:
-    """Optuna's storage at ``url``: a database (RDB URL) or a journal file (journal:///path);
-    a local file's folder is created first."""
-    import optuna
-
-    local = _local_file(url)
-    if local is not None:
-        local.parent.mkdir(parents=True, exist_ok=True)
-    if url.startswith(JOURNAL):
-        from optuna.storages.journal import JournalFileBackend
-
-        return optuna.storages.JournalStorage(JournalFileBackend(str(local)))
-    return optuna.storages.RDBStorage(url)
 
 
 def _sampler(cfg: Any, before: int) -> Any:
@@ -368,7 +344,7 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
     objectives, name, n_trials = list(cfg.front.objectives), study_name(cfg), cfg.trials_to_add()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     check_front(cfg, scenario, fetch)  # (again: the CLI checked before any run; the library may call this directly)
-    stored = optuna.create_study(study_name=name, storage=_storage(cfg.front.storage), load_if_exists=True,
+    stored = optuna.create_study(study_name=name, storage=open_storage(cfg.front.storage), load_if_exists=True,
                                  directions=["minimize", "minimize"])
     if IDENTITY_ATTR not in stored.user_attrs:
         stored.set_user_attr(IDENTITY_ATTR, study_identity(cfg))

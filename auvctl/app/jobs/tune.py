@@ -18,16 +18,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
 from auvctl.app.jobs.evaluate import config_objects, config_record, evaluation_record, open_job_run
+from auvctl.app.jobs.studies import local_file, open_storage
 from auvctl.control import build_controller
 from auvctl.evaluation import evaluate, json_number
 from auvctl.schema import validate
 from auvctl.sim import Scenario
+from auvctl.tracking import tracking_uri
 from auvctl.tracking.owner import OWNER_TAG, is_gone, owner
 
 if TYPE_CHECKING:
@@ -68,11 +71,12 @@ def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
     from auvctl.errors import ConfigError
 
     url, name = cfg.tune.storage, study_name(cfg)
-    if url.startswith("sqlite:///") and not Path(url.removeprefix("sqlite:///")).is_file():
+    local = local_file(url)
+    if local is not None and not local.is_file():
         return  # no store yet: the study is new
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
-        study = optuna.load_study(study_name=name, storage=url)
+        study = optuna.load_study(study_name=name, storage=open_storage(url))
     except KeyError:
         return
     except Exception as exc:  # noqa: BLE001 - sqlalchemy's and optuna's own: a URL nothing can open
@@ -88,15 +92,6 @@ def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
         changed = ", ".join(k for k in identity if stored.get(k) != identity[k])
         raise ConfigError("tune.study", name, f"was made with another {changed}: its trials would not compare; "
                           "choose another tune.study (or the settings it was made with)")
-
-
-def _storage(url: str) -> Any:
-    """Optuna's RDB storage; a local sqlite file's folder is created first."""
-    import optuna
-
-    if url.startswith("sqlite:///"):
-        Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-    return optuna.storages.RDBStorage(url)
 
 
 def fail_stale_trials(study: Any, storage: Any) -> list[int]:
@@ -158,7 +153,7 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
     objective, direction = cfg.tune.objective, cfg.tune.direction.value
     name = study_name(cfg)
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # our own line per trial instead
-    storage = _storage(cfg.tune.storage)
+    storage = open_storage(cfg.tune.storage)
     study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction=direction)
     from auvctl.app.report import stderr_console
 
@@ -180,7 +175,7 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
     with open_job_run(session, cfg, run_name, overrides, tags, session.parent_run_id, staged=False) as parent:
         config_record(container).write(parent)
 
-        def trial_value(trial: optuna.Trial) -> float:
+        def trial_value(trial: optuna.Trial, tracker: Any = session.tracker) -> float:
             trial.set_user_attr(OWNER_TAG, owner())  # a later tune fails the trial if this process dies with it
             params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
             controller_cfg = dataclasses.replace(cfg.controller, **params)
@@ -193,7 +188,7 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             pruned = ev.status != "completed" or not math.isfinite(value)
             if pruned:
                 record.failure = f"pruned: {ev.reason or f'{objective} is {value}'}"
-            with session.tracker.open_run(parent.info.experiment_id, f"trial {trial.number}",
+            with tracker.open_run(parent.info.experiment_id, f"trial {trial.number}",
                                           {"command": session.command, "controller": cfg.controller.name},
                                           parent.run_id, staged=True) as child:
                 record.write(child)
@@ -209,7 +204,23 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             done += 1
             console.print(_progress_line(trial, done, cfg.n_trials, study, objective), soft_wrap=True)
 
-        study.optimize(trial_value, n_trials=cfg.n_trials, callbacks=[report], catch=())
+        worker_error = None
+        if cfg.tune.workers == 1:
+            study.optimize(trial_value, n_trials=cfg.n_trials, callbacks=[report], catch=())
+        else:
+            def worker_study(k: int) -> optuna.Study:  # (each its own sampler: they must not draw alike)
+                sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before + 1000 * k, constant_liar=True)
+                return optuna.load_study(study_name=name, storage=open_storage(cfg.tune.storage), sampler=sampler)
+
+            def progress(study: optuna.Study, trial: optuna.trial.FrozenTrial, n: int) -> None:
+                console.print(_progress_line(trial, n, cfg.n_trials, study, objective), soft_wrap=True)
+
+            def open_store(tracker: Any) -> None:  # (each worker's tracking process opens it under its lock)
+                tracker.open_experiment(tracking_uri(cfg.mlflow.tracking_uri), cfg.mlflow.experiment,
+                                        cfg.mlflow.artifact_root)
+
+            worker_error = run_workers(worker_study, open_store, trial_value, cfg.tune.workers, cfg.n_trials, progress)
+            study = optuna.load_study(study_name=name, storage=open_storage(cfg.tune.storage))  # (fresh: not cached)
         trials = _trials_table(study, space)
         parent.log_table(trials, "tables/trials")
         if cfg.mlflow.log_figures:
@@ -235,11 +246,87 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
                            "best_params": best.params, "best_run_id": best.user_attrs.get("run_id"),
                            "controller_yaml": str(path.resolve()), "use": f"controller={tuned}"})
         parent.set_tags({"status": "completed" if completed else "diverged"})
+        if worker_error is not None:  # (the trials that ran are logged above; the run ends FAILED)
+            raise RuntimeError(worker_error)
         if not completed:
             parent.fail(f"every trial of study {name} diverged")
     return {"run_id": parent.run_id, "status": "completed" if completed else "diverged",
             "reason": "" if completed else f"every trial of study {name} diverged", "controllers": {},
             "tune": result}
+
+
+def run_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                trial_value: Callable[[Any, Any], float], workers: int,
+                n_trials: int, progress: Callable[[Any, Any, int], None]) -> str | None:
+    """``n_trials`` trials of one study by ``workers`` processes forked from this one, each asking
+    the storage for its next trial until the command's trials are all taken (a shared count, so
+    exactly ``n_trials`` are asked for), each logging its trials' runs through a tracker of its
+    own. A worker's error fails its trial and ends that worker; the others go on. Returns what
+    went wrong (None: nothing). On Ctrl-C every worker fails the trial in hand and leaves."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    left, finished, errors = ctx.Value("i", n_trials), ctx.Value("i", 0), ctx.SimpleQueue()
+    procs = [ctx.Process(target=_trial_worker, args=(k, make_study, open_store, trial_value, left, finished, errors,
+                                                               progress),
+                         name=f"auvctl-tune-{k}") for k in range(workers)]
+    for proc in procs:
+        proc.start()
+    try:
+        for proc in procs:
+            proc.join()
+    finally:  # (Ctrl-C here: the workers got it too; they fail their trials, then leave)
+        for proc in procs:
+            proc.join(timeout=30)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+    failed = [errors.get() for _ in range(sum(p.exitcode != 0 for p in procs)) if not errors.empty()]
+    if not failed and all(p.exitcode == 0 for p in procs):
+        return None
+    codes = ", ".join(f"{p.name} exit {p.exitcode}" for p in procs if p.exitcode != 0)
+    return f"tune worker failed ({codes}): {failed[0] if failed else 'killed'}"
+
+
+def _trial_worker(k: int, make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                  trial_value: Callable[[Any, Any], float], left: Any, finished: Any, errors: Any,
+                  progress: Callable[[Any, Any, int], None]) -> None:
+    import optuna
+
+    from auvctl.tracking import Tracker
+
+    tracker, trial = None, None
+    try:
+        tracker = Tracker.for_worker()  # its own: a worker killed leaves its trial's run KILLED, not RUNNING
+        open_store(tracker)
+        study = make_study(k)
+        while True:
+            with left.get_lock():
+                if left.value <= 0:
+                    return
+                left.value -= 1
+            trial = study.ask()
+            try:
+                value = trial_value(trial, tracker)
+            except optuna.TrialPruned:
+                frozen = study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+            else:
+                frozen = study.tell(trial, value)
+            trial = None
+            with finished.get_lock():
+                finished.value += 1
+                n = finished.value
+            progress(study, frozen, n)
+    except BaseException as exc:
+        if trial is not None:
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        if not isinstance(exc, KeyboardInterrupt):
+            where = f"trial {trial.number}: " if trial is not None else ""
+            errors.put(f"{where}{type(exc).__name__}: {exc}")
+        raise SystemExit(1) from None
+    finally:
+        if tracker is not None and tracker.process is not None:
+            tracker.process.close()
 
 
 def _log_history(run: Any, trials: list[dict[str, Any]], objective: str, direction: str,
@@ -264,3 +351,4 @@ def _trials_table(study: Any, space: dict[str, tuple[float, float]]) -> pd.DataF
 def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:
     return [{"trial": int(idx), **{k: (json_number(v) if isinstance(v, float) else v) for k, v in row.items()}}
             for idx, row in frame.iterrows()]
+
