@@ -111,6 +111,48 @@ def evaluate(scenario: Scenario, controller: Controller, seeds: list[int], name:
     return Evaluation(name, list(seeds), batch, episode, wall, steps)
 
 
+def split_seeds(seeds: list[int], chunks: int) -> list[list[int]]:
+    """``seeds`` in ``chunks`` consecutive parts of sizes differing by at most one (none empty)."""
+    chunks = max(1, min(chunks, len(seeds)))
+    size, extra = divmod(len(seeds), chunks)
+    parts, start = [], 0
+    for i in range(chunks):
+        stop = start + size + (i < extra)
+        parts.append(list(seeds[start:stop]))
+        start = stop
+    return parts
+
+
+def merge_batches(parts: list[BatchResult]) -> BatchResult:
+    """Batch results of consecutive seed chunks as one, member for member (statistics only)."""
+    return BatchResult(status=[s for p in parts for s in p.status], reason=[r for p in parts for r in p.reason],
+                       n_samples=np.concatenate([p.n_samples for p in parts]), dt=parts[0].dt,
+                       error_stats=np.concatenate([p.error_stats for p in parts]),
+                       control_stats=np.concatenate([p.control_stats for p in parts]))
+
+
+def batch_of(scenario: Scenario, controller: Controller, seeds: list[int]) -> BatchResult:
+    """One chunk's statistics (a picklable task: Monte-Carlo chunks run it in other processes)."""
+    return run_batch(scenario, controller, seeds=seeds)
+
+
+def evaluate_chunked(scenario: Scenario, controller: Controller, seeds: list[int], name: str, chunks: int,
+                     map_chunks: Any) -> Evaluation:
+    """:func:`evaluate` with the seeds split into ``chunks`` (:func:`split_seeds`) that
+    ``map_chunks(batch_of, [(scenario, controller, seeds), ...])`` runs wherever it runs them (other
+    processes, a Ray cluster), merged in seed order; the first seed is recorded here for the
+    figures. The same Evaluation, seed for seed, as one batched call (tested), for compiled laws."""
+    if not controller.compiled_law:
+        raise ValueError(f"{name}: a Python controller runs one episode per seed; chunks need a compiled law")
+    t0 = time.perf_counter()
+    parts = split_seeds(list(seeds), chunks)
+    batch = merge_batches(list(map_chunks(batch_of, [(scenario, controller, part) for part in parts])))
+    episode = run_episode(scenario, controller, seed=seeds[0])
+    wall = time.perf_counter() - t0
+    steps = int(np.sum(np.maximum(batch.n_samples - 1, 0))) + max(len(episode.t) - 1, 0)
+    return Evaluation(name, list(seeds), batch, episode, wall, steps)
+
+
 def evaluate_gain_sets(scenario: Scenario, controllers: list[Controller], seeds: list[list[int]],
                        name: str, record: bool = True) -> list[Evaluation]:
     """Controllers of one fixed-gain law that differ only in their gains, controller j over

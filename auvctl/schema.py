@@ -423,6 +423,10 @@ class EvalSettings:
     # pose RMS and chattering are also reported over t < transient_s and over the rest
     # (*_transient, *_steady); null: DEFAULT_TRANSIENT_S, and an episode that short is all transient
     transient_s: float | None = None
+    # eval: the seeds split into this many chunks, each evaluated where `executor` runs it (the
+    # same statistics, seed for seed, as one batched call); 1: all in this process
+    chunks: int = 1
+    executor: str = "local"  # local (this machine's processes) | ray (RAY_ADDRESS's cluster)
 
     def seed_list(self) -> list[int]:
         return list(range(int(self.seeds))) if np.isscalar(self.seeds) else [int(x) for x in self.seeds]
@@ -441,9 +445,14 @@ class EvalSettings:
             yield "seeds", f"[{len(self.seeds)} seeds]", f"must list at most {MAX_EVAL_SEEDS:,} seeds"
         if self.transient_s is not None and not (math.isfinite(self.transient_s) and self.transient_s >= 0):
             yield "transient_s", self.transient_s, f"must be >= 0 s (or null: {DEFAULT_TRANSIENT_S:g} s)"
+        if isinstance(self.chunks, bool) or not isinstance(self.chunks, int) or self.chunks < 1:
+            yield "chunks", self.chunks, "must be a count >= 1"
+        if self.executor not in CHUNK_EXECUTORS:
+            yield "executor", self.executor, f"must be one of {', '.join(CHUNK_EXECUTORS)}"
 
 
 DEFAULT_TRANSIENT_S = 2.0  # [s] eval.transient_s when null
+CHUNK_EXECUTORS = ("local", "ray")  # eval.executor: auvctl.app.chunks.EXECUTORS
 
 
 def _check_transient(cfg: Any) -> Iterator[Violation]:

@@ -5,3 +5,5 @@ defaults:
 
 seeds: 10   # a count (seeds 0 ... n-1) or a list, e.g. [0, 7, 42]
 transient_s: null   # [s] pose RMS and chattering also over t < transient_s and the rest; null: 2 s
+chunks: 1  # eval: split the seeds into this many chunks run in parallel (100,000 seeds: e.g. 8)
+executor: local  # where the chunks run: local (this machine's processes) | ray (the cluster RAY_ADDRESS names)

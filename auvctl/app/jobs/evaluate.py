@@ -196,7 +196,15 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
     with_spread = command == "eval"
     # Simulate first, then render the figures in the background while MLflow is loaded and
     # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
-    ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
+    chunks = cfg.eval.chunks if command == "eval" else 1
+    if chunks > 1:  # a Monte-Carlo split over processes or a cluster (auvctl.app.chunks)
+        from auvctl.app.chunks import EXECUTORS
+        from auvctl.evaluation import evaluate_chunked
+
+        ev, error = _attempt(lambda: evaluate_chunked(scenario, controller, seeds, name, chunks,
+                                                      EXECUTORS[cfg.eval.executor]))
+    else:
+        ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
     with _figures(session, cfg, {name: ev.episode} if ev else {}) as log_figures:
         if error is None:  # while MLflow loads in the tracking process
             record, error = _attempt(lambda: evaluation_record(ev, cfg, with_spread))
