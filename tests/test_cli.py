@@ -414,6 +414,34 @@ def test_a_cluster_launcher_needs_its_plugin_and_a_tracking_server(cli, workdir,
     assert {r.info.run_id for r in all_runs(workdir)} == before
 
 
+def test_a_multiruns_jobs_get_absolute_folders_and_this_processs_mlflow_settings(cli, workdir):
+    """What a job in a process that is no child of auvctl (a Ray worker, started in the folder of
+    its `ray start`) needs: the sweep folder by its absolute path, where auvctl reads result.json,
+    and the MLflow settings auvctl set in its own environment, as the job's env_set."""
+    from omegaconf import OmegaConf
+
+    report = parse(cli("sweep", "controller=iismc", "controller.lam=1,2", "eval.seeds=1", SHORT, "--no-batch",
+                       "--json"))
+    sweep_dir = Path(report["runs"][0]["output_dir"]).parent
+    hydra = OmegaConf.load(sweep_dir / "multirun.yaml").hydra
+    assert Path(hydra.sweep.dir).is_absolute() and Path(hydra.sweep.dir) == sweep_dir
+    env = hydra.job.env_set
+    assert env.MLFLOW_LOGGING_LEVEL == "CRITICAL" and env.MLFLOW_HTTP_REQUEST_TIMEOUT == "60"
+    assert env.MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT == "true"
+    assert "MLFLOW_TRACKING_URI" not in env  # (neither the config nor the environment names a store)
+
+
+def test_a_launchers_own_options_may_be_added():
+    """+hydra.launcher.KEY=VALUE: a Ray or submitit option auvctl's preset does not list."""
+    from auvctl.app.errors import BadInput
+    from auvctl.app.overrides import expand_sweeps
+
+    assert expand_sweeps(["+hydra.launcher.ray.remote.max_retries=0"], True) == [
+        ["+hydra.launcher.ray.remote.max_retries=0"]]
+    with pytest.raises(BadInput, match="not a key of the config"):
+        expand_sweeps(["+hydra.job.name=x"], True)
+
+
 def test_eval_jobs_that_differ_only_in_gains_run_as_one_batch(cli, workdir):
     """The batched sweep: one engine call for every job's members, the same numbers as a Hydra
     job each (--no-batch), the same parent, children and summary."""

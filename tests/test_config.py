@@ -163,6 +163,7 @@ LAUNCHER_TARGETS = {
     "joblib": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
     "slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
     "ray_cluster": "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher",
+    "local_submitit": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher",
 }
 
 
@@ -179,6 +180,9 @@ def test_launcher_presets_compose(launcher):
         assert cfg.hydra.launcher.timeout_min > 0 and "submitit_folder" in cfg.hydra.launcher
     if launcher == "ray_cluster":
         assert cfg.hydra.launcher.ray.remote.num_cpus == 1
+        # present and null: else the plugin sets one, which ray.init refuses when joining a cluster
+        assert "object_store_memory" in cfg.hydra.launcher.ray.init
+        assert cfg.hydra.launcher.ray.init.object_store_memory is None
 
 
 def test_the_slurm_preset_has_the_plugins_fields():
@@ -190,6 +194,17 @@ def test_the_slurm_preset_has_the_plugins_fields():
     plugin = pytest.importorskip("hydra_plugins.hydra_submitit_launcher.config")
     preset = OmegaConf.load(resources.files("auvctl.conf").joinpath("hydra/launcher/slurm.yaml"))
     assert set(preset) == {f.name for f in dataclasses.fields(plugin.SlurmQueueConf)}
+
+
+def test_the_local_submitit_preset_has_the_plugins_fields():
+    """With the plugin installed, the preset sets exactly the fields of its LocalQueueConf."""
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    plugin = pytest.importorskip("hydra_plugins.hydra_submitit_launcher.config")
+    preset = OmegaConf.load(resources.files("auvctl.conf").joinpath("hydra/launcher/local_submitit.yaml"))
+    assert set(preset) == {f.name for f in dataclasses.fields(plugin.LocalQueueConf)}
 
 
 def test_train_refuses_a_law_whose_gains_a_policy_already_sets():

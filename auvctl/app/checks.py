@@ -161,19 +161,23 @@ def launcher_of(command: str, job: list[str]) -> str:
 
 REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
                     "ray_cluster": ("hydra_plugins.hydra_ray_launcher", "ray")}
+LOCAL_LAUNCHERS = {"local_submitit": ("hydra_plugins.hydra_submitit_launcher", "slurm")}  # this machine: any store
 
 
 def check_launcher(name: str, cfg: Any) -> None:
-    """A cluster launcher needs its plugin, and a tracking server every node reaches."""
+    """A launcher of a plugin needs that plugin; a cluster launcher, a tracking server every node reaches."""
     import importlib.util
 
     from auvctl.tracking import tracking_uri
 
-    if name not in REMOTE_LAUNCHERS:
+    plugin = REMOTE_LAUNCHERS.get(name) or LOCAL_LAUNCHERS.get(name)
+    if plugin is None:
         return
-    module, extra = REMOTE_LAUNCHERS[name]
+    module, extra = plugin
     if importlib.util.find_spec(module) is None:
         raise BadInput(f"hydra/launcher={name}: its Hydra plugin is not installed: pip install \"auvctl[{extra}]\"")
+    if name not in REMOTE_LAUNCHERS:
+        return
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     if not uri.startswith(("http://", "https://")):
         raise BadInput(f"hydra/launcher={name}: jobs on other machines need a tracking server they all reach, "

@@ -195,6 +195,9 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "CRITICAL")
     # nor its "Downloading artifacts" bars, drawn on stderr when a policy=runs:/ or --resume is fetched
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    # nor its "View run ... at: http://..." lines, written on stdout for a tracking server's runs
+    # (they would break `auvctl ... --json | jq`)
+    os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")
     try:
         overrides, flags = merge_options(args, options)
         overrides = with_local_configs(overrides)
@@ -307,10 +310,12 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     tracker.expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
-    run_dir = session.runs_dir / "outputs" / command / stamp
-    sweep_dir = session.runs_dir / "multirun" / command / stamp
-    argv = [*overrides, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={sweep_dir}", "hydra.job.chdir=False",
-            "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
+    # absolute: a job elsewhere (a Ray worker starts in the folder of its `ray start`) writes
+    # its result.json where this process reads it
+    run_dir = session.runs_dir.absolute() / "outputs" / command / stamp
+    sweep_dir = session.runs_dir.absolute() / "multirun" / command / stamp
+    argv = [*overrides, f"hydra.run.dir={_quoted(str(run_dir))}", f"hydra.sweep.dir={_quoted(str(sweep_dir))}",
+            "hydra.job.chdir=False", "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
         _hydra_run(session, argv)
         return _collect_results(run_dir, None, single=True), None, None
@@ -324,13 +329,33 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
         parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
         swept = " ".join(swept_keys(jobs))  # each job's run is named by its values of these
         swept_env = [f"+hydra.job.env_set.{SWEPT_ENV}='{swept}'"] if swept and "'" not in swept else []
+        mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in _job_mlflow_env(cfg).items()]
         try:
-            _hydra_run(session, [*argv, parent_env, *swept_env, "--multirun"])
+            _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
         results = _collect_results(sweep_dir, jobs)
         summary = log_sweep_summary(parent, results, objective, training=COMMANDS[command].training)
     return results, parent.run_id, summary
+
+
+# This process's MLflow settings (those execute() and Tracker.set_timeout set, and the store
+# when the config leaves it to $MLFLOW_TRACKING_URI): a Ray worker is no child of this process
+# and inherits none of its environment, so they travel with each job as its env_set.
+JOB_MLFLOW_ENV = ("MLFLOW_TRACKING_URI", "MLFLOW_LOGGING_LEVEL", "MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR",
+                  "MLFLOW_HTTP_REQUEST_TIMEOUT", "MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT")
+
+
+def _job_mlflow_env(cfg: Any) -> dict[str, str]:
+    env = {key: os.environ[key] for key in JOB_MLFLOW_ENV if os.environ.get(key)}
+    if cfg.mlflow.tracking_uri is not None:  # the config's store wins anyway
+        env.pop("MLFLOW_TRACKING_URI", None)
+    return env
+
+
+def _quoted(value: str) -> str:
+    """``value`` as a quoted string of Hydra's override grammar (a path, a URI: any characters)."""
+    return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
 def _stop_parallel_workers() -> bool:
@@ -341,6 +366,9 @@ def _stop_parallel_workers() -> bool:
     True when there were some: their exit handlers then remove their shared-memory folders, so
     main() lets the interpreter end normally.
     """
+    ray = sys.modules.get("ray")  # hydra/launcher=ray_cluster: the Ray this process started (address null) ends
+    if ray is not None and ray.is_initialized():  # now, not a minute after os._exit (its agents linger)
+        ray.shutdown()
     module = sys.modules.get("joblib.externals.loky.reusable_executor")
     executor = getattr(module, "_executor", None)  # the one joblib keeps; None when none runs
     if executor is not None:

@@ -87,7 +87,8 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
         if override.key_or_group in RESERVED_KEYS:
             raise BadInput(f"{override.input_line}: {override.key_or_group} is set by auvctl "
                            "(outputs go under runs/, results are read from there)")
-        if override.is_add() and override.key_or_group.split("/")[0] not in _config_groups():
+        if (override.is_add() and override.key_or_group.split("/")[0] not in _config_groups()
+                and not override.key_or_group.startswith("hydra.launcher.")):  # (a launcher's own options)
             raise BadInput(f"{override.input_line}: {override.key_or_group} is not a key of the config "
                            "('+' may only add a config group option, e.g. +vehicle@controller.model=paper)")
         if not override.is_sweep_override() and not override.is_delete() and override.value() == {}:

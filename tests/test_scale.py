@@ -1,0 +1,208 @@
+"""Beyond one process, for real: a live `mlflow server` as the shared store, sweeps through a
+live local Ray head (hydra/launcher=ray_cluster) and through submitit's local executor
+(hydra/launcher=local_submitit), a job forced to raise. Skipped where Ray or submitit is not
+installed (`pip install -e ".[ray,slurm]"`; .ci/run installs them). Every fixture stops what it
+started by its process group."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+BIN = Path(sys.executable).parent
+JOBS = 8
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    for signum, wait_s in ((signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, signum)
+        except ProcessLookupError:
+            return
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                proc.poll()
+                return
+            proc.poll()
+            time.sleep(0.2)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """`mlflow server` on 127.0.0.1: a sqlite backend and the artifacts it serves (every client
+    uploads over HTTP), in a process group of its own."""
+    folder = tmp_path_factory.mktemp("mlflow-server")
+    port = _free_port()
+    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
+    proc = subprocess.Popen([sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
+                             "--workers", "1", "--backend-store-uri", f"sqlite:///{folder}/mlflow.db",
+                             "--artifacts-destination", str(folder / "artifacts")],
+                            stdout=open(folder / "server.log", "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
+                            start_new_session=True, env=env)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                urllib.request.urlopen(f"{url}/health", timeout=2)
+                break
+            except OSError:
+                assert proc.poll() is None and time.monotonic() < deadline, (folder / "server.log").read_text()
+                time.sleep(0.5)
+        yield url
+    finally:
+        _stop_group(proc)
+
+
+def _ray_env(folder: Path) -> dict[str, str]:
+    """Ray on loopback with a token of this test's own (Ray 2.6x refuses a cluster without one;
+    on Linux `--node-ip-address 127.0.0.1` alone is replaced by the machine's address)."""
+    return {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_AUTH_TOKEN_PATH": str(folder / "token"),
+            "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "PYTHONPATH": str(HERE / "extensions"),
+            "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}"}
+
+
+@pytest.fixture(scope="module")
+def ray_head(tmp_path_factory):
+    """A local Ray head (2 CPUs, 127.0.0.1) started in a folder of its own: its workers start
+    there, not in the folder auvctl runs in."""
+    pytest.importorskip("ray", reason="no Ray (pip install -e '.[ray]')")
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="no hydra-ray-launcher (pip install -e '.[ray]')")
+    folder = tmp_path_factory.mktemp("ray")
+    env = _ray_env(folder)
+    home = folder / "home"  # (`ray get-auth-token --generate` writes under ~/.ray: not the user's)
+    home.mkdir()
+    bare = {k: v for k, v in env.items() if k != "RAY_AUTH_TOKEN_PATH"}  # (it must exist to be read)
+    made = subprocess.run([str(BIN / "ray"), "get-auth-token", "--generate"], env={**bare, "HOME": str(home)},
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0, made.stderr
+    token = next(p for p in (folder / "token", home / ".ray" / "auth_token") if p.is_file())
+    if token != folder / "token":
+        shutil.copy(token, folder / "token")
+    port = _free_port()
+    proc = subprocess.Popen([str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
+                             "--port", str(port), "--num-cpus", "2", "--disable-usage-stats", "--include-dashboard",
+                             "false", "--temp-dir", str(folder / "tmp")], cwd=folder, env=env,
+                            stdout=open(folder / "ray.log", "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while True:
+            up = subprocess.run([str(BIN / "ray"), "status", "--address", f"127.0.0.1:{port}"], env=env,
+                                capture_output=True, text=True, timeout=60)
+            if up.returncode == 0:
+                break
+            assert proc.poll() is None and time.monotonic() < deadline, (folder / "ray.log").read_text()
+            time.sleep(1)
+        yield f"127.0.0.1:{port}", env
+    finally:
+        _stop_group(proc)
+
+
+def _sweep(workdir: Path, env: dict[str, str], *args: str, timeout: int = 900) -> tuple[int, dict, str]:
+    workdir.mkdir(parents=True, exist_ok=True)
+    done = subprocess.run([sys.executable, "-m", "auvctl", "sweep", *args, "--json"], cwd=workdir, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+    report = json.loads(done.stdout) if done.stdout.strip().startswith("{") else {}
+    return done.returncode, report, done.stderr
+
+
+def _client(url: str):
+    import mlflow
+
+    return mlflow.MlflowClient(url)
+
+
+def _check_sweep_on_server(url: str, report: dict, jobs: int) -> None:
+    """One parent; every child FINISHED with its metrics, tables and figures; nothing RUNNING."""
+    client = _client(url)
+    parent = client.get_run(report["parent_run_id"])
+    assert parent.info.status == "FINISHED"
+    children = client.search_runs([parent.info.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
+    assert len(children) == jobs
+    for child in children:
+        assert child.info.status == "FINISHED", child.data.tags.get("reason")
+        assert {"x.std", "mean_std_12", "pose_rms"} <= set(child.data.metrics)
+        paths = {a.path for a in client.list_artifacts(child.info.run_id)}
+        assert {"config.yaml", "tables", "tracking_errors.png", "pose_tracking.png"} <= paths
+        tables = {a.path for a in client.list_artifacts(child.info.run_id, "tables")}
+        assert "tables/statistics.json" in tables
+    assert {a.path for a in client.list_artifacts(parent.info.run_id, "tables")} >= {"tables/jobs.json"}
+    assert not client.search_runs([parent.info.experiment_id], "attributes.status = 'RUNNING'")
+
+
+def _lams(n: int) -> str:
+    return ",".join(str(1 + k) for k in range(n))
+
+
+def test_a_sweep_through_a_live_ray_head_lands_on_the_server(server, ray_head, tmp_path):
+    address, env = ray_head
+    code, report, err = _sweep(tmp_path / "elsewhere", env, "controller=iismc", f"controller.lam={_lams(JOBS)}",
+                               "sim.duration=1", "eval.seeds=1", "hydra/launcher=ray_cluster",
+                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}")
+    assert code == 0, err[-3000:]
+    assert len(report["runs"]) == JOBS and all(r["status"] == "completed" for r in report["runs"])
+    _check_sweep_on_server(server, report, JOBS)
+    assert not (tmp_path / "elsewhere" / "runs" / "mlflow.db").exists()  # nothing went to a sqlite store
+
+
+def _raising_law(workdir: Path) -> None:
+    conf = workdir / "runs" / "conf" / "controller"
+    conf.mkdir(parents=True, exist_ok=True)
+    (conf / "raising.yaml").write_text("_target_: raising_law.RaisingLaw\nfail_at: -1.0\n")
+
+
+def test_a_job_that_raises_on_ray_fails_its_child_alone(server, ray_head, tmp_path):
+    address, env = ray_head
+    workdir = tmp_path / "raising"
+    _raising_law(workdir)
+    code, report, err = _sweep(workdir, env, "controller=raising", "controller.fail_at=-1,0.3,-2", "sim.duration=1",
+                               "eval.seeds=1", "hydra/launcher=ray_cluster",
+                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}")
+    assert code == 1, err[-3000:]
+    by_job = {r["job"]: r for r in report["runs"]}
+    assert [by_job[j]["status"] for j in range(3)] == ["completed", "failed", "completed"]
+    assert "forced failure at t=0.30 s" in by_job[1]["reason"]
+    client = _client(server)
+    failed = client.get_run(by_job[1]["run_id"])
+    assert failed.info.status == "FAILED" and "forced failure" in failed.data.tags["reason"]
+    for j in (0, 2):
+        assert client.get_run(by_job[j]["run_id"]).info.status == "FINISHED"
+    parent = client.get_run(report["parent_run_id"])
+    jobs = client.load_table(parent.info.experiment_id, "tables/jobs.json", run_ids=[parent.info.run_id])
+    assert sorted(jobs["status"]) == ["completed", "completed", "failed"]
+    assert not client.search_runs([parent.info.experiment_id], "attributes.status = 'RUNNING'")
+
+
+def test_a_sweep_through_submitits_local_executor_lands_on_the_server(server, tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="no hydra-submitit-launcher "
+                        "(pip install -e '.[slurm]')")
+    env = {**os.environ, "PYTHONPATH": str(HERE / "extensions")}
+    jobs = 4
+    code, report, err = _sweep(tmp_path / "submitit", env, "controller=iismc", f"controller.lam={_lams(jobs)}",
+                               "sim.duration=1", "eval.seeds=1", "hydra/launcher=local_submitit",
+                               f"mlflow.tracking_uri={server}")
+    assert code == 0, err[-3000:]
+    _check_sweep_on_server(server, report, jobs)
+    sweep_dir = Path(report["runs"][0]["output_dir"]).parent
+    assert list(sweep_dir.glob(".submitit/*/*_result.pkl"))  # submitit's own pickled results, as on SLURM
