@@ -123,8 +123,8 @@ def _sweep(workdir: Path, env: dict[str, str], *args: str, timeout: int = 900) -
     workdir.mkdir(parents=True, exist_ok=True)
     done = subprocess.run([sys.executable, "-m", "auvctl", "sweep", *args, "--json"], cwd=workdir, env=env,
                           capture_output=True, text=True, timeout=timeout)
-    report = json.loads(done.stdout) if done.stdout.strip().startswith("{") else {}
-    return done.returncode, report, done.stderr
+    assert done.stdout.strip().startswith("{"), f"--json: stdout is not one JSON object: {done.stdout[:2000]}"
+    return done.returncode, json.loads(done.stdout), done.stderr
 
 
 def _client(url: str):
@@ -206,3 +206,51 @@ def test_a_sweep_through_submitits_local_executor_lands_on_the_server(server, tm
     _check_sweep_on_server(server, report, jobs)
     sweep_dir = Path(report["runs"][0]["output_dir"]).parent
     assert list(sweep_dir.glob(".submitit/*/*_result.pkl"))  # submitit's own pickled results, as on SLURM
+
+
+def _ray_job_pids() -> set[int]:
+    out = subprocess.run(["pgrep", "-f", "ray::_run_job"], capture_output=True, text=True).stdout
+    return {int(p) for p in out.split()}
+
+
+def test_a_ray_worker_killed_mid_sweep_ends_its_run_killed(server, ray_head, tmp_path):
+    """kill -9 of the Ray worker running a job: Ray runs the job again (max_retries), the sweep
+    completes, and the dead attempt's run ends KILLED with the reason (not RUNNING for ever)."""
+    import threading
+
+    address, env = ray_head
+    client = _client(server)
+    before = {r.info.run_id for r in client.search_runs([e.experiment_id for e in client.search_experiments()])}
+    killed: list[int] = []
+
+    def kill_one_running_job() -> None:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            running = [r for r in client.search_runs([e.experiment_id for e in client.search_experiments()],
+                                                     "attributes.status = 'RUNNING'")
+                       if r.info.run_id not in before and "mlflow.parentRunId" in r.data.tags]
+            pids = _ray_job_pids()
+            if running and pids:
+                pid = min(pids)
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                return
+            time.sleep(0.3)
+
+    killer = threading.Thread(target=kill_one_running_job, daemon=True)
+    killer.start()
+    code, report, err = _sweep(tmp_path / "killed", env, "controller=iismc", "controller.lam=3,4", "sim.duration=20",
+                               "eval.seeds=30", "hydra/launcher=ray_cluster",
+                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}")
+    killer.join(timeout=10)
+    assert killed, "no job was seen running to kill"
+    assert code == 0, err[-3000:]
+    assert all(r["status"] == "completed" for r in report["runs"])
+    parent = client.get_run(report["parent_run_id"])
+    children = client.search_runs([parent.info.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
+    statuses = sorted(c.info.status for c in children)
+    assert statuses.count("FINISHED") == 2 and set(statuses) <= {"FINISHED", "KILLED"}
+    for child in children:
+        if child.info.status == "KILLED":
+            assert "ended without ending it" in child.data.tags["reason"]
+    assert not client.search_runs([parent.info.experiment_id], "attributes.status = 'RUNNING'")

@@ -260,3 +260,26 @@ def test_a_fetcher_reads_the_store_it_was_given_and_creates_none(tmp_path, monke
     with pytest.raises(ArtifactError, match="no store at runs/mlflow.db"):  # None: the default store
         tracking.artifact_fetcher(None)("runs:/0123/policy")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_multiruns_children_left_running_end_killed_once_its_launcher_returns(tmp_path):
+    """A child still RUNNING when every job has returned was left by a dead job process (a Ray
+    worker killed mid-job, its job then run again): ended KILLED with the reason; the parent and
+    the other children are left as they are."""
+    import mlflow
+
+    from auvctl.tracking.store import UNFINISHED_REASON, end_unfinished_children
+
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    tracking.create_store(uri)
+    client = mlflow.MlflowClient(uri)
+    experiment = client.create_experiment("e")
+    parent = client.create_run(experiment).info.run_id
+    left = client.create_run(experiment, tags={"mlflow.parentRunId": parent}).info.run_id
+    done = client.create_run(experiment, tags={"mlflow.parentRunId": parent}).info.run_id
+    client.set_terminated(done, "FINISHED")
+    other = client.create_run(experiment).info.run_id  # running, but no child of this parent
+    assert end_unfinished_children(uri, parent) == [left]
+    assert client.get_run(left).info.status == "KILLED"
+    assert client.get_run(left).data.tags["reason"] == UNFINISHED_REASON
+    assert [client.get_run(r).info.status for r in (parent, done, other)] == ["RUNNING", "FINISHED", "RUNNING"]

@@ -210,7 +210,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         # MLflow and matplotlib load in forked processes while this one composes and simulates.
         # pandas (and numpy) first: the three processes all need it; imported once, shared.
         import pandas  # noqa: F401
-        with Tracker.forked(interrupt) as tracker, _figure_server(command) as figures:
+        with Tracker.forked(interrupt) as tracker, _figure_server(command) as figures, _stdout_kept_for(as_json):
             session = Session(command, tracker, debug, figures=figures)
             configs = check_jobs(command, jobs, tracker)
             uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
@@ -299,6 +299,19 @@ def _default_sigint() -> bool:
 
 
 
+@contextmanager
+def _stdout_kept_for(as_json: bool) -> Iterator[None]:
+    """With --json, stdout is the one JSON object: whatever else the jobs print there meanwhile
+    (a Ray driver relays its workers' and raylet's lines to stdout) goes to stderr."""
+    if not as_json:
+        yield
+        return
+    import contextlib
+
+    with contextlib.redirect_stdout(sys.stderr):
+        yield
+
+
 def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
             jobs: list[list[str]], objective: Objective, lifetime: Lifetime
             ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
@@ -334,6 +347,10 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
             _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
+        ended = tracker.end_unfinished_children(uri, parent.run_id)
+        if ended:
+            typer.echo(f"auvctl: ended {len(ended)} job run(s) a dead job process left RUNNING, as KILLED: "
+                       f"{', '.join(ended)}", err=True)
         results = _collect_results(sweep_dir, jobs)
         summary = log_sweep_summary(parent, results, objective, training=COMMANDS[command].training)
     return results, parent.run_id, summary

@@ -113,6 +113,14 @@ class Tracker:
             return self.process.call("end_orphans", uri)
         return end_orphans(uri)
 
+    def end_unfinished_children(self, uri: str, parent_run_id: str) -> list[str]:
+        """:func:`~auvctl.tracking.store.end_unfinished_children`, in the tracking process when there is one."""
+        from auvctl.tracking.store import end_unfinished_children
+
+        if self.process is not None:
+            return self.process.call("end_unfinished_children", uri, parent_run_id)
+        return end_unfinished_children(uri, parent_run_id)
+
     def open_experiment(self, uri: str, experiment: str, artifact_root: str) -> str:
         """:func:`prepare_store`, in the tracking process when there is one."""
         if self.process is not None:

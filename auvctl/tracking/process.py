@@ -26,7 +26,7 @@ from typing import Any
 
 from auvctl.forked import fork_server
 from auvctl.tracking.run import Interrupt, Run, outcome
-from auvctl.tracking.store import TrackingError, end_orphans, fetch_artifacts, prepare_store
+from auvctl.tracking.store import TrackingError, end_orphans, end_unfinished_children, fetch_artifacts, prepare_store
 
 PROCESS_NAME = "auvctl-tracking"
 DEFAULT_TIMEOUT_S = 60.0  # MLflowConfig.timeout_s
@@ -87,6 +87,8 @@ def _dispatch(runs: dict[str, Any], op: str, args: tuple) -> Any:
         return fetch_artifacts(*args)
     if op == "end_orphans":
         return end_orphans(*args)
+    if op == "end_unfinished_children":
+        return end_unfinished_children(*args)
     if op == "open":
         run = Run(*args)
         runs[run.run_id] = run

@@ -226,3 +226,27 @@ def end_orphans(uri: str) -> list[str]:
         client = mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path is not None else uri)
         experiments = [e.experiment_id for e in client.search_experiments()]
         return end_orphaned_runs(client, experiments)
+
+
+UNFINISHED_REASON = ("its job's process ended without ending it (killed, or lost with its machine) before the "
+                     "multirun's launcher returned")
+
+
+def end_unfinished_children(uri: str, parent_run_id: str) -> list[str]:
+    """End as KILLED, with UNFINISHED_REASON, the children of a multirun's parent still RUNNING
+    once its launcher has returned: every job has returned by then, so a run still open is one a
+    dead job process left (a Ray worker killed mid-job, whose job Ray then ran again). Their ids."""
+    import mlflow
+    from mlflow.entities import RunTag
+
+    path = _sqlite_path(uri)
+    with _store_lock(uri):
+        client = mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path is not None else uri)
+        parent = client.get_run(parent_run_id)
+        query = f"attributes.status = 'RUNNING' and tags.mlflow.parentRunId = '{parent_run_id}'"
+        ended = []
+        for run in client.search_runs([parent.info.experiment_id], filter_string=query, max_results=1000):
+            client.log_batch(run.info.run_id, tags=[RunTag("status", "killed"), RunTag("reason", UNFINISHED_REASON)])
+            client.set_terminated(run.info.run_id, status="KILLED")
+            ended.append(run.info.run_id)
+        return ended
