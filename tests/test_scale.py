@@ -254,3 +254,64 @@ def test_a_ray_worker_killed_mid_sweep_ends_its_run_killed(server, ray_head, tmp
         if child.info.status == "KILLED":
             assert "ended without ending it" in child.data.tags["reason"]
     assert not client.search_runs([parent.info.experiment_id], "attributes.status = 'RUNNING'")
+
+
+def test_killing_auvctl_mid_submitit_sweep_ends_its_jobs_and_their_runs(tmp_path):
+    """kill -9 of auvctl while submitit's local jobs run: the jobs (grandchildren of auvctl,
+    through submitit's controller) see it gone, end their runs KILLED and exit; nothing RUNNING."""
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="no hydra-submitit-launcher "
+                        "(pip install -e '.[slurm]')")
+    import mlflow
+
+    workdir = tmp_path / "killed"
+    workdir.mkdir()
+    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4",
+                               "sim.duration=20", "eval.seeds=200", "hydra/launcher=local_submitit"], cwd=workdir,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        store = workdir / "runs" / "mlflow.db"
+        deadline = time.monotonic() + 180
+        while True:  # both jobs' runs open (read-only sqlite: MLflow opening a store being created migrates it twice)
+            if len(_running_children(store)) == 2:
+                break
+            assert auvctl.poll() is None and time.monotonic() < deadline, "the jobs' runs never opened"
+            time.sleep(0.5)
+        jobs = subprocess.run(["pgrep", "-f", f"submitit.core._submit {workdir}"], capture_output=True,
+                              text=True).stdout.split()
+        assert jobs
+        os.kill(auvctl.pid, signal.SIGKILL)
+        auvctl.wait()
+        deadline = time.monotonic() + 60
+        while any(_alive(int(pid)) for pid in jobs):
+            assert time.monotonic() < deadline, "submitit's jobs outlived auvctl"
+            time.sleep(0.5)
+    finally:
+        try:
+            os.killpg(auvctl.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    client = mlflow.MlflowClient(f"sqlite:///{store}")
+    runs = [r for e in client.search_experiments() for r in client.search_runs([e.experiment_id])]
+    assert runs and all(r.info.status == "KILLED" for r in runs), [(r.info.run_name, r.info.status) for r in runs]
+
+
+def _running_children(store: Path) -> list[str]:
+    import sqlite3
+
+    if not store.is_file():
+        return []
+    try:
+        with sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=5) as db:
+            return [row[0] for row in db.execute(
+                "SELECT runs.run_uuid FROM runs JOIN tags ON tags.run_uuid = runs.run_uuid "
+                "WHERE runs.status = 'RUNNING' AND tags.key = 'mlflow.parentRunId'")]
+    except sqlite3.Error:  # (not created yet)
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

@@ -24,7 +24,7 @@ from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, fail
 from auvctl.app.jobs.sweep import SWEPT_ENV, Objective, log_sweep_summary, overall_status, swept_keys
 from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options, with_local_configs
 from auvctl.app.registry import COMMANDS
-from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker
+from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker, main_is_alive
 from auvctl.options import redact_text
 
 if TYPE_CHECKING:
@@ -106,7 +106,7 @@ _watching, _parent_gone = threading.Event(), threading.Event()
 
 def _watch_parent(session: Session) -> None:
     """In a job's worker process whose parent is the auvctl process (hydra/launcher=joblib,
-    submitit_local): signals end the job's run as KILLED, as they do in the auvctl process, and
+    local_submitit): signals end the job's run as KILLED, as they do in the auvctl process, and
     when that parent dies (kill -9) the worker interrupts its job and exits (``_parent_gone``)
     instead of running the rest of the sweep for nobody."""
     if _watching.is_set() or not is_local_worker():
@@ -116,7 +116,7 @@ def _watch_parent(session: Session) -> None:
     main = int(os.environ[MAIN_PID_ENV])
 
     def watch() -> None:
-        while os.getppid() == main:
+        while main_is_alive(main):
             time.sleep(0.5)
         _parent_gone.set()
         os.kill(os.getpid(), signal.SIGTERM)  # the job's run ends KILLED, then task() exits

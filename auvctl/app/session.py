@@ -28,10 +28,26 @@ MAIN_PID_ENV = "AUVCTL_MAIN_PID"  # the auvctl process a multirun's local worker
 
 def is_local_worker() -> bool:
     """This process is a worker the auvctl process started for its multirun's jobs on this
-    machine (hydra/launcher=joblib, submitit_local), not the auvctl process itself, nor a
-    worker on another machine (Ray, SLURM)."""
+    machine (hydra/launcher=joblib; local_submitit, whose job is the child of a submitit
+    controller auvctl started), not the auvctl process itself, nor a worker on another machine
+    (Ray, SLURM)."""
     main = os.environ.get(MAIN_PID_ENV, "")
-    return main.isdigit() and int(main) != os.getpid() and os.getppid() == int(main)
+    return main.isdigit() and int(main) != os.getpid() and main_is_alive(int(main))
+
+
+def main_is_alive(main: int) -> bool:
+    """The auvctl process ``main`` is still this worker's parent (or, for a submitit local job,
+    its parent's parent): while it lives, it is; once it dies, the orphan is re-parented."""
+    parent = os.getppid()
+    if parent == main:
+        return True
+    if os.environ.get("SUBMITIT_EXECUTOR") != "local":
+        return False
+    try:  # /proc/<pid>/stat: "pid (comm) state ppid ..."; comm may hold spaces, so after the last ')'
+        with open(f"/proc/{parent}/stat") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[1]) == main
+    except (OSError, ValueError, IndexError):
+        return False
 
 
 @dataclass
