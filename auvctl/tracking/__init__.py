@@ -40,9 +40,9 @@ PROCESS_ENV = "AUVCTL_TRACKING_PROCESS"  # "0": make the MLflow calls in-process
 
 
 def _can_fork() -> bool:
-    import multiprocessing
+    from auvctl.forked import can_fork
 
-    return os.environ.get(PROCESS_ENV, "1") != "0" and "fork" in multiprocessing.get_all_start_methods()
+    return os.environ.get(PROCESS_ENV, "1") != "0" and can_fork()
 
 
 class Tracker:
