@@ -501,6 +501,17 @@ class SimulateConfig(ScenarioConfig):
 class EvalConfig(SimulateConfig):
     """Root config of `auvctl eval`: one controller over ``eval.seeds`` noise seeds."""
 
+    def check(self) -> Iterator[Violation]:
+        yield from super().check()
+        if self.eval.chunks > 1 and is_user_controller(self.controller):
+            yield ("eval.chunks", self.eval.chunks, "> 1 needs a compiled law (smc, iismc, diismc): a controller of "
+                   "your own runs one Python episode per seed")
+        if self.eval.chunks > 1 and self.eval.executor == "ray":
+            import importlib.util
+
+            if importlib.util.find_spec("ray") is None:
+                yield "eval.executor", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
+
 
 @dataclass
 class CompareConfig(ScenarioConfig):

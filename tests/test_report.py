@@ -67,7 +67,7 @@ def test_the_report_has_ours_and_the_papers_numbers_for_every_channel(cli, workd
             assert reproduction._num(run["summary"][law][key]) in text, (key, law)
     assert "18.8" in text  # the paper's headline beside ours
     assert "D11 Error frames and wrapping." in text
-    assert "Not converged by t = 2 s" in text or "Every law has converged by t = 2 s" in text
+    assert "Not converged by t = 2 s: smc: |e_x| up to" in text  # (2 s: SMC is far from converged)
     assert page.count("data:image/png;base64,") >= 5
     assert "sim.duration" in text  # this run's departure from experiment=paper_table4 (20 s)
     logged = [a.path for a in client(workdir).list_artifacts(run["run_id"])]
@@ -181,7 +181,7 @@ def test_the_children_carry_the_figures_and_statistics_the_report_reads(compared
     assert set(data.children) == {"smc", "iismc", "diismc"} == {c.data.tags["controller"] for c in children}
     assert set(data.spread) == set(data.children)
     assert all(set(e) == set(CHANNELS[:6]) for e in data.endings.values())
-    assert data.end_time == pytest.approx(2.0)
+    assert data.end_times == {law: pytest.approx(2.0) for law in ("smc", "iismc", "diismc")}
 
 
 def test_table4_loads_back_through_mlflow_with_its_numbers(compared, workdir):
@@ -194,4 +194,37 @@ def test_table4_loads_back_through_mlflow_with_its_numbers(compared, workdir):
     assert list(table.index) == list(CHANNELS)
     for channel in CHANNELS:
         for key, value in run["table4"][channel].items():
-            assert table.loc[channel, key.replace(".", " ")] == pytest.approx(value, rel=1e-9), (channel, key)
+            # (MLflow's load_table parses with pandas' fast float reader: 15 digits of 17)
+            assert table.loc[channel, key.replace(".", " ")] == pytest.approx(value, rel=1e-14), (channel, key)
+    raw = json.loads(Path(client(workdir).download_artifacts(run["run_id"], "tables/table4.json")).read_text())
+    row = {r[0]: dict(zip(raw["columns"], r, strict=True)) for r in raw["data"]}
+    for channel in CHANNELS:  # the file itself: every digit
+        for key, value in run["table4"][channel].items():
+            assert row[channel][key.replace(".", " ")] == value, (channel, key)
+
+
+def test_without_time_series_convergence_is_not_assessed_and_text_is_escaped(cli, workdir):
+    """A compare that logged no time series says so (not "converged"); every value read from the
+    store is escaped (a run named like markup shows as text)."""
+    import dataclasses
+
+    from auvctl.tracking.reader import RunReader
+
+    done = cli("compare", "--seeds", "1", "sim.duration=1", "mlflow.log_timeseries=false", "--json")
+    assert done.exit_code == 0, done.output
+    run_id = json.loads(done.stdout)["runs"][0]["run_id"]
+    reader = RunReader(f"sqlite:///{workdir}/runs/mlflow.db")
+    data = reproduction.gather(reader, reader.run(run_id))
+    assert data.endings == {}
+    page = reproduction.render(data)
+    assert "convergence not assessed" in page and "converged by" not in page
+    data.run = dataclasses.replace(data.run, name="<script>alert(1)</script>")
+    page = reproduction.render(data)
+    assert "<script>alert" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+
+
+def test_a_compare_childs_id_names_its_parent(cli, compared):
+    run, _ = compared
+    child = run["controllers"]["iismc"]["run_id"]
+    result = cli("report", child)
+    assert result.exit_code == 2 and f"a child of run {run['run_id']}" in result.output

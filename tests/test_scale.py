@@ -8,115 +8,46 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 
 import pytest
+from live import ray_env, start_mlflow, start_ray, stop_group
 
 HERE = Path(__file__).resolve().parent
-BIN = Path(sys.executable).parent
 JOBS = 8
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _stop_group(proc: subprocess.Popen) -> None:
-    for signum, wait_s in ((signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
-        try:
-            os.killpg(proc.pid, signum)
-        except ProcessLookupError:
-            return
-        deadline = time.monotonic() + wait_s
-        while time.monotonic() < deadline:
-            try:
-                os.killpg(proc.pid, 0)
-            except ProcessLookupError:
-                proc.poll()
-                return
-            proc.poll()
-            time.sleep(0.2)
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     """`mlflow server` on 127.0.0.1: a sqlite backend and the artifacts it serves (every client
     uploads over HTTP), in a process group of its own."""
-    folder = tmp_path_factory.mktemp("mlflow-server")
-    port = _free_port()
-    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
-    proc = subprocess.Popen([sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
-                             "--workers", "1", "--backend-store-uri", f"sqlite:///{folder}/mlflow.db",
-                             "--artifacts-destination", str(folder / "artifacts")],
-                            stdout=open(folder / "server.log", "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
-                            start_new_session=True, env=env)
-    url = f"http://127.0.0.1:{port}"
+    started: list[subprocess.Popen] = []
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                urllib.request.urlopen(f"{url}/health", timeout=2)
-                break
-            except OSError:
-                assert proc.poll() is None and time.monotonic() < deadline, (folder / "server.log").read_text()
-                time.sleep(0.5)
-        yield url
+        yield start_mlflow(tmp_path_factory.mktemp("mlflow-server"), started)
     finally:
-        _stop_group(proc)
-
-
-def _ray_env(folder: Path) -> dict[str, str]:
-    """Ray on loopback with a token of this test's own (Ray 2.6x refuses a cluster without one;
-    on Linux `--node-ip-address 127.0.0.1` alone is replaced by the machine's address)."""
-    return {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_AUTH_TOKEN_PATH": str(folder / "token"),
-            "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "PYTHONPATH": str(HERE / "extensions"),
-            "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}"}
+        for proc in started:
+            stop_group(proc)
 
 
 @pytest.fixture(scope="module")
 def ray_head(tmp_path_factory):
     """A local Ray head (2 CPUs, 127.0.0.1) started in a folder of its own: its workers start
-    there, not in the folder auvctl runs in."""
+    there, not in the folder auvctl runs in; they import tests/extensions."""
     pytest.importorskip("ray", reason="no Ray (pip install -e '.[ray]')")
     pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="no hydra-ray-launcher (pip install -e '.[ray]')")
     folder = tmp_path_factory.mktemp("ray")
-    env = _ray_env(folder)
-    home = folder / "home"  # (`ray get-auth-token --generate` writes under ~/.ray: not the user's)
-    home.mkdir()
-    bare = {k: v for k, v in env.items() if k != "RAY_AUTH_TOKEN_PATH"}  # (it must exist to be read)
-    made = subprocess.run([str(BIN / "ray"), "get-auth-token", "--generate"], env={**bare, "HOME": str(home)},
-                          capture_output=True, text=True, timeout=120)
-    assert made.returncode == 0, made.stderr
-    token = next(p for p in (folder / "token", home / ".ray" / "auth_token") if p.is_file())
-    if token != folder / "token":
-        shutil.copy(token, folder / "token")
-    port = _free_port()
-    proc = subprocess.Popen([str(BIN / "ray"), "start", "--head", "--block", "--node-ip-address", "127.0.0.1",
-                             "--port", str(port), "--num-cpus", "2", "--disable-usage-stats", "--include-dashboard",
-                             "false", "--temp-dir", str(folder / "tmp")], cwd=folder, env=env,
-                            stdout=open(folder / "ray.log", "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
-                            start_new_session=True)
+    extra = {"PYTHONPATH": str(HERE / "extensions")}
+    started: list[subprocess.Popen] = []
     try:
-        deadline = time.monotonic() + 180
-        while True:
-            up = subprocess.run([str(BIN / "ray"), "status", "--address", f"127.0.0.1:{port}"], env=env,
-                                capture_output=True, text=True, timeout=60)
-            if up.returncode == 0:
-                break
-            assert proc.poll() is None and time.monotonic() < deadline, (folder / "ray.log").read_text()
-            time.sleep(1)
-        yield f"127.0.0.1:{port}", env
+        address = start_ray(folder, started, extra)
+        yield address, {**os.environ, **ray_env(folder), **extra}
     finally:
-        _stop_group(proc)
+        for proc in started:
+            stop_group(proc)
 
 
 def _sweep(workdir: Path, env: dict[str, str], *args: str, timeout: int = 900) -> tuple[int, dict, str]:

@@ -283,3 +283,17 @@ def test_a_multiruns_children_left_running_end_killed_once_its_launcher_returns(
     assert client.get_run(left).info.status == "KILLED"
     assert client.get_run(left).data.tags["reason"] == UNFINISHED_REASON
     assert [client.get_run(r).info.status for r in (parent, done, other)] == ["RUNNING", "FINISHED", "RUNNING"]
+
+
+def test_a_logged_table_keeps_every_digit_of_tiny_and_huge_numbers():
+    """pandas' to_json keeps 10 decimals (1.23e-9 would read back as 1e-9): the table's JSON keeps
+    each float whole, NaN as null, and reads back with MLflow's own reader."""
+    import json as json_
+
+    from auvctl.tracking.run import _split_json
+
+    frame = pd.DataFrame({"channel": ["x", "y"], "std": [1.2345678901234567e-9, 12345678.901234567],
+                          "flag": [True, False], "n": [3, 4], "nan": [float("nan"), 1.5]})
+    loaded = json_.loads(_split_json(frame))
+    assert loaded["columns"] == ["channel", "std", "flag", "n", "nan"]
+    assert loaded["data"] == [["x", 1.2345678901234567e-9, True, 3, None], ["y", 12345678.901234567, False, 4, 1.5]]

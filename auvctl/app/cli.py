@@ -274,6 +274,10 @@ def report(
         fail(f"{where}{exc}", debug, exc)
     except OSError as exc:
         fail(f"--out={out or 'runs/reports'}: cannot write the report: {exc.strerror or exc}", debug, exc)
+    except Exception as exc:  # noqa: BLE001 - the store's own (MLflow, SQLAlchemy): one line unless --debug
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        fail(f"--tracking-uri={tracking_uri or 'the local store'}: cannot read it ({type(exc).__name__}: {first})",
+             debug, exc)
     logged = f"; logged as report.html of run {run.run_id}" if log else ""
     typer.echo(f"report of compare run {run.run_id} ({run.name}): {path}{logged}")
 

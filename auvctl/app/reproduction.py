@@ -61,7 +61,7 @@ class ReportData:
     pairs: pd.DataFrame | None
     spread: dict[str, pd.DataFrame]  # law -> its child's statistics (mean and spread columns)
     endings: dict[str, dict[str, float]]  # law -> channel -> largest |error| over the last END_WINDOW_S
-    end_time: float | None
+    end_times: dict[str, float]  # law -> the time its first seed's episode ended (earlier: diverged)
     figures: dict[str, bytes]
     scenario_changes: list[tuple[str, Any, Any]]  # (key, this run's, experiment=paper_table4's)
     departures: list[dict[str, str]]
@@ -160,8 +160,11 @@ def find_compare(reader: RunReader, run_id: str | None, experiment: str) -> Logg
             raise LookupError(f"RUN_ID={run_id}: no such run in this store")
         if "tables/table4.json" not in reader.paths(run.run_id, "tables"):
             kind = run.tags.get("command", "unknown")
+            parent = run.tags.get("mlflow.parentRunId")
+            hint = (f"a child of run {parent}, which is the compare's" if parent and kind == "compare" else
+                    "auvctl report takes the run id auvctl compare prints")
             raise NotACompare(f"RUN_ID={run_id}: not a compare's parent run (a {kind} run, no tables/table4); "
-                              "auvctl report takes the run id auvctl compare prints")
+                              + hint)
         return run
     experiment_id = reader.experiment_id(experiment)
     if experiment_id is not None:
@@ -177,7 +180,7 @@ def gather(reader: RunReader, run: LoggedRun) -> ReportData:
     config = yaml.safe_load(reader.text(run.run_id, "config.yaml") or "{}") or {}
     table4 = reader.table(run.run_id, "tables/table4")
     laws = laws_of(table4)
-    spread, endings, children, end_time = {}, {}, {}, None
+    spread, endings, children, end_times = {}, {}, {}, {}
     for child in reader.children(run):
         law = child.tags.get("controller")
         if law not in laws or law in children:
@@ -186,12 +189,13 @@ def gather(reader: RunReader, run: LoggedRun) -> ReportData:
         statistics = reader.table(child.run_id, "tables/statistics")
         if statistics is not None:
             spread[law] = statistics
-        endings[law], t_end = _endings(reader, child.run_id)
-        end_time = t_end if t_end is not None else end_time
+        ending, t_end = _endings(reader, child.run_id)
+        if ending:  # (none without mlflow.log_timeseries: not assessed)
+            endings[law], end_times[law] = ending, t_end
     return ReportData(
         run=run, config=config, table4=table4, summary=reader.table(run.run_id, "tables/summary"),
         improvement=reader.table(run.run_id, "tables/improvement"), pairs=reader.table(run.run_id, "tables/pairs"),
-        spread=spread, endings=endings, end_time=end_time, figures=reader.files(run.run_id, "figures"),
+        spread=spread, endings=endings, end_times=end_times, figures=reader.files(run.run_id, "figures"),
         scenario_changes=scenario_changes(config, paper_scenario()), departures=departures(),
         front=_latest_front(reader, run, config), children=children)
 
@@ -378,19 +382,29 @@ def _endings_section(data: ReportData) -> str:
     laws = list(data.endings)
     head = "".join(f"<th>{_esc(law)}</th>" for law in laws)
     rows, unconverged = [], []
+    horizon = max(data.end_times.values())
+    statuses = data.summary["status"] if "status" in data.summary.columns else {}
+    diverged = [law for law in laws if law in statuses and statuses[law] != "completed"]
     for channel, unit in zip(CHANNELS[:6], CHANNEL_UNITS[:6], strict=True):
         cells = []
         for law in laws:
             value = data.endings[law].get(channel)
-            over = _finite(value) and value > CONVERGED[unit]
+            over = _finite(value) and value > CONVERGED[unit] and law not in diverged
             if over:
                 unconverged.append(f"{law}: |e_{channel}| up to {_num(value, 3)} {unit}")
             cells.append(f"<td{' class=flag' if over else ''}>{_num(value)}</td>")
         rows.append(f"<tr><td class=l>|e_{channel}| [{unit}]</td>{''.join(cells)}</tr>")
-    end = f"t = {data.end_time:g} s" if data.end_time is not None else "the end"
-    verdict = ("<p class=bad>Not converged by " + _esc(end) + ": " + _esc("; ".join(unconverged)) +
-               ". Those laws' Table 4 numbers are driven by a transient still under way, not by steady tracking.</p>"
-               if unconverged else f"<p class=good>Every law has converged by {_esc(end)}.</p>")
+    end = f"t = {horizon:g} s"
+    verdicts = [f"<p class=bad>Diverged: {_esc(law)} (its first seed's episode ended at t = "
+                f"{data.end_times[law]:g} s); its row below is the last second before that.</p>" for law in diverged]
+    verdicts.append("<p class=bad>Not converged by " + _esc(end) + ": " + _esc("; ".join(unconverged)) +
+                    ". Those laws' Table 4 numbers are driven by a transient still under way, not by steady "
+                    "tracking.</p>" if unconverged else
+                    f"<p class=good>Every law that completed has converged by {_esc(end)}.</p>")
+    missing = [law for law in laws_of(data.table4) if law not in data.endings]
+    if missing:
+        verdicts.append(f"<p>No time series for {_esc(', '.join(missing))}: not assessed.</p>")
+    verdict = "".join(verdicts)
     return (f"{verdict}<table><tr><th class=l>largest error, last {END_WINDOW_S:g} s, seed "
             f"{_esc(_first_seed(data))}</th>{head}</tr>{''.join(rows)}</table>"
             f"<p class=caption>Flagged: above {CONVERGED['m']:g} m or {CONVERGED['rad']:g} rad.</p>")
@@ -432,7 +446,7 @@ def _front_section(data: ReportData) -> str:
                 "yardstick a tuned or learned law should be measured against, not Table 3's gains alone.</p>")
     same = ("on the same scenario and seeds as this compare" if not front.scenario_changes else
             "on a scenario that differs from this compare's in " + ", ".join(
-                f"{k} ({_esc(a)} vs {_esc(b)})" for k, a, b in front.scenario_changes[:6]) +
+                f"{_esc(k)} ({_esc(a)} vs {_esc(b)})" for k, a, b in front.scenario_changes[:6]) +
             (" ..." if len(front.scenario_changes) > 6 else ""))
     out = [f"<p>Front run <code>{_esc(front.run.run_id)}</code> ({_esc(front.run.name)}), {same}.</p>"]
     if front.references is not None and len(front.references):

@@ -82,9 +82,16 @@ class Tracker:
         if _worker_tracker is None or _worker_tracker[0] != os.getpid():
             if not _can_fork():
                 return cls()
+            import atexit
+
             from auvctl.tracking.process import TrackingProcess
 
-            _worker_tracker = (os.getpid(), cls(TrackingProcess()))
+            process = TrackingProcess()
+            # Closed when the worker exits (a submitit job's process does, after its job): before
+            # multiprocessing's own exit handler (registered earlier, so run later), which would
+            # wait for ever on this child that ignores SIGTERM and ends only when its pipe closes.
+            atexit.register(process.close)
+            _worker_tracker = (os.getpid(), cls(process))
         return _worker_tracker[1]
 
     def expect_experiment(self, uri: str, experiment: str, artifact_root: str) -> None:

@@ -267,8 +267,11 @@ class TrackingProcess:
         self._conn.close()
 
     def close(self) -> None:
-        """Wait for the worker to finish its calls and leave; one never used is just stopped."""
+        """Wait for the worker to finish its calls and leave; one never used is just stopped.
+        (Once: a second close finds the pipe closed and does nothing.)"""
         _HANDLES.discard(self)
+        if self._conn.closed:
+            return
         try:
             if not self.used or self._broken is not None:
                 self._process.kill()  # mid-import at worst: it holds no run, writes nothing

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 import shutil
 import subprocess
 import tempfile
@@ -203,10 +204,10 @@ class Run:
             flat.columns = [" ".join(str(c) for c in col) for col in flat.columns]
         flat = flat.reset_index()
         flat.columns = [table_column(c) for c in flat.columns]
-        # The file mlflow.log_table writes (orient split, no index), but with 15 significant
-        # digits: pandas' default keeps 10 decimals, 4 digits of a 1e-6 std. Listed in the
-        # loggedArtifacts tag as mlflow.log_table lists it, so the UI and load_table find it.
-        text = flat.to_json(orient="split", index=False, date_format="iso", double_precision=15)
+        # The file mlflow.log_table writes (orient split, no index), but every float whole:
+        # pandas' to_json keeps a number of decimals (10: 4 digits of a 1e-6 std). Listed in
+        # the loggedArtifacts tag as mlflow.log_table lists it, so the UI and load_table find it.
+        text = _split_json(flat)
         entry = {"path": f"{path}.json", "type": "table"}
         if self._staged is not None:  # flush() adds the tag
             self._staged.path(f"{path}.json").write_text(text)
@@ -226,6 +227,26 @@ class Run:
                 shutil.copyfile(path, self._staged.path(f"{folder}/{Path(path).name}" if folder else Path(path).name))
             else:
                 self._client.log_artifact(self.run_id, str(path), folder or None)
+
+
+def _split_json(frame: Any) -> str:
+    """A table as JSON of orient "split" without its index, each float as repr writes it (it reads
+    back to the same float); NaN and infinities as null (JSON has none)."""
+    import numpy as np
+
+    def cell(value: Any) -> Any:
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value)
+        if isinstance(value, (int, np.integer)):
+            return int(value)
+        if isinstance(value, (float, np.floating)):
+            return float(value) if math.isfinite(value) else None
+        if value is None or isinstance(value, str):
+            return value
+        return value.isoformat() if hasattr(value, "isoformat") else str(value)
+
+    rows = [[cell(v) for v in row] for row in frame.itertuples(index=False, name=None)]
+    return json.dumps({"columns": [str(c) for c in frame.columns], "data": rows}, allow_nan=False)
 
 
 def table_column(name: object) -> str:

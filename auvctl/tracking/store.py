@@ -233,7 +233,7 @@ UNFINISHED_REASON = ("its job's process ended without ending it (killed, or lost
 
 
 def end_unfinished_children(uri: str, parent_run_id: str) -> list[str]:
-    """End as KILLED, with UNFINISHED_REASON, the children of a multirun's parent still RUNNING
+    """End as KILLED, with UNFINISHED_REASON, the runs under a multirun's parent still RUNNING
     once its launcher has returned: every job has returned by then, so a run still open is one a
     dead job process left (a Ray worker killed mid-job, whose job Ray then ran again). Their ids."""
     import mlflow
@@ -242,11 +242,14 @@ def end_unfinished_children(uri: str, parent_run_id: str) -> list[str]:
     path = _sqlite_path(uri)
     with _store_lock(uri):
         client = mlflow.MlflowClient(f"sqlite:///{path.resolve()}" if path is not None else uri)
-        parent = client.get_run(parent_run_id)
-        query = f"attributes.status = 'RUNNING' and tags.mlflow.parentRunId = '{parent_run_id}'"
-        ended = []
-        for run in client.search_runs([parent.info.experiment_id], filter_string=query, max_results=1000):
-            client.log_batch(run.info.run_id, tags=[RunTag("status", "killed"), RunTag("reason", UNFINISHED_REASON)])
-            client.set_terminated(run.info.run_id, status="KILLED")
-            ended.append(run.info.run_id)
+        experiment = client.get_run(parent_run_id).info.experiment_id
+        ended, parents = [], [parent_run_id]
+        while parents:  # (and their own children: a compare job's per-law runs)
+            query = f"attributes.status = 'RUNNING' and tags.mlflow.parentRunId = '{parents.pop()}'"
+            for run in client.search_runs([experiment], filter_string=query, max_results=1000):
+                tags = [RunTag("status", "killed"), RunTag("reason", UNFINISHED_REASON)]
+                client.log_batch(run.info.run_id, tags=tags)
+                client.set_terminated(run.info.run_id, status="KILLED")
+                ended.append(run.info.run_id)
+                parents.append(run.info.run_id)
         return ended

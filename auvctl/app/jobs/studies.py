@@ -16,12 +16,6 @@ def local_file(url: str) -> Path | None:
     return None
 
 
-def safe_for_workers(url: str) -> bool:
-    """Many processes may write it at once: a journal file (Optuna locks it) or a database server.
-    Not sqlite, whose writers lock the whole file and then fail with 'database is locked'."""
-    return not url.startswith("sqlite:")
-
-
 def open_storage(url: str) -> Any:
     """Optuna's storage at ``url``: a database (RDB URL) or a journal file (journal:///path);
     a local file's folder is created first."""

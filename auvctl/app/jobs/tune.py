@@ -15,9 +15,11 @@ as a controller config, ``<tune.output_dir>/tuned_<study>.yaml``, which any comm
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
+import signal
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -275,7 +277,11 @@ def run_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], No
     try:
         for proc in procs:
             proc.join()
-    finally:  # (Ctrl-C here: the workers got it too; they fail their trials, then leave)
+    finally:  # an interrupt here (Ctrl-C, SIGTERM): the workers fail the trial in hand, then leave
+        for proc in procs:
+            if proc.is_alive():
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(proc.pid, signal.SIGINT)
         for proc in procs:
             proc.join(timeout=30)
             if proc.is_alive():
@@ -300,9 +306,10 @@ def _trial_worker(k: int, make_study: Callable[[int], Any], open_store: Callable
         tracker = Tracker.for_worker()  # its own: a worker killed leaves its trial's run KILLED, not RUNNING
         open_store(tracker)
         study = make_study(k)
+        main = os.getppid()
         while True:
             with left.get_lock():
-                if left.value <= 0:
+                if left.value <= 0 or os.getppid() != main:  # (auvctl killed: no trials for nobody)
                     return
                 left.value -= 1
             trial = study.ask()
@@ -319,7 +326,8 @@ def _trial_worker(k: int, make_study: Callable[[int], Any], open_store: Callable
             progress(study, frozen, n)
     except BaseException as exc:
         if trial is not None:
-            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            with contextlib.suppress(Exception):  # (the storage failing too: the exit says enough)
+                study.tell(trial, state=optuna.trial.TrialState.FAIL)
         if not isinstance(exc, KeyboardInterrupt):
             where = f"trial {trial.number}: " if trial is not None else ""
             errors.put(f"{where}{type(exc).__name__}: {exc}")

@@ -7,8 +7,8 @@
 # The workers need auvctl installed and the sweep folder (runs/multirun) on a file system
 # this machine sees, at the same absolute path: each job writes its result.json there.
 # Ray's options that the preset leaves out are added as e.g. +hydra.launcher.ray.init.namespace=x.
-# A job whose worker dies runs again (Ray's max_retries, 3): the lost attempt's run stays RUNNING
-# until the next auvctl command on that machine ends it KILLED (max_retries=0 aborts the sweep).
+# A job whose worker dies runs again (Ray's max_retries, 3): the lost attempt's run is ended
+# KILLED, with the reason, once the launcher returns (max_retries=0 aborts the sweep).
 # The fields are those of hydra-ray-launcher's RayLauncherConf (1.2).
 _target_: hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher
 ray:
