@@ -155,3 +155,65 @@ def test_every_registered_command_has_its_config_its_job_and_its_check():
         assert (PACKAGE.parent / "conf" / f"{name}.yaml").is_file(), name
         assert callable(_resolve(command.job)), command.job
         assert command.check is None or callable(_resolve(command.check)), command.check
+
+
+# The state a module may keep: facts about the process it runs in, each tied to a fork or an exit
+# hook, never configuration (that travels in the session and the configs). Each entry says why.
+PROCESS_FACTS = {
+    "auvctl.app.launch._watching": "a job worker's watch on the auvctl process has started",
+    "auvctl.app.launch._parent_gone": "that watch found the auvctl process gone",
+    "auvctl.tracking._worker_tracker": "a worker process's one tracker, keyed by its pid",
+    "auvctl.tracking.process._handles": "the tracking pipes a forked child must close (at-fork hook)",
+    "auvctl.sim.kernel._ParallelLayer": "numba's threads used here / unusable after a fork",
+}
+_MUTABLE_CALLS = {"list", "dict", "set", "Event", "Lock", "WeakSet", "WeakValueDictionary", "deque",
+                  "defaultdict", "Counter", "OrderedDict"}
+
+
+def _mutable(value: ast.expr | None) -> bool:
+    if isinstance(value, ast.Tuple):
+        return bool(value.elts) and all(_mutable(e) for e in value.elts)
+    return isinstance(value, (ast.List, ast.Dict, ast.Set)) or (
+        isinstance(value, ast.Call) and ast.unparse(value.func).rpartition(".")[2] in _MUTABLE_CALLS)
+
+
+def _module_state(tree: ast.Module, module: str) -> set[str]:
+    """Names this module's code may change at run time: module-level mutable values (``x = []``,
+    ``x = threading.Event()``), names a function declares ``global``, classes whose attributes a
+    function assigns (``Cls.attr = ...``)."""
+    found: set[str] = set()
+    classes = {node.name for node in tree.body if isinstance(node, ast.ClassDef)}
+    for node in tree.body:
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(
+            node, ast.AnnAssign) and node.value is not None else []
+        if _mutable(getattr(node, "value", None)):
+            for target in targets:
+                found.update(n.id for n in ast.walk(target) if isinstance(n, ast.Name) and not n.id.isupper()
+                             and n.id != "__all__")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Global):
+            found.update(node.names)
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for sub in ast.walk(node):
+                if isinstance(sub, (ast.Assign, ast.AugAssign)):
+                    for target in sub.targets if isinstance(sub, ast.Assign) else [sub.target]:
+                        if (isinstance(target, ast.Attribute) and isinstance(target.value, ast.Name)
+                                and target.value.id in classes):
+                            found.add(target.value.id)
+    return {f"{module}.{name}" for name in found}
+
+
+def test_modules_keep_no_state_but_the_named_process_facts():
+    """Configuration is passed, not kept in module globals (issue 13); what a module does keep is
+    listed in PROCESS_FACTS with its reason. (UPPER_CASE module constants are constants: a mutable
+    one would be caught by review, not here.)"""
+    state: set[str] = set()
+    for path in PACKAGE.rglob("*.py"):
+        state |= _module_state(ast.parse(path.read_text()), _module_name(path))
+    assert state == set(PROCESS_FACTS), sorted(state ^ set(PROCESS_FACTS))
+
+
+def test_the_state_walk_sees_globals_mutable_values_and_class_attributes():
+    tree = ast.parse("import threading\n_a, b = threading.Event(), threading.Event()\nc = []\nLIMITS = {}\n"
+                     "class K:\n    used = False\ndef f():\n    global g\n    g = 1\n    K.used = True\n")
+    assert _module_state(tree, "m") == {"m._a", "m.b", "m.c", "m.g", "m.K"}

@@ -431,6 +431,22 @@ def test_a_multiruns_jobs_get_absolute_folders_and_this_processs_mlflow_settings
     assert "MLFLOW_TRACKING_URI" not in env  # (neither the config nor the environment names a store)
 
 
+def test_the_stores_uri_travels_to_remote_jobs_only(monkeypatch):
+    """It may hold a password, and env_set lands in the sweep's Hydra files: a local job (basic,
+    joblib, local_submitit) inherits it from auvctl; a Ray or SLURM job needs it."""
+    from omegaconf import OmegaConf
+
+    from auvctl.app.launch import _job_mlflow_env
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://user:secret@127.0.0.1:5000")
+    monkeypatch.setenv("MLFLOW_LOGGING_LEVEL", "CRITICAL")
+    unset = OmegaConf.create({"mlflow": {"tracking_uri": None}})
+    assert _job_mlflow_env(unset, remote=True)["MLFLOW_TRACKING_URI"] == "http://user:secret@127.0.0.1:5000"
+    assert _job_mlflow_env(unset, remote=False) == {"MLFLOW_LOGGING_LEVEL": "CRITICAL"}
+    named = OmegaConf.create({"mlflow": {"tracking_uri": "http://127.0.0.1:5000"}})
+    assert "MLFLOW_TRACKING_URI" not in _job_mlflow_env(named, remote=True)  # the config's store wins
+
+
 def test_a_launchers_own_options_may_be_added():
     """+hydra.launcher.KEY=VALUE: a Ray or submitit option auvctl's preset does not list."""
     from auvctl.app.errors import BadInput
@@ -536,3 +552,21 @@ def test_a_run_name_carries_its_experiment_preset(monkeypatch):
         "compare observed_disturbance"
     monkeypatch.setenv(SWEPT_ENV, "experiment")  # swept: named once, as the swept override
     assert session.run_name("compare", overrides=["experiment=paper_table4"]) == "compare experiment=paper_table4"
+
+
+def test_the_closing_hint_names_the_server_the_runs_went_to():
+    """A tracking server is its own UI (auvctl ui serves a local store)."""
+    import io
+
+    from rich.console import Console
+
+    from auvctl.app.report import print_report
+
+    def hint(uri):
+        out = io.StringIO()
+        print_report({"command": "simulate", "status": "finished", "runs": [], "tracking_uri": uri},
+                     Console(file=out, width=200))
+        return out.getvalue().strip().splitlines()[-1]
+
+    assert hint("http://127.0.0.1:8080") == "See the runs, tables and figures at http://127.0.0.1:8080"
+    assert "auvctl ui" in hint("sqlite:///runs/mlflow.db")

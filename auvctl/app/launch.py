@@ -19,7 +19,14 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from auvctl.app.checks import check_jobs, check_launcher, check_objective, check_workspace, launcher_of
+from auvctl.app.checks import (
+    REMOTE_LAUNCHERS,
+    check_jobs,
+    check_launcher,
+    check_objective,
+    check_workspace,
+    launcher_of,
+)
 from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, fail
 from auvctl.app.jobs.sweep import SWEPT_ENV, Objective, log_sweep_summary, overall_status, swept_keys
 from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options, with_local_configs
@@ -205,7 +212,9 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         if any(f in INSPECTION_FLAGS for f in flags):
             session = Session(command, Tracker(interrupt=interrupt), debug)
             check_jobs(command, jobs, session.tracker)
-            _hydra_run(session, [*overrides, *flags])  # Hydra's own inspection: no run
+            if len(jobs) > 1:  # Hydra inspects one composition: the first job's (the others differ in the values)
+                typer.echo(f"(job 0 of {len(jobs)}: {' '.join(jobs[0])})", err=True)
+            _hydra_run(session, [*jobs[0], *flags])  # Hydra's own inspection: no run
             return
         # MLflow and matplotlib load in forked processes while this one composes and simulates.
         # pandas (and numpy) first: the three processes all need it; imported once, shared.
@@ -226,7 +235,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
                 results, parent_id, summary = _launch_batched(session, overrides, jobs, configs, objective)
             else:
                 results, parent_id, summary = _launch(session, overrides, flags, multirun, configs[0], jobs,
-                                                      objective, lifetime)
+                                                      objective, lifetime, launcher)
             _say_orphans_ended(tracker, uri)
         if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
             raise BadInput(results[0]["store_error"])
@@ -260,6 +269,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         "parent_run_id": parent_id,
         "run_ids": [r.get("run_id") for r in results],
         "runs": results,
+        "tracking_uri": uri,
     }
     if summary is not None:
         report["sweep"] = summary
@@ -313,7 +323,7 @@ def _stdout_kept_for(as_json: bool) -> Iterator[None]:
 
 
 def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
-            jobs: list[list[str]], objective: Objective, lifetime: Lifetime
+            jobs: list[list[str]], objective: Objective, lifetime: Lifetime, launcher: str = "basic"
             ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
     """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
     (and for a multirun its summary, the jobs ranked by ``objective``)."""
@@ -342,7 +352,8 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
         parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
         swept = " ".join(swept_keys(jobs))  # each job's run is named by its values of these
         swept_env = [f"+hydra.job.env_set.{SWEPT_ENV}='{swept}'"] if swept and "'" not in swept else []
-        mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in _job_mlflow_env(cfg).items()]
+        job_env = _job_mlflow_env(cfg, remote=launcher in REMOTE_LAUNCHERS)
+        mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in job_env.items()]
         try:
             _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
         finally:
@@ -359,13 +370,15 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
 # This process's MLflow settings (those execute() and Tracker.set_timeout set, and the store
 # when the config leaves it to $MLFLOW_TRACKING_URI): a Ray worker is no child of this process
 # and inherits none of its environment, so they travel with each job as its env_set.
+# The store's URI only to a remote launcher's jobs: it may hold a password, and env_set is
+# written into the sweep's Hydra files (a local job inherits it from this process anyway).
 JOB_MLFLOW_ENV = ("MLFLOW_TRACKING_URI", "MLFLOW_LOGGING_LEVEL", "MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR",
                   "MLFLOW_HTTP_REQUEST_TIMEOUT", "MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT")
 
 
-def _job_mlflow_env(cfg: Any) -> dict[str, str]:
+def _job_mlflow_env(cfg: Any, remote: bool) -> dict[str, str]:
     env = {key: os.environ[key] for key in JOB_MLFLOW_ENV if os.environ.get(key)}
-    if cfg.mlflow.tracking_uri is not None:  # the config's store wins anyway
+    if cfg.mlflow.tracking_uri is not None or not remote:  # the config's store wins anyway; see above
         env.pop("MLFLOW_TRACKING_URI", None)
     return env
 

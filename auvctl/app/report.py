@@ -316,4 +316,8 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
         console.print(_sweep(report["sweep"]))
     if report.get("parent_run_id"):
         console.print(f"multirun parent run {report['parent_run_id']}")
-    console.print("See the runs, tables and figures with: auvctl ui  (http://127.0.0.1:5000)")
+    uri = report.get("tracking_uri") or ""
+    if uri.startswith(("http://", "https://")):  # a tracking server: it is its own UI
+        console.print(f"See the runs, tables and figures at {uri}")
+    else:
+        console.print("See the runs, tables and figures with: auvctl ui  (http://127.0.0.1:5000)")

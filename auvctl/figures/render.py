@@ -20,24 +20,21 @@ from auvctl.forked import can_fork, fork_server
 if TYPE_CHECKING:
     from auvctl.sim.episode import Episode
 
-_server_end: Any = None  # in the figure server: its end of the CLI's pipe (renderers close their copy)
-_renderers: list[Any] = []  # in the figure server: the renderers of the request in hand
-
-
 # (episodes, folder, figure names, {law: its own folder}) items: see plots.save_all
 Work = list[tuple[dict[str, "Episode"], Path, tuple[str, ...], dict[str, Path]]]
 
 
-def _save_quietly(work: Work) -> None:
+def _save_quietly(work: Work, server_end: Any = None) -> None:
     """A renderer: Ctrl-C and SIGTERM are the CLI's to handle (it ends the runs). An error is only
-    its exit status: the CLI then renders in-process and meets the error there, with a trace."""
+    its exit status: the CLI then renders in-process and meets the error there, with a trace.
+    ``server_end``: the figure server's end of the CLI's pipe, when the server forked this one."""
     import os
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if _server_end is not None:
-        _server_end.close()  # else the server would not see the CLI's end close while we draw
+    if server_end is not None:
+        server_end.close()  # else the server would not see the CLI's end close while we draw
     try:
         _save_work(work)
     except Exception:  # noqa: BLE001 - see the docstring
@@ -75,58 +72,68 @@ def plan(episodes: dict[str, Episode], folder: Path, apart: tuple[str, ...] = ()
     return shares
 
 
-def _render_shares(shares: list[Work]) -> bool:
-    """Render the shares in forked children, one each; True when every child succeeded."""
-    import multiprocessing
+class _ServerLoop:
+    """What the figure server process holds: its end of the CLI's pipe, and the renderers of the
+    request in hand (which a SIGTERM, the CLI's close, takes down with it)."""
 
-    ctx = multiprocessing.get_context("fork")
-    _renderers[:] = [ctx.Process(target=_save_quietly, args=(share,), daemon=True) for share in shares]
-    for child in _renderers:
-        child.start()
-    for child in _renderers:
-        child.join()
-    ok = all(child.exitcode == 0 for child in _renderers)
-    _renderers.clear()
-    return ok
+    def __init__(self, conn: Any) -> None:
+        self.conn = conn
+        self.renderers: list[Any] = []
 
+    def serve(self) -> None:
+        """Import matplotlib, then (id, shares) in, (id, ok) out, until EOF."""
+        import signal
 
-def _stop_server(signum: int, frame: Any) -> None:
-    """SIGTERM to the figure server (its close): the renderers go with it, then it leaves."""
-    import os
-
-    for child in list(_renderers):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, self.stop)
         try:
-            child.kill()
-        except Exception:  # noqa: BLE001, S110 - gone already
+            _pyplot()  # the point of this process: every renderer it forks has matplotlib loaded
+        except Exception:  # noqa: BLE001, S110 - a renderer meets the error again and fails its request
             pass
-    os._exit(0)
+        while True:
+            try:
+                request_id, shares = self.conn.recv()
+            except (EOFError, OSError):
+                return
+            try:
+                ok = self.render(shares)
+            except Exception:  # noqa: BLE001 - the CLI renders in-process instead
+                ok = False
+            try:
+                self.conn.send((request_id, ok))
+            except OSError:
+                return
+
+    def render(self, shares: list[Work]) -> bool:
+        """Render the shares in forked children, one each; True when every child succeeded."""
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        self.renderers = [ctx.Process(target=_save_quietly, args=(share, self.conn), daemon=True)
+                          for share in shares]
+        for child in self.renderers:
+            child.start()
+        for child in self.renderers:
+            child.join()
+        ok = all(child.exitcode == 0 for child in self.renderers)
+        self.renderers = []
+        return ok
+
+    def stop(self, signum: int, frame: Any) -> None:
+        """SIGTERM to the figure server (its close): the renderers go with it, then it leaves."""
+        import os
+
+        for child in list(self.renderers):
+            try:
+                child.kill()
+            except Exception:  # noqa: BLE001, S110 - gone already
+                pass
+        os._exit(0)
 
 
 def _serve_figures(conn: Any) -> None:
-    """The figure server's loop: import matplotlib, then (id, shares) in, (id, ok) out, until EOF."""
-    import signal
-
-    global _server_end
-    _server_end = conn
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _stop_server)
-    try:
-        _pyplot()  # the point of this process: every renderer it forks has matplotlib loaded
-    except Exception:  # noqa: BLE001, S110 - a renderer meets the error again and fails its request
-        pass
-    while True:
-        try:
-            request_id, shares = conn.recv()
-        except (EOFError, OSError):
-            return
-        try:
-            ok = _render_shares(shares)
-        except Exception:  # noqa: BLE001 - the CLI renders in-process instead
-            ok = False
-        try:
-            conn.send((request_id, ok))
-        except OSError:
-            return
+    """The figure server's body (see :class:`_ServerLoop`)."""
+    _ServerLoop(conn).serve()
 
 
 class FigureServer:

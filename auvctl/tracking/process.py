@@ -119,13 +119,13 @@ def _portable(exc: BaseException) -> BaseException:
 # The handles of this process: a child forked from it (the figure server, a renderer) closes its
 # copies of their pipes at once, so a worker sees its pipe close when its parent dies, not when
 # every child has ended too. (Registered once; the set, not configuration, is what it needs.)
-_HANDLES: weakref.WeakSet[TrackingProcess] = weakref.WeakSet()
+_handles: weakref.WeakSet[TrackingProcess] = weakref.WeakSet()
 
 
 def _detach_in_child() -> None:
-    for handle in list(_HANDLES):
+    for handle in list(_handles):
         handle.detach()
-    _HANDLES.clear()
+    _handles.clear()
 
 
 os.register_at_fork(after_in_child=_detach_in_child)
@@ -148,7 +148,7 @@ class TrackingProcess:
         self._broken: TrackingError | None = None  # a call timed out: the worker is gone, say why again
         self._posted_error: BaseException | None = None  # what a posted call met, raised by the next call
         self._open: set[str] = set()  # the runs the worker holds: this process ends them if it dies
-        _HANDLES.add(self)  # (after the fork above: the worker closes the parent's end itself)
+        _handles.add(self)  # (after the fork above: the worker closes the parent's end itself)
 
     def _send(self, op: str, args: tuple, key: Any) -> None:
         if op == "prepare_store":
@@ -269,7 +269,7 @@ class TrackingProcess:
     def close(self) -> None:
         """Wait for the worker to finish its calls and leave; one never used is just stopped.
         (Once: a second close finds the pipe closed and does nothing.)"""
-        _HANDLES.discard(self)
+        _handles.discard(self)
         if self._conn.closed:
             return
         try:
