@@ -570,3 +570,11 @@ def test_the_closing_hint_names_the_server_the_runs_went_to():
 
     assert hint("http://127.0.0.1:8080") == "See the runs, tables and figures at http://127.0.0.1:8080"
     assert "auvctl ui" in hint("sqlite:///runs/mlflow.db")
+
+
+def test_a_sweeps_cfg_shows_its_first_jobs_composition(cli, workdir):
+    """Hydra's --cfg composes one config, and refuses sweep values: auvctl hands it job 0's, says so, runs nothing."""
+    result = cli("sweep", "controller=iismc", "controller.lam=3,4", "--cfg", "job")
+    assert result.exit_code == 0, result.output
+    assert "(job 0 of 2: " in result.output and "lam: 3" in result.output and "lam: 4" not in result.output
+    assert not (workdir / "runs" / "mlflow.db").exists()
