@@ -426,7 +426,12 @@ class EvalSettings:
     # eval: the seeds split into this many chunks, each evaluated where `executor` runs it (the
     # same statistics, seed for seed, as one batched call); 1: all in this process
     chunks: int = 1
-    executor: str = "local"  # local (this machine's processes) | ray (RAY_ADDRESS's cluster)
+    # local (this machine's processes) | ray (RAY_ADDRESS's cluster) | slurm (a SLURM job array, by
+    # submitit) | local_submitit (those jobs on this machine): see auvctl.app.chunks
+    executor: str = "local"
+    # slurm, local_submitit: submitit's job parameters (timeout_min, cpus_per_task, mem_gb,
+    # slurm_partition, slurm_account, ...: submitit's AutoExecutor names)
+    submitit: dict[str, Any] = field(default_factory=dict)
 
     def seed_list(self) -> list[int]:
         return list(range(int(self.seeds))) if np.isscalar(self.seeds) else [int(x) for x in self.seeds]
@@ -452,7 +457,7 @@ class EvalSettings:
 
 
 DEFAULT_TRANSIENT_S = 2.0  # [s] eval.transient_s when null
-CHUNK_EXECUTORS = ("local", "ray")  # eval.executor: auvctl.app.chunks.EXECUTORS
+CHUNK_EXECUTORS = ("local", "ray", "slurm", "local_submitit")  # eval.executor: auvctl.app.chunks.executor_for
 
 
 def _check_transient(cfg: Any) -> Iterator[Violation]:

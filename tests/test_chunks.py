@@ -48,10 +48,80 @@ def test_eval_with_chunks_reports_what_eval_without_reports(cli):
         assert chunked["summary"][key] == plain["summary"][key]
 
 
+def test_chunks_as_submitit_jobs_equal_one_batched_call(tmp_path):
+    """eval.executor=local_submitit: the chunks as submitit jobs (the SLURM path, on this machine:
+    pickled calls, a job process each, result pickles read back), merged seed for seed."""
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    from auvctl.app.chunks import executor_for
+
+    cfg = compose_config("eval", ["controller=iismc", "sim.duration=1", "eval.seeds=5"])
+    scenario = Scenario.from_config(cfg)
+    controller = build_controller(cfg.controller, scenario)
+    whole = evaluate(scenario, controller, cfg.eval.seed_list(), "iismc")
+    map_chunks = executor_for("local_submitit", {"timeout_min": 5}, tmp_path)
+    chunked = evaluate_chunked(scenario, controller, cfg.eval.seed_list(), "iismc", 2, map_chunks)
+    np.testing.assert_array_equal(chunked.batch.error_stats, whole.batch.error_stats)
+    np.testing.assert_array_equal(chunked.batch.control_stats, whole.batch.control_stats)
+    assert len(list((tmp_path / "submitit").glob("*/*_result.pkl"))) == 2  # two jobs ran and answered
+
+
+def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    args = ("eval", "--controller", "smc", "--seeds", "4", "sim.duration=1", "mlflow.log_figures=false", "--json")
+    plain = json.loads(cli(*args).stdout)["runs"][0]["controllers"]["smc"]
+    result = cli(*args, "eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.timeout_min=5")
+    chunked = json.loads(result.stdout)["runs"][0]["controllers"]["smc"]
+    assert chunked["summary"]["mean_std_12"] == plain["summary"]["mean_std_12"]
+    assert len(list((workdir / "runs" / "submitit").glob("*/*_result.pkl"))) == 2
+
+
 @pytest.mark.parametrize(("override", "message"), [
-    ("eval.chunks=0", "eval.chunks=0: must be a count >= 1"),
-    ("eval.executor=slurm", "eval.executor='slurm': must be one of local, ray"),
+    (("eval.chunks=0",), "eval.chunks=0: must be a count >= 1"),
+    (("eval.executor=dask",), "eval.executor='dask': must be one of local, ray, slurm, local_submitit"),
+    (("eval.chunks=2", "eval.executor=slurm"), "eval.executor='slurm': needs a SLURM cluster: srun is not on PATH"),
+    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.queue=x"),
+     "eval.submitit={'queue': 'x'}: submitit refuses it: Parameter 'queue' need to be prefixed by an executor name"),
 ])
-def test_bad_chunking_is_refused_in_one_line(cli, override, message):
-    result = cli("eval", "--seeds", "3", override)
-    assert result.exit_code == 2 and message in result.output
+def test_bad_chunking_is_refused_in_one_line(cli, workdir, override, message):
+    if "submitit" in " ".join(override):
+        pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    before = sorted((workdir / "runs").rglob("*"))
+    result = cli("eval", "--seeds", "3", *override)
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert result.exit_code == 2 and len(lines) == 1 and message in lines[0], result.output
+    assert sorted((workdir / "runs").rglob("*")) == before  # no run, no output folder, no job
+
+
+@pytest.mark.parametrize("signum", [9, 15])
+def test_killing_auvctl_ends_its_submitit_chunk_jobs(tmp_path, signum):
+    """kill -9 (nobody left to read a result) or SIGTERM (the interrupt cancels them) of auvctl
+    mid-evaluation: the local submitit jobs end with it, though the kernel holds their GIL."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "eval", "eval.seeds=40000", "sim.duration=20",
+                               "eval.chunks=2", "eval.executor=local_submitit"], cwd=tmp_path,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline, jobs = time.monotonic() + 120, []
+        while len(jobs) < 2:  # both jobs started
+            assert auvctl.poll() is None and time.monotonic() < deadline, "the chunk jobs never started"
+            time.sleep(0.5)
+            jobs = subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True,
+                                  text=True).stdout.split()
+        time.sleep(1)  # into the kernel
+        os.kill(auvctl.pid, signum)
+        auvctl.wait(timeout=60)
+        deadline = time.monotonic() + 10  # (a job deaf to its cancel would run ~20 s more)
+        while subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True).returncode == 0:
+            assert time.monotonic() < deadline, "submitit's chunk jobs outlived auvctl"
+            time.sleep(0.5)
+    finally:
+        try:
+            os.killpg(auvctl.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -442,7 +442,8 @@ def test_the_stores_uri_travels_to_remote_jobs_only(monkeypatch):
     monkeypatch.setenv("MLFLOW_LOGGING_LEVEL", "CRITICAL")
     unset = OmegaConf.create({"mlflow": {"tracking_uri": None}})
     assert _job_mlflow_env(unset, remote=True)["MLFLOW_TRACKING_URI"] == "http://user:secret@127.0.0.1:5000"
-    assert _job_mlflow_env(unset, remote=False) == {"MLFLOW_LOGGING_LEVEL": "CRITICAL"}
+    local = _job_mlflow_env(unset, remote=False)
+    assert "MLFLOW_TRACKING_URI" not in local and local["MLFLOW_LOGGING_LEVEL"] == "CRITICAL"
     named = OmegaConf.create({"mlflow": {"tracking_uri": "http://127.0.0.1:5000"}})
     assert "MLFLOW_TRACKING_URI" not in _job_mlflow_env(named, remote=True)  # the config's store wins
 
@@ -574,7 +575,8 @@ def test_the_closing_hint_names_the_server_the_runs_went_to():
 
 def test_a_sweeps_cfg_shows_its_first_jobs_composition(cli, workdir):
     """Hydra's --cfg composes one config, and refuses sweep values: auvctl hands it job 0's, says so, runs nothing."""
+    before = sorted((workdir / "runs").rglob("*"))
     result = cli("sweep", "controller=iismc", "controller.lam=3,4", "--cfg", "job")
     assert result.exit_code == 0, result.output
     assert "(job 0 of 2: " in result.output and "lam: 3" in result.output and "lam: 4" not in result.output
-    assert not (workdir / "runs" / "mlflow.db").exists()
+    assert sorted((workdir / "runs").rglob("*")) == before

@@ -4,7 +4,11 @@
 layer then works in each) for this evaluation and ended with it (none is left holding the
 command's stdout); a chunk per process, at most one process per core. ``ray``: one
 Ray task per chunk on the cluster ``RAY_ADDRESS`` names (``ray start --head`` on this machine,
-or a cluster's head; without it Ray starts a local instance). Each returns the chunks' batch
+or a cluster's head; without it Ray starts a local instance). ``slurm``: one job of a SLURM job
+array per chunk, submitted by submitit from this machine (a login node) with ``eval.submitit``'s
+parameters (partition, time, ...); ``local_submitit``: the same jobs as processes of this machine
+(submitit's local executor: the SLURM path without a cluster). Their pickles, logs and results
+lie in ``runs/submitit/<stamp>/``, a folder the nodes must share. Each returns the chunks' batch
 results in order; :func:`auvctl.evaluation.evaluate_chunked` merges them.
 """
 
@@ -12,6 +16,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 
@@ -62,5 +67,115 @@ def ray_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
             ray.shutdown()
 
 
-EXECUTORS: dict[str, Callable[[Callable[..., Any], Iterable[tuple]], list[Any]]] = {
-    "local": local_map, "ray": ray_map}
+# A chunk's time limit unless eval.submitit sets timeout_min: 100,000 seeds of 20 s in 8 chunks
+# take ~8 min on one core each.
+SUBMITIT_DEFAULTS = {"timeout_min": 60, "cpus_per_task": 1}
+
+
+def _in_submitit_job(threads: int, submitter: int | None, fn: Callable[..., Any], *args: Any) -> Any:
+    """A chunk in a submitit job: numba's threads are the job's CPUs (a local job shares this
+    machine's); a local job ends when the process that submitted it is gone (``submitter``)."""
+    import numba
+
+    if submitter is not None:
+        _watch_submitter(submitter)
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    return fn(*args)
+
+
+def _alive(pid: int) -> bool:
+    try:  # /proc/<pid>/stat: "pid (comm) state ...": a zombie has ended
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def _watch_submitter(submitter: int) -> None:
+    """Fork a watcher that SIGKILLs this job once ``submitter`` (auvctl, or the job worker that
+    submitted the chunks) is gone, killed -9 or ended on an interrupt: nobody would read the
+    result. A process, not a thread: the compiled kernel holds the GIL for a whole chunk, and
+    submitit's cancel (SIGINT) waits for it too. The watcher leaves with the job."""
+    import signal
+    import time
+
+    job = os.getpid()
+    if os.fork() != 0:
+        return
+    try:
+        while os.getppid() == job:
+            if not _alive(submitter):
+                os.kill(job, signal.SIGKILL)
+                break
+            time.sleep(0.5)
+    finally:
+        os._exit(0)
+
+
+def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str, parameters: dict[str, Any],
+                 folder: Path) -> list[Any]:
+    """The calls as one submitit job array on ``cluster`` (slurm, local); their results in order.
+    An interrupt or a failed chunk cancels the jobs still queued or running."""
+    import submitit
+
+    calls = list(calls)
+    settings = {**SUBMITIT_DEFAULTS, **parameters}
+    if cluster == "local":  # the jobs share this machine's cores, and end with this process
+        threads, submitter = max(1, (os.cpu_count() or 1) // max(1, len(calls))), os.getpid()
+    else:  # (on SLURM an interrupt cancels them below; after a kill -9, scancel them)
+        threads, submitter = int(settings.get("cpus_per_task", 1)), None
+    executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
+    executor.update_parameters(name="auvctl-chunk", **settings)
+    n = len(calls)
+    jobs = executor.map_array(_in_submitit_job, [threads] * n, [submitter] * n, [fn] * n, *zip(*calls, strict=True))
+    try:
+        return [job.result() for job in jobs]
+    except BaseException:
+        for job in jobs:
+            try:
+                job.cancel(check=False)
+            except Exception:  # noqa: BLE001, S110 - finished or gone already
+                pass
+        raise
+
+
+def check_submitit(cluster: str, parameters: dict[str, Any]) -> tuple[str, Any, str] | None:
+    """Why ``eval.executor=<slurm|local_submitit>`` with ``eval.submitit=parameters`` cannot run
+    here, as (key, value, rule), or None: submitit missing, no SLURM (srun) for slurm, or a
+    parameter submitit refuses."""
+    import importlib.util
+    import shutil
+    import tempfile
+
+    executor = "slurm" if cluster == "slurm" else "local_submitit"
+    if importlib.util.find_spec("submitit") is None:
+        return "eval.executor", executor, "needs submitit installed: pip install \"auvctl[slurm]\""
+    if cluster == "slurm" and shutil.which("srun") is None:
+        return ("eval.executor", executor, "needs a SLURM cluster: srun is not on PATH (run auvctl on a login "
+                "node; local_submitit runs the same jobs here)")
+    import submitit
+
+    with tempfile.TemporaryDirectory() as folder:
+        try:
+            submitit.AutoExecutor(folder=folder, cluster="local").update_parameters(
+                **{**SUBMITIT_DEFAULTS, **parameters})
+        except (NameError, ValueError, TypeError) as exc:
+            return "eval.submitit", parameters, f"submitit refuses it: {str(exc).splitlines()[0]}"
+    return None
+
+
+MapChunks = Callable[[Callable[..., Any], Iterable[tuple]], list[Any]]
+EXECUTORS: dict[str, MapChunks] = {"local": local_map, "ray": ray_map}
+SUBMITIT_CLUSTERS = {"slurm": "slurm", "local_submitit": "local"}  # eval.executor -> submitit's cluster
+
+
+def executor_for(name: str, parameters: dict[str, Any], runs_dir: Path) -> MapChunks:
+    """``eval.executor``'s map: the chunks' calls in, their results out, in order."""
+    if name in SUBMITIT_CLUSTERS:
+        import functools
+        import time
+        import uuid
+
+        folder = runs_dir.absolute() / "submitit" / (time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}")
+        return functools.partial(submitit_map, cluster=SUBMITIT_CLUSTERS[name], parameters=parameters, folder=folder)
+    return EXECUTORS[name]

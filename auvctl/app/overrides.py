@@ -72,6 +72,10 @@ def with_local_configs(overrides: list[str]) -> list[str]:
     return [*overrides, f"hydra.searchpath=['file://{path}']"]
 
 
+# What '+' may add besides a config group option: a launcher's own options, submitit's job parameters.
+OPEN_KEYS = ("hydra.launcher.", "eval.submitit.")
+
+
 def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
     """Every job's overrides: the cartesian product of the sweep values (Hydra's basic sweeper order)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -88,7 +92,7 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
             raise BadInput(f"{override.input_line}: {override.key_or_group} is set by auvctl "
                            "(outputs go under runs/, results are read from there)")
         if (override.is_add() and override.key_or_group.split("/")[0] not in _config_groups()
-                and not override.key_or_group.startswith("hydra.launcher.")):  # (a launcher's own options)
+                and not override.key_or_group.startswith(OPEN_KEYS)):
             raise BadInput(f"{override.input_line}: {override.key_or_group} is not a key of the config "
                            "('+' may only add a config group option, e.g. +vehicle@controller.model=paper)")
         if not override.is_sweep_override() and not override.is_delete() and override.value() == {}:

@@ -60,7 +60,8 @@ class Command:
 
 COMMANDS: dict[str, Command] = {c.name: c for c in (
     Command("simulate", "auvctl.app.jobs.evaluate:single_controller_job", figures=True, sweepable=True),
-    Command("eval", "auvctl.app.jobs.evaluate:single_controller_job", figures=True, sweepable=True),
+    Command("eval", "auvctl.app.jobs.evaluate:single_controller_job", figures=True, sweepable=True,
+            check="auvctl.app.jobs.evaluate:check_chunks"),
     Command("compare", "auvctl.app.jobs.evaluate:compare_job", controllers=_controllers, figures=True, sweepable=True),
     Command("train", "auvctl.app.jobs.train:train_job", controllers=_none, check="auvctl.app.jobs.train:check_training",
             training=True),

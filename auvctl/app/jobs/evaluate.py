@@ -185,6 +185,18 @@ def config_record(container: dict[str, Any]) -> RunRecord:
     return RunRecord(params=flatten(container), texts={"config.yaml": redact_text(OmegaConf.to_yaml(container))})
 
 
+def check_chunks(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
+    """eval.executor=slurm|local_submitit: submitit is installed, SLURM is here for slurm, and
+    submitit takes eval.submitit's parameters (ConfigError otherwise). Creates nothing."""
+    from auvctl.app.chunks import SUBMITIT_CLUSTERS, check_submitit
+    from auvctl.errors import ConfigError
+
+    if cfg.eval.chunks > 1 and cfg.eval.executor in SUBMITIT_CLUSTERS:
+        refused = check_submitit(SUBMITIT_CLUSTERS[cfg.eval.executor], dict(cfg.eval.submitit))
+        if refused is not None:
+            raise ConfigError(*refused)
+
+
 def single_controller_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:
     """`simulate` (one seed) or `eval` (eval.seeds): one controller, one MLflow run."""
     command = session.command
@@ -198,11 +210,11 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
     # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
     chunks = cfg.eval.chunks if command == "eval" else 1
     if chunks > 1:  # a Monte-Carlo split over processes or a cluster (auvctl.app.chunks)
-        from auvctl.app.chunks import EXECUTORS
+        from auvctl.app.chunks import executor_for
         from auvctl.evaluation import evaluate_chunked
 
-        ev, error = _attempt(lambda: evaluate_chunked(scenario, controller, seeds, name, chunks,
-                                                      EXECUTORS[cfg.eval.executor]))
+        map_chunks = executor_for(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir)
+        ev, error = _attempt(lambda: evaluate_chunked(scenario, controller, seeds, name, chunks, map_chunks))
     else:
         ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
     with _figures(session, cfg, {name: ev.episode} if ev else {}) as log_figures:
