@@ -72,6 +72,15 @@ def launcher_choice(config_name: str, overrides: Sequence[str] = ()) -> str:
     return str(cfg.hydra.runtime.choices.get("hydra/launcher") or "basic")
 
 
+def ray_init_settings(config_name: str, overrides: Sequence[str] = ()) -> dict[str, Any]:
+    """``hydra.launcher.ray.init`` of a composition with hydra/launcher=ray_cluster: what
+    hydra-ray-launcher hands ``ray.init``."""
+    from omegaconf import OmegaConf
+
+    cfg = compose_raw(config_name, overrides, return_hydra_config=True)
+    return OmegaConf.to_container(cfg.hydra.launcher.ray.init, resolve=True)
+
+
 # The root config each group is composed in (its interpolations, e.g. ${compensation}, resolve
 # against that root's values): the groups only training has, the rest in simulate.
 _ROOT_OF_GROUP = {"env": "train", "trainer": "train"}

@@ -692,6 +692,7 @@ class TuneSettings:
     search: dict[str, list[float]] = MISSING  # tune.yaml: Table 3's DIISMC ranges
     output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
     workers: int = 1  # processes running trials at once on the study (needs a storage safe for them)
+    executor: str = "local"  # where workers > 1 run: local (forked processes) | ray (tasks on RAY_ADDRESS's cluster)
 
     def check(self) -> Iterator[Violation]:
         if self.workers < 1:
@@ -699,6 +700,13 @@ class TuneSettings:
         elif self.workers > 1 and self.storage.startswith("sqlite:"):
             yield ("workers", self.workers, "> 1 needs a storage safe for concurrent writers, not sqlite: "
                    "tune.storage=journal:///runs/optuna.journal (one machine) or a database server URL")
+        if self.executor not in ("local", "ray"):
+            yield "executor", self.executor, "must be one of local, ray"
+        elif self.executor == "ray" and self.workers > 1:
+            import importlib.util
+
+            if importlib.util.find_spec("ray") is None:
+                yield "executor", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
         if self.objective not in OBJECTIVES:
             yield "objective", self.objective, f"must be one of {', '.join(OBJECTIVES)}"
         if self.sampler_seed < 0:

@@ -33,3 +33,4 @@ tune:
     a: [0.01, 0.5]
   output_dir: runs/conf/controller   # the best gains, ready as controller=tuned_<study>
   workers: 1              # trial processes on the study at once; > 1: storage journal:///... or a database URL
+  executor: local         # where workers > 1 run: local (processes forked here) | ray (tasks on RAY_ADDRESS's cluster)

@@ -206,7 +206,7 @@ def test_killing_auvctl_mid_submitit_sweep_ends_its_jobs_and_their_runs(tmp_path
             if len(_running_children(store)) == 2:
                 break
             assert auvctl.poll() is None and time.monotonic() < deadline, "the jobs' runs never opened"
-            time.sleep(0.5)
+            time.sleep(0.1)
         jobs = subprocess.run(["pgrep", "-f", f"submitit.core._submit {workdir}"], capture_output=True,
                               text=True).stdout.split()
         assert jobs
@@ -223,7 +223,59 @@ def test_killing_auvctl_mid_submitit_sweep_ends_its_jobs_and_their_runs(tmp_path
             pass
     client = mlflow.MlflowClient(f"sqlite:///{store}")
     runs = [r for e in client.search_experiments() for r in client.search_runs([e.experiment_id])]
-    assert runs and all(r.info.status == "KILLED" for r in runs), [(r.info.run_name, r.info.status) for r in runs]
+    statuses = {r.info.run_name: r.info.status for r in runs}
+    # (a job whose run was already being written when the kill reached it may end FINISHED: a
+    # staged run opens at the end of its job; the parent and the other one are KILLED)
+    assert statuses.pop("eval multirun") == "KILLED", statuses
+    assert "KILLED" in statuses.values() and set(statuses.values()) <= {"KILLED", "FINISHED"}, statuses
+
+
+def test_a_submitit_job_killed_by_pid_fails_alone_and_the_sweep_waits_for_the_others(tmp_path):
+    """kill -9 of one local submitit job mid-sweep: hydra-submitit-launcher gives up at the first
+    job without a result (its traceback, exit 1, the other jobs' results unread, before); auvctl
+    waits for the others, and reports: that child KILLED with why, the rest FINISHED, the parent's
+    jobs table naming the failed job, exit 1, stdout one JSON object."""
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="no hydra-submitit-launcher "
+                        "(pip install -e '.[slurm]')")
+    import mlflow
+
+    workdir = tmp_path / "job-killed"
+    workdir.mkdir()
+    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4,5",
+                               "sim.duration=20", "eval.seeds=3000", "hydra/launcher=local_submitit", "--json"],
+                              cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              start_new_session=True)
+    try:
+        store = workdir / "runs" / "mlflow.db"
+        deadline = time.monotonic() + 180
+        while len(_running_children(store)) < 3:  # every job's run open
+            assert auvctl.poll() is None and time.monotonic() < deadline, "the jobs' runs never opened"
+            time.sleep(0.5)
+        first = min(int(pid) for pid in subprocess.run(["pgrep", "-f", f"submitit.core._submit {workdir}"],
+                                                         capture_output=True, text=True).stdout.split())
+        os.kill(first, signal.SIGKILL)  # (the first job started: the launcher waits on it first)
+        out, err = auvctl.communicate(timeout=300)
+    finally:
+        try:
+            os.killpg(auvctl.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert auvctl.returncode == 1 and "Traceback" not in err, err[-3000:]
+    report = json.loads(out)
+    statuses = [r["status"] for r in report["runs"]]
+    assert sorted(statuses) == ["completed", "completed", "failed"], report["runs"]
+    failed = statuses.index("failed")
+    client = mlflow.MlflowClient(f"sqlite:///{store}")
+    parent = client.get_run(report["parent_run_id"])
+    children = {r.data.tags["mlflow.runName"]: r for r in client.search_runs(
+        [parent.info.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")}
+    assert sorted(r.info.status for r in children.values()) == ["FINISHED", "FINISHED", "KILLED"]
+    killed = next(r for r in children.values() if r.info.status == "KILLED")
+    assert killed.data.tags["reason"] == "the job's process (a launcher's worker) was killed"
+    jobs = client.load_table(parent.info.experiment_id, "tables/jobs.json", run_ids=[parent.info.run_id])
+    assert jobs.loc[jobs["job"] == failed, "status"].item() == "failed"
+    assert f"job {failed}: the job wrote no result" in parent.data.tags["reason"]
+    assert not client.search_runs([parent.info.experiment_id], "attributes.status = 'RUNNING'")
 
 
 def _running_children(store: Path) -> list[str]:
@@ -246,3 +298,74 @@ def _alive(pid: int) -> bool:
             return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
+
+
+def test_tune_workers_as_ray_tasks_share_one_study(tmp_path, ray_head, server):
+    """tune --workers 2 tune.executor=ray: two Ray tasks on one journal study, exactly n_trials
+    trials (numbers 0..n-1, none twice), every trial a FINISHED child run on the server."""
+    import optuna
+
+    address, env = ray_head
+    workdir = tmp_path / "tune-ray"
+    workdir.mkdir()
+    journal = tmp_path / "optuna.journal"  # (one machine: a shared file system's file on a cluster)
+    done = subprocess.run([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "4", "--study", "ray",
+                           "tune.executor=ray", f"tune.storage=journal:///{journal}", "sim.duration=2",
+                           "eval.seeds=2", "mlflow.log_figures=false", f"mlflow.tracking_uri={server}", "--json"],
+                          cwd=workdir, env={**env, "RAY_ADDRESS": address}, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    run = json.loads(done.stdout)["runs"][0]
+    from optuna.storages.journal import JournalFileBackend
+
+    study = optuna.load_study(study_name="ray", storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal))))
+    assert sorted(t.number for t in study.trials) == [0, 1, 2, 3]
+    assert all(t.state.is_finished() and t.state != optuna.trial.TrialState.FAIL for t in study.trials)
+    client = _client(server)
+    parent = client.get_run(run["run_id"])
+    assert parent.info.status == "FINISHED"
+    children = client.search_runs([parent.info.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
+    assert sorted(c.info.run_name for c in children) == [f"trial {n}" for n in range(4)]
+    assert all(c.info.status == "FINISHED" for c in children)
+    assert {t.user_attrs["run_id"] for t in study.trials} == {c.info.run_id for c in children}
+    assert done.stderr.count("trial ") >= 4  # a progress line per trial, from the driver
+
+
+def test_tune_workers_on_ray_need_a_tracking_server(tmp_path):
+    pytest.importorskip("ray", reason="no Ray (pip install -e '.[ray]')")
+    done = subprocess.run([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "2",
+                           "tune.executor=ray", "tune.storage=journal:///runs/optuna.journal"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "tune.executor='ray': Ray workers log their trials to a tracking server" in \
+        done.stderr, done.stderr
+    assert not (tmp_path / "runs" / "mlflow.db").exists()
+
+
+def test_sigterm_to_auvctl_mid_ray_sweep_ends_the_runs_killed(tmp_path, ray_head, server):
+    """ray.init replaces the driver's SIGTERM handler with a sys.exit (the runs then ended FAILED,
+    "SystemExit: 15", exit 1); auvctl starts Ray itself and keeps its own: KILLED, exit 130."""
+    address, env = ray_head
+    client = _client(server)
+    before = {r.info.run_id for r in client.search_runs([e.experiment_id for e in client.search_experiments()])}
+    workdir = tmp_path / "sigterm"
+    workdir.mkdir()
+    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4,5",
+                               "sim.duration=20", "eval.seeds=3000", "hydra/launcher=ray_cluster",
+                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}"],
+                              cwd=workdir, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not _ray_job_pids():  # a job runs on the cluster
+            assert auvctl.poll() is None and time.monotonic() < deadline, "no job started"
+            time.sleep(0.3)
+        auvctl.send_signal(signal.SIGTERM)
+        _, err = auvctl.communicate(timeout=120)
+    finally:
+        if auvctl.poll() is None:
+            auvctl.kill()
+    assert auvctl.returncode == 130, err[-3000:]
+    runs = [r for r in client.search_runs([e.experiment_id for e in client.search_experiments()])
+            if r.info.run_id not in before]
+    parent = next(r for r in runs if "mlflow.parentRunId" not in r.data.tags)
+    assert parent.info.status == "KILLED" and parent.data.tags["reason"] == "interrupted"
+    assert not [r.info.run_name for r in runs if r.info.status in ("RUNNING", "FAILED")]

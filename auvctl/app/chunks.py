@@ -15,7 +15,8 @@ results in order; :func:`auvctl.evaluation.evaluate_chunked` merges them.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -51,20 +52,43 @@ def local_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
     return results
 
 
-def ray_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
+@contextmanager
+def ray_session(init: dict[str, Any] | None = None) -> Iterator[Any]:
+    """Ray, joined to the cluster ``RAY_ADDRESS`` names (without it, a local instance, shut down
+    at the end of the block), or started with ``ray.init(**init)``; auvctl keeps its own SIGTERM
+    handler (ray.init replaces it with a sys.exit, which would end the runs FAILED, not KILLED)."""
+    import signal
+
     try:
         import ray
     except ImportError:
-        raise RuntimeError("eval.executor=ray needs Ray: pip install 'auvctl[ray]'") from None
+        raise RuntimeError("Ray is not installed: pip install 'auvctl[ray]'") from None
     started = not ray.is_initialized()
     if started:
-        ray.init(address=os.environ.get("RAY_ADDRESS") or None, log_to_driver=False, include_dashboard=False)
+        ours = signal.getsignal(signal.SIGTERM)
+        if init is None:
+            ray.init(address=os.environ.get("RAY_ADDRESS") or None, log_to_driver=False, include_dashboard=False)
+        else:
+            ray.init(**init)
+        signal.signal(signal.SIGTERM, ours)
     try:
-        task = ray.remote(num_cpus=1)(fn)
-        return ray.get([task.remote(*args) for args in calls])
+        yield ray
     finally:
         if started:  # (a local instance it started ends now, not a minute after auvctl's os._exit)
             ray.shutdown()
+
+
+def ray_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
+    with ray_session() as ray:
+        task = ray.remote(num_cpus=1)(fn)
+        refs = [task.remote(*args) for args in calls]
+        try:
+            return ray.get(refs)
+        except BaseException:  # (an interrupt or a chunk's error: the other chunks are not waited for)
+            for ref in refs:
+                with suppress(Exception):
+                    ray.cancel(ref, force=True)
+            raise
 
 
 # A chunk's time limit unless eval.submitit sets timeout_min: 100,000 seeds of 20 s in 8 chunks
@@ -83,14 +107,6 @@ def _in_submitit_job(threads: int, submitter: int | None, fn: Callable[..., Any]
     return fn(*args)
 
 
-def _alive(pid: int) -> bool:
-    try:  # /proc/<pid>/stat: "pid (comm) state ...": a zombie has ended
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
-
-
 def _watch_submitter(submitter: int) -> None:
     """Fork a watcher that SIGKILLs this job once ``submitter`` (auvctl, or the job worker that
     submitted the chunks) is gone, killed -9 or ended on an interrupt: nobody would read the
@@ -99,12 +115,14 @@ def _watch_submitter(submitter: int) -> None:
     import signal
     import time
 
+    from auvctl.app.session import pid_alive
+
     job = os.getpid()
     if os.fork() != 0:
         return
     try:
         while os.getppid() == job:
-            if not _alive(submitter):
+            if not pid_alive(submitter):
                 os.kill(job, signal.SIGKILL)
                 break
             time.sleep(0.5)

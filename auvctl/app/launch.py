@@ -3,6 +3,7 @@ launched (or a batched multirun), results gathered, runs always ended, the repor
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -78,12 +79,20 @@ def _hydra_run(session: Session, argv: list[str]) -> None:
     GlobalHydra.instance().clear()  # a Compose-API session (the checks above) may have left it set
     saved = sys.argv
     sys.argv = [f"auvctl {command}", *argv]
+    # A launcher's error reaches auvctl as itself (Hydra would print its traceback and exit 1):
+    # auvctl reports it in one line, or goes on (see _launch: a submitit job that died)
+    full_error = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         with _mode_from_flag():
             task()
     finally:
         sys.argv = saved
         GlobalHydra.instance().clear()
+        if full_error is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = full_error
 
 
 def _job_result(session: Session, cfg: Any, overrides: list[str]) -> dict[str, Any]:
@@ -355,13 +364,21 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
         job_env = _job_mlflow_env(cfg, remote=launcher in REMOTE_LAUNCHERS)
         mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in job_env.items()]
         try:
-            _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
+            with _ray_for(command, jobs[0]) if launcher == "ray_cluster" else contextlib.nullcontext():
+                _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
+        except Exception as exc:
+            if launcher not in SUBMITIT_LAUNCHERS or not _died_without_result(exc):
+                raise
+            typer.echo(f"auvctl: a submitit job ended without a result ({_first_line(exc)}); waiting for "
+                       "the others", err=True)
+            _wait_for_submitit_jobs(sweep_dir, launcher)
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
-        ended = tracker.end_unfinished_children(uri, parent.run_id)
-        if ended:
-            typer.echo(f"auvctl: ended {len(ended)} job run(s) a dead job process left RUNNING, as KILLED: "
-                       f"{', '.join(ended)}", err=True)
+            # a job whose process died (killed, its node lost), or one an interrupt left on a cluster
+            ended = tracker.end_unfinished_children(uri, parent.run_id)
+            if ended:
+                typer.echo(f"auvctl: ended {len(ended)} job run(s) a dead or abandoned job process left RUNNING, "
+                           f"as KILLED: {', '.join(ended)}", err=True)
         results = _collect_results(sweep_dir, jobs)
         summary = log_sweep_summary(parent, results, objective, training=COMMANDS[command].training)
     return results, parent.run_id, summary
@@ -383,9 +400,62 @@ def _job_mlflow_env(cfg: Any, remote: bool) -> dict[str, str]:
     return env
 
 
+def job_mlflow_env() -> dict[str, str]:
+    """This process's MLflow settings but the store (a caller that passes its URI itself): for a
+    Ray task, which inherits none of them."""
+    return {key: os.environ[key] for key in JOB_MLFLOW_ENV if os.environ.get(key) and key != "MLFLOW_TRACKING_URI"}
+
+
 def _quoted(value: str) -> str:
     """``value`` as a quoted string of Hydra's override grammar (a path, a URI: any characters)."""
     return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def _ray_for(command: str, job: list[str]) -> Any:
+    """Ray started here as hydra-ray-launcher would (its init settings), before it: the plugin
+    then joins it, and auvctl keeps its SIGTERM handler (see auvctl.app.chunks.ray_session)."""
+    from auvctl.app.chunks import ray_session
+    from auvctl.compose import ray_init_settings
+
+    return ray_session(ray_init_settings(command, job))
+
+
+SUBMITIT_LAUNCHERS = ("local_submitit", "slurm")
+
+
+def _died_without_result(exc: BaseException) -> bool:
+    """submitit's UncompletedJobError: a job that ended without a result (killed by its PID, its
+    node lost, its time limit), at which hydra-submitit-launcher stops waiting for the rest."""
+    seen = exc
+    while seen is not None:
+        if type(seen).__name__ == "UncompletedJobError":
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+def _wait_for_submitit_jobs(sweep_dir: Path, launcher: str) -> None:
+    """Wait for every job of a submitit sweep (its folders .submitit/<job id>/): the launcher gave
+    up at the first job without a result while the later ones run on. Their results are read and
+    their runs ended only once they have. A local job's id is its controller's PID."""
+    from auvctl.app.session import pid_alive
+
+    folders = sorted(p for p in (sweep_dir / ".submitit").glob("*") if p.is_dir())
+    if launcher == "slurm":
+        import submitit
+
+        for folder in folders:
+            try:
+                submitit.SlurmJob(folder.parent / "%j", folder.name).wait()
+            except Exception:  # noqa: BLE001, S110 - a job sacct no longer knows has ended
+                pass
+        return
+    while any(pid_alive(int(f.name)) for f in folders if f.name.isdigit()):
+        time.sleep(0.5)
 
 
 def _stop_parallel_workers() -> bool:

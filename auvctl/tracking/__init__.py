@@ -86,7 +86,7 @@ class Tracker:
 
             from auvctl.tracking.process import TrackingProcess
 
-            process = TrackingProcess()
+            process = TrackingProcess(holder="the job's process (a launcher's worker)")
             # Closed when the worker exits (a submitit job's process does, after its job): before
             # multiprocessing's own exit handler (registered earlier, so run later), which would
             # wait for ever on this child that ignores SIGTERM and ends only when its pipe closes.

@@ -15,6 +15,7 @@ killed), it ends every run it still holds as KILLED itself.
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import weakref
@@ -33,7 +34,7 @@ DEFAULT_TIMEOUT_S = 60.0  # MLflowConfig.timeout_s
 _POSTED = "posted"  # in place of a key: the answer of a call nobody waits for (TrackingProcess.post)
 
 
-def _serve(conn: Connection) -> None:
+def _serve(conn: Connection, holder: str = "the auvctl process") -> None:
     """The worker's loop: (op, args) in, (ok, value) out, until 'close' or EOF.
 
     However it leaves, every run it still holds is ended KILLED first: a run whose parent died
@@ -45,7 +46,7 @@ def _serve(conn: Connection) -> None:
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, signal.SIG_IGN)
     runs: dict[str, Any] = {}
-    reason = "the auvctl process was killed"
+    reason = f"{holder} was killed"  # (the pipe's EOF: the process that held the runs is gone)
     try:
         try:
             import mlflow  # noqa: F401 - the point of this process: load it while the parent works
@@ -134,9 +135,10 @@ os.register_at_fork(after_in_child=_detach_in_child)
 class TrackingProcess:
     """The parent's handle on the worker: start it early, call it, close it."""
 
-    def __init__(self, interrupt: Interrupt | None = None) -> None:
+    def __init__(self, interrupt: Interrupt | None = None, holder: str = "the auvctl process") -> None:
+        """``holder``: what this process is, as the reason of runs it leaves open when it dies."""
         self.interrupt = interrupt if interrupt is not None else Interrupt()  # its command's (Tracker.interrupt)
-        self._conn, self._process = fork_server(_serve, PROCESS_NAME)
+        self._conn, self._process = fork_server(functools.partial(_serve, holder=holder), PROCESS_NAME)
         self.used = False
         # what the answers still in the pipe belong to, in order: a call sent ahead (its key),
         # or a call Ctrl-C interrupted while it waited (a token nobody waits for any more)

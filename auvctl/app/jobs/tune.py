@@ -73,6 +73,11 @@ def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
     from auvctl.errors import ConfigError
 
     url, name = cfg.tune.storage, study_name(cfg)
+    if cfg.tune.workers > 1 and cfg.tune.executor == "ray":
+        uri = tracking_uri(cfg.mlflow.tracking_uri)
+        if not uri.startswith(("http://", "https://")):
+            raise ConfigError("tune.executor", "ray", f"Ray workers log their trials to a tracking server every node "
+                              f"reaches, not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000")
     local = local_file(url)
     if local is not None and not local.is_file():
         return  # no store yet: the study is new
@@ -176,8 +181,11 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
     run_name = session.run_name("tune", cfg.controller.name, overrides=overrides)
     with open_job_run(session, cfg, run_name, overrides, tags, session.parent_run_id, staged=False) as parent:
         config_record(container).write(parent)
+        # (plain values only below: a Ray worker gets these functions pickled, not the session)
+        command, experiment_id, parent_id = session.command, parent.info.experiment_id, parent.run_id
+        uri = tracking_uri(cfg.mlflow.tracking_uri)
 
-        def trial_value(trial: optuna.Trial, tracker: Any = session.tracker) -> float:
+        def trial_value(trial: optuna.Trial, tracker: Any) -> float:
             trial.set_user_attr(OWNER_TAG, owner())  # a later tune fails the trial if this process dies with it
             params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
             controller_cfg = dataclasses.replace(cfg.controller, **params)
@@ -190,9 +198,9 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             pruned = ev.status != "completed" or not math.isfinite(value)
             if pruned:
                 record.failure = f"pruned: {ev.reason or f'{objective} is {value}'}"
-            with tracker.open_run(parent.info.experiment_id, f"trial {trial.number}",
-                                          {"command": session.command, "controller": cfg.controller.name},
-                                          parent.run_id, staged=True) as child:
+            with tracker.open_run(experiment_id, f"trial {trial.number}",
+                                  {"command": command, "controller": cfg.controller.name}, parent_id,
+                                  staged=True) as child:
                 record.write(child)
             trial.set_user_attr("run_id", child.run_id)
             if pruned:
@@ -208,20 +216,34 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
 
         worker_error = None
         if cfg.tune.workers == 1:
-            study.optimize(trial_value, n_trials=cfg.n_trials, callbacks=[report], catch=())
+            study.optimize(lambda trial: trial_value(trial, session.tracker), n_trials=cfg.n_trials,
+                           callbacks=[report], catch=())
         else:
+            storage_url = absolute_storage(cfg.tune.storage)  # (a Ray worker starts in another folder)
+
             def worker_study(k: int) -> optuna.Study:  # (each its own sampler: they must not draw alike)
                 sampler = optuna.samplers.TPESampler(seed=cfg.tune.sampler_seed + before + 1000 * k, constant_liar=True)
-                return optuna.load_study(study_name=name, storage=open_storage(cfg.tune.storage), sampler=sampler)
+                return optuna.load_study(study_name=name, storage=open_storage(storage_url), sampler=sampler)
 
             def progress(study: optuna.Study, trial: optuna.trial.FrozenTrial, n: int) -> None:
                 console.print(_progress_line(trial, n, cfg.n_trials, study, objective), soft_wrap=True)
 
             def open_store(tracker: Any) -> None:  # (each worker's tracking process opens it under its lock)
-                tracker.open_experiment(tracking_uri(cfg.mlflow.tracking_uri), cfg.mlflow.experiment,
-                                        cfg.mlflow.artifact_root)
+                tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
 
-            worker_error = run_workers(worker_study, open_store, trial_value, cfg.tune.workers, cfg.n_trials, progress)
+            if cfg.tune.executor == "ray":
+                report_new = _new_trials_reporter(study, before, cfg.n_trials, objective, console)
+                try:
+                    worker_error = run_ray_workers(worker_study, open_store, trial_value, cfg.tune.workers,
+                                                   cfg.n_trials, report_new)
+                finally:  # a task Ray killed mid-trial (a dead worker, or cancelled on an interrupt) left it open
+                    ended = session.tracker.end_unfinished_children(uri, parent_id)
+                    if ended:
+                        console.print(f"auvctl: ended {len(ended)} trial run(s) a Ray worker left RUNNING, as "
+                                      f"KILLED: {', '.join(ended)}", soft_wrap=True)
+            else:
+                worker_error = run_workers(worker_study, open_store, trial_value, cfg.tune.workers, cfg.n_trials,
+                                           progress)
             study = optuna.load_study(study_name=name, storage=open_storage(cfg.tune.storage))  # (fresh: not cached)
         trials = _trials_table(study, space)
         parent.log_table(trials, "tables/trials")
@@ -292,6 +314,110 @@ def run_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], No
         return None
     codes = ", ".join(f"{p.name} exit {p.exitcode}" for p in procs if p.exitcode != 0)
     return f"tune worker failed ({codes}): {failed[0] if failed else 'killed'}"
+
+
+def absolute_storage(url: str) -> str:
+    """``url`` with a local file's path made absolute (journal:///runs/x -> journal:////abs/runs/x)."""
+    local = local_file(url)
+    if local is None or local.is_absolute():
+        return url
+    return url[: len(url) - len(str(local))] + str(local.absolute())
+
+
+class _TrialCounter:
+    """The trials still to ask for, shared by the Ray workers (a Ray actor): exactly n_trials."""
+
+    def __init__(self, n_trials: int) -> None:
+        self.left = n_trials
+
+    def take(self) -> bool:
+        self.left -= 1
+        return self.left >= 0
+
+
+def run_ray_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                    trial_value: Callable[[Any, Any], float], workers: int, n_trials: int,
+                    report_new: Callable[[], None]) -> str | None:
+    """:func:`run_workers` as Ray tasks on the cluster ``RAY_ADDRESS`` names (without it, a Ray
+    instance of this machine, ended after): each logs its trials' runs straight to the tracking
+    server; a shared counter (an actor) hands out exactly ``n_trials``; the trials are reported
+    here as they end (``report_new``, polled). An interrupt cancels the tasks (their trials' runs
+    are then ended KILLED by the caller, the trials failed by the next tune)."""
+    from auvctl.app.chunks import ray_session
+    from auvctl.app.launch import job_mlflow_env
+
+    with ray_session() as ray:
+        return _ray_workers(ray, job_mlflow_env(), make_study, open_store, trial_value, workers, n_trials, report_new)
+
+
+def _ray_workers(ray: Any, env: dict[str, str], make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                 trial_value: Callable[[Any, Any], float], workers: int, n_trials: int,
+                 report_new: Callable[[], None]) -> str | None:
+    pending: list[Any] = []
+    try:
+        counter = ray.remote(_TrialCounter).remote(n_trials)
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_trial_worker).options(runtime_env={"env_vars": env})
+        pending = [task.remote(make_study, open_store, trial_value, counter, k) for k in range(workers)]
+        errors: list[str] = []
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            for ref in done:
+                try:
+                    error = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - the worker itself died (Ray's error says how)
+                    error = f"{type(exc).__name__}: {(str(exc).strip().splitlines() or [''])[0]}"
+                if error:
+                    errors.append(error)
+            report_new()
+        return f"tune worker failed: {errors[0]}" if errors else None
+    except BaseException:
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        raise
+
+
+def _ray_trial_worker(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                      trial_value: Callable[[Any, Any], float], counter: Any, k: int) -> str | None:
+    """A Ray task: trials of the study while the counter hands them out; what failed, or None."""
+    import optuna
+    import ray
+
+    from auvctl.tracking import Tracker
+
+    tracker = Tracker()  # in-process: the task's MLflow client, straight to the server
+    open_store(tracker)
+    study = make_study(k)
+    while ray.get(counter.take.remote()):
+        trial = study.ask()
+        try:
+            value = trial_value(trial, tracker)
+        except optuna.TrialPruned:
+            study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+        except Exception as exc:  # noqa: BLE001 - this worker stops; the others go on
+            with contextlib.suppress(Exception):
+                study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            return f"trial {trial.number}: {type(exc).__name__}: {exc}"
+        else:
+            study.tell(trial, value)
+    return None
+
+
+def _new_trials_reporter(study: Any, before: int, total: int, objective: str, console: Any) -> Callable[[], None]:
+    """A progress line for each trial of ``study`` past the first ``before`` that has ended since the last call."""
+    import optuna
+
+    seen: set[int] = set()
+
+    def report_new() -> None:
+        ended = [t for t in study.get_trials(deepcopy=False) if t.number >= before and t.number not in seen
+                 and t.state.is_finished()]
+        for trial in sorted(ended, key=lambda t: t.datetime_complete or t.datetime_start):
+            seen.add(trial.number)
+            if trial.state != optuna.trial.TrialState.FAIL:
+                console.print(_progress_line(trial, len(seen), total, study, objective), soft_wrap=True)
+
+    return report_new
 
 
 def _trial_worker(k: int, make_study: Callable[[int], Any], open_store: Callable[[Any], None],
