@@ -52,14 +52,14 @@ def test_chunks_as_submitit_jobs_equal_one_batched_call(tmp_path):
     """eval.executor=local_submitit: the chunks as submitit jobs (the SLURM path, on this machine:
     pickled calls, a job process each, result pickles read back), merged seed for seed."""
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
-    from auvctl.app.chunks import executor_for
+    from auvctl.app.chunks import chunk_map
 
     cfg = compose_config("eval", ["controller=iismc", "sim.duration=1", "eval.seeds=5"])
     scenario = Scenario.from_config(cfg)
     controller = build_controller(cfg.controller, scenario)
     whole = evaluate(scenario, controller, cfg.eval.seed_list(), "iismc")
-    map_chunks = executor_for("local_submitit", {"timeout_min": 5}, tmp_path)
-    chunked = evaluate_chunked(scenario, controller, cfg.eval.seed_list(), "iismc", 2, map_chunks)
+    with chunk_map("local_submitit", {"timeout_min": 5}, tmp_path, 2) as map_chunks:
+        chunked = evaluate_chunked(scenario, controller, cfg.eval.seed_list(), "iismc", 2, map_chunks)
     np.testing.assert_array_equal(chunked.batch.error_stats, whole.batch.error_stats)
     np.testing.assert_array_equal(chunked.batch.control_stats, whole.batch.control_stats)
     assert len(list((tmp_path / "submitit").glob("*/*_result.pkl"))) == 2  # two jobs ran and answered
@@ -125,3 +125,32 @@ def test_killing_auvctl_ends_its_submitit_chunk_jobs(tmp_path, signum):
             os.killpg(auvctl.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def test_a_fronts_generations_split_over_workers_equal_one_batched_call(tmp_path):
+    """front with eval.chunks=2: each generation's gain sets in two shares on the local workers
+    (one pool for the whole search): the same statistics, trial for trial."""
+    from auvctl.app.chunks import chunk_map
+    from auvctl.app.jobs.front import evaluate_gain_batch
+
+    cfg = compose_config("front", ["controller=iismc", "sim.duration=1", "eval.seeds=2", "eval.chunks=2"])
+    scenario = Scenario.from_config(cfg)
+    params = [{"lam1": 1.0 + k, "lam": 2.0 + k} for k in range(5)]
+    whole = evaluate_gain_batch(cfg, scenario, params, [0, 1])
+    with chunk_map("local", {}, tmp_path, 2) as map_chunks:
+        split = evaluate_gain_batch(cfg, scenario, params, [0, 1], map_chunks)
+        again = evaluate_gain_batch(cfg, scenario, params[:3], [0, 1], map_chunks)  # the same pool, reused
+    assert len(split) == 5 and len(again) == 3
+    for a, b in zip(whole, split, strict=True):
+        np.testing.assert_array_equal(a.batch.error_stats, b.batch.error_stats)
+        np.testing.assert_array_equal(a.batch.control_stats, b.batch.control_stats)
+    np.testing.assert_array_equal(again[2].batch.error_stats, whole[2].batch.error_stats)
+
+
+def test_front_with_chunks_from_the_cli_equals_front_without(cli, workdir):
+    args = ("front", "controller=iismc", "sim.duration=1", "eval.seeds=2", "front.population=4", "n_trials=8",
+            "mlflow.log_figures=false", "--json")
+    plain = json.loads(cli(*args, "front.study=plain").stdout)["runs"][0]["front"]
+    chunked = json.loads(cli(*args, "front.study=chunked", "eval.chunks=2").stdout)["runs"][0]["front"]
+    assert chunked["trials"] == plain["trials"] and len(plain["trials"]) == 8  # (the same sampler seed)
+    assert chunked["front"] == plain["front"]

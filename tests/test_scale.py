@@ -318,7 +318,8 @@ def test_tune_workers_as_ray_tasks_share_one_study(tmp_path, ray_head, server):
     run = json.loads(done.stdout)["runs"][0]
     from optuna.storages.journal import JournalFileBackend
 
-    study = optuna.load_study(study_name="ray", storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal))))
+    storage = optuna.storages.JournalStorage(JournalFileBackend(str(journal)))
+    study = optuna.load_study(study_name="ray", storage=storage)
     assert sorted(t.number for t in study.trials) == [0, 1, 2, 3]
     assert all(t.state.is_finished() and t.state != optuna.trial.TrialState.FAIL for t in study.trials)
     client = _client(server)
@@ -369,3 +370,29 @@ def test_sigterm_to_auvctl_mid_ray_sweep_ends_the_runs_killed(tmp_path, ray_head
     parent = next(r for r in runs if "mlflow.parentRunId" not in r.data.tags)
     assert parent.info.status == "KILLED" and parent.data.tags["reason"] == "interrupted"
     assert not [r.info.run_name for r in runs if r.info.status in ("RUNNING", "FAILED")]
+
+
+def test_eval_and_front_chunks_as_ray_tasks_equal_one_batched_call(tmp_path, ray_head):
+    """eval.executor=ray: an evaluation's seeds, and a front's generations, split into Ray tasks
+    on the head RAY_ADDRESS names: the same statistics as one batched call in this process."""
+    address, env = ray_head
+    workdir = tmp_path / "chunks-ray"
+    workdir.mkdir()
+
+    def run(*args: str) -> dict:
+        done = subprocess.run([sys.executable, "-m", "auvctl", *args, "mlflow.log_figures=false", "--json"],
+                              cwd=workdir, env={**env, "RAY_ADDRESS": address}, capture_output=True, text=True,
+                              timeout=600)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return json.loads(done.stdout)["runs"][0]
+
+    evaluation = ("eval", "--controller", "iismc", "--seeds", "9", "sim.duration=2")
+    plain = run(*evaluation)["controllers"]["iismc"]
+    on_ray = run(*evaluation, "eval.chunks=3", "eval.executor=ray")["controllers"]["iismc"]
+    assert on_ray["channels"] == plain["channels"] and on_ray["seeds"] == plain["seeds"]
+    for key in ("pose_rms", "mean_std_12", "effort", "chattering"):
+        assert on_ray["summary"][key] == plain["summary"][key]
+    front = ("front", "controller=iismc", "sim.duration=1", "eval.seeds=2", "front.population=4", "n_trials=8")
+    alone = run(*front, "front.study=alone")["front"]
+    split = run(*front, "front.study=split", "eval.chunks=2", "eval.executor=ray")["front"]
+    assert split["trials"] == alone["trials"] and split["front"] == alone["front"]

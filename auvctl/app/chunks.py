@@ -32,24 +32,46 @@ def _chunk_worker(threads: int) -> None:
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
 
 
-def local_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+class LocalChunks:
+    """A pool of fresh processes of this machine, kept for a ``with`` block (a search's
+    generations reuse them: each spawn costs the imports, ~2 s); called like :func:`local_map`."""
 
-    calls = list(calls)
-    cores = os.cpu_count() or 1
-    workers = max(1, min(len(calls), cores))
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_chunk_worker,
-                               initargs=(max(1, cores // workers),))
-    try:
-        results = list(pool.map(fn, *zip(*calls, strict=True)))
-    except BaseException:  # (an interrupt or a chunk's error: the chunks not started are not run)
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in list(getattr(pool, "_processes", {}).values()):
+    def __init__(self, processes: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        cores = os.cpu_count() or 1
+        processes = max(1, min(processes, cores))
+        self._pool = ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=_chunk_worker, initargs=(max(1, cores // processes),))
+
+    def __call__(self, fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
+        try:
+            return list(self._pool.map(fn, *zip(*calls, strict=True)))
+        except BaseException:  # (an interrupt or a chunk's error: the chunks not started are not run)
+            self.stop()
+            raise
+
+    def stop(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for process in list((getattr(self._pool, "_processes", None) or {}).values()):
             process.terminate()
-        raise
-    pool.shutdown(wait=True)
-    return results
+
+    def __enter__(self) -> LocalChunks:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is None:
+            self._pool.shutdown(wait=True)
+        else:
+            self.stop()
+
+
+def local_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
+    """The calls in fresh processes of this machine, at most one per core; their results in order."""
+    calls = list(calls)
+    with LocalChunks(len(calls)) as chunks:
+        return chunks(fn, calls)
 
 
 @contextmanager
@@ -183,17 +205,23 @@ def check_submitit(cluster: str, parameters: dict[str, Any]) -> tuple[str, Any, 
 
 
 MapChunks = Callable[[Callable[..., Any], Iterable[tuple]], list[Any]]
-EXECUTORS: dict[str, MapChunks] = {"local": local_map, "ray": ray_map}
 SUBMITIT_CLUSTERS = {"slurm": "slurm", "local_submitit": "local"}  # eval.executor -> submitit's cluster
 
 
-def executor_for(name: str, parameters: dict[str, Any], runs_dir: Path) -> MapChunks:
-    """``eval.executor``'s map: the chunks' calls in, their results out, in order."""
-    if name in SUBMITIT_CLUSTERS:
+@contextmanager
+def chunk_map(name: str, parameters: dict[str, Any], runs_dir: Path, chunks: int) -> Iterator[MapChunks]:
+    """``eval.executor``'s map for a block of ``chunks``-way calls: the chunks' calls in, their
+    results out, in order. Local processes and a Ray connection are kept for the block."""
+    if name == "local":
+        with LocalChunks(chunks) as pool:
+            yield pool
+    elif name == "ray":
+        with ray_session():
+            yield ray_map
+    else:
         import functools
         import time
         import uuid
 
         folder = runs_dir.absolute() / "submitit" / (time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}")
-        return functools.partial(submitit_map, cluster=SUBMITIT_CLUSTERS[name], parameters=parameters, folder=folder)
-    return EXECUTORS[name]
+        yield functools.partial(submitit_map, cluster=SUBMITIT_CLUSTERS[name], parameters=parameters, folder=folder)

@@ -210,11 +210,11 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
     # written: the two overlap on two cores. A simulation error is recorded on a FAILED run.
     chunks = cfg.eval.chunks if command == "eval" else 1
     if chunks > 1:  # a Monte-Carlo split over processes or a cluster (auvctl.app.chunks)
-        from auvctl.app.chunks import executor_for
+        from auvctl.app.chunks import chunk_map
         from auvctl.evaluation import evaluate_chunked
 
-        map_chunks = executor_for(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir)
-        ev, error = _attempt(lambda: evaluate_chunked(scenario, controller, seeds, name, chunks, map_chunks))
+        with chunk_map(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir, chunks) as map_chunks:
+            ev, error = _attempt(lambda: evaluate_chunked(scenario, controller, seeds, name, chunks, map_chunks))
     else:
         ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
     with _figures(session, cfg, {name: ev.episode} if ev else {}) as log_figures:

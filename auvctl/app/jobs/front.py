@@ -40,7 +40,7 @@ import pandas as pd
 from auvctl.app.jobs.studies import local_file, open_storage
 from auvctl.control import build_controller
 from auvctl.errors import ConfigError
-from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number
+from auvctl.evaluation import Evaluation, evaluate, evaluate_gain_sets, json_number, split_seeds
 from auvctl.schema import controller_name
 from auvctl.sim import Scenario
 from auvctl.tracking import artifact_fetcher  # (in-process: the library's calls; jobs pass their session's)
@@ -204,16 +204,24 @@ def trial_outcome(ev: Evaluation, objectives: list[str]) -> tuple[list[float] | 
 
 
 def evaluate_gain_batch(cfg: Any, scenario: Scenario, params: list[dict[str, float]],
-                        seeds: list[int]) -> list[Evaluation]:
-    """Each gain set on ``controller`` over ``seeds``, all in one batched engine call."""
+                        seeds: list[int], map_chunks: Any = None) -> list[Evaluation]:
+    """Each gain set on ``controller`` over ``seeds``, all in one batched engine call; with
+    ``map_chunks`` (eval.chunks > 1: the eval executor's map), the gain sets split into
+    ``eval.chunks`` consecutive shares, a batched call each where the executor runs them."""
     controllers = [build_controller(dataclasses.replace(cfg.controller, **p), scenario) for p in params]  # fixed gains
-    return evaluate_gain_sets(scenario, controllers, [seeds] * len(controllers), cfg.controller.name, record=False)
+    name = cfg.controller.name
+    if map_chunks is None or cfg.eval.chunks < 2 or len(controllers) < 2:
+        return evaluate_gain_sets(scenario, controllers, [seeds] * len(controllers), name, record=False)
+    shares = split_seeds(list(range(len(controllers))), cfg.eval.chunks)  # (indices: any list splits alike)
+    calls = [(scenario, [controllers[i] for i in share], [seeds] * len(share), name, False) for share in shares]
+    return [ev for part in map_chunks(evaluate_gain_sets, calls) for ev in part]
 
 
 def search(cfg: Any, scenario: Scenario, stored: Any, n_trials: int, seeds: list[int],
-           progress: Any = None) -> None:
+           progress: Any = None, map_chunks: Any = None) -> None:
     """Add ``n_trials`` trials to ``stored``: batches of ``front.population`` asked from an
-    in-memory copy of the study, each batch one engine call, then written to the store."""
+    in-memory copy of the study, each batch one engine call (or ``eval.chunks`` calls through
+    ``map_chunks``: :func:`evaluate_gain_batch`), then written to the store."""
     import optuna
 
     space = search_space(cfg)
@@ -225,7 +233,7 @@ def search(cfg: Any, scenario: Scenario, stored: Any, n_trials: int, seeds: list
     while done < n_trials:
         t0 = time.perf_counter()
         asked = [work.ask(space) for _ in range(min(cfg.front.population, n_trials - done))]
-        evaluations = evaluate_gain_batch(cfg, scenario, [t.params for t in asked], seeds)
+        evaluations = evaluate_gain_batch(cfg, scenario, [t.params for t in asked], seeds, map_chunks)
         pruned = 0
         for trial, ev in zip(asked, evaluations, strict=True):
             values, kept = trial_outcome(ev, objectives)
@@ -362,7 +370,14 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
         config_record(container).write(run)
         if n_trials:
             t0 = time.perf_counter()
-            search(cfg, scenario, stored, n_trials, seeds, progress)
+            if cfg.eval.chunks > 1:  # each generation split over the eval executor's workers
+                from auvctl.app.chunks import chunk_map
+
+                with chunk_map(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir,
+                               cfg.eval.chunks) as map_chunks:
+                    search(cfg, scenario, stored, n_trials, seeds, progress, map_chunks)
+            else:
+                search(cfg, scenario, stored, n_trials, seeds, progress)
         references = evaluate_references(cfg, scenario, seeds, fetch)
         trials = stored.get_trials(deepcopy=False)
         table = front_table(trials, space, objectives)
