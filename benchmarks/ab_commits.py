@@ -52,6 +52,15 @@ def measure_cli(tree: Path, folder: str) -> dict[str, float]:
     return {"help_s": _timed(tree, ["--help"], folder), "compare_s": _timed(tree, ["compare", "--json"], folder)}
 
 
+def bootstrap_interval(values: list[float], draws: int = 10_000, seed: int = 0) -> list[float]:
+    """A bootstrap 95 % interval of the median of ``values`` (percentiles of resampled medians)."""
+    import random
+
+    rng = random.Random(seed)
+    medians = sorted(statistics.median(rng.choices(values, k=len(values))) for _ in range(draws))
+    return [round(medians[int(0.025 * draws)], 3), round(medians[int(0.975 * draws) - 1], 3)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--base", required=True, help="the commit to compare this working tree against")
@@ -75,10 +84,15 @@ def main() -> None:
                 print(f"round {r + 1}/{args.rounds} {name}: {runs[name][-1]}", file=sys.stderr, flush=True)
         keys = list(runs["new"][0])
         medians = {name: {k: statistics.median(m[k] for m in runs[name]) for k in keys} for name in trees}
+        paired = {k: [n[k] / b[k] for n, b in zip(runs["new"], runs["base"], strict=True)] for k in keys}
         print(json.dumps({
             "base": args.base, "bench": args.bench, "rounds": args.rounds,
             "runs": runs, "medians": medians,
             "new_over_base": {k: round(medians["new"][k] / medians["base"][k], 3) for k in keys},
+            # each round's new/base (the two ran back to back: drift cancels), their median and a
+            # bootstrap 95 % interval of that median: "within 5 %" holds where it lies in [0.95, 1.05]
+            "paired_median": {k: round(statistics.median(v), 3) for k, v in paired.items()},
+            "paired_median_95": {k: bootstrap_interval(v) for k, v in paired.items()},
         }, indent=1))
     finally:
         subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(base)], check=False)

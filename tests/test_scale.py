@@ -242,7 +242,7 @@ def test_a_submitit_job_killed_by_pid_fails_alone_and_the_sweep_waits_for_the_ot
     workdir = tmp_path / "job-killed"
     workdir.mkdir()
     auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4,5",
-                               "sim.duration=20", "eval.seeds=3000", "hydra/launcher=local_submitit", "--json"],
+                               "sim.duration=20", "eval.seeds=1000", "hydra/launcher=local_submitit", "--json"],
                               cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               start_new_session=True)
     try:
@@ -396,3 +396,49 @@ def test_eval_and_front_chunks_as_ray_tasks_equal_one_batched_call(tmp_path, ray
     alone = run(*front, "front.study=alone")["front"]
     split = run(*front, "front.study=split", "eval.chunks=2", "eval.executor=ray")["front"]
     assert split["trials"] == alone["trials"] and split["front"] == alone["front"]
+
+
+def test_sigterm_mid_tune_on_ray_fails_the_trials_in_flight(tmp_path, ray_head, server):
+    """SIGTERM to auvctl while Ray tasks run trials: the tasks are cancelled, their trials FAILED
+    by auvctl (a later tune could not tell: the workers' processes are Ray's, maybe elsewhere),
+    the tune run KILLED, no run RUNNING, exit 130."""
+    import optuna
+    from optuna.storages.journal import JournalFileBackend
+
+    address, env = ray_head
+    workdir = tmp_path / "tune-sigterm"
+    workdir.mkdir()
+    journal = tmp_path / "sigterm.journal"
+    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "20",
+                               "--study", "sigterm", "tune.executor=ray", f"tune.storage=journal:///{journal}",
+                               "sim.duration=20", "eval.seeds=400", "mlflow.log_figures=false",
+                               f"mlflow.tracking_uri={server}"], cwd=workdir, env={**env, "RAY_ADDRESS": address},
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    def trials(*states):
+        if not journal.is_file():
+            return []
+        study = optuna.load_study(study_name="sigterm",
+                                  storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal))))
+        return study.get_trials(deepcopy=False, states=states)
+
+    try:
+        deadline = time.monotonic() + 180
+        while len(trials(optuna.trial.TrialState.RUNNING)) < 2:  # both workers in a trial
+            assert auvctl.poll() is None and time.monotonic() < deadline, "no trial started"
+            time.sleep(0.3)
+        auvctl.send_signal(signal.SIGTERM)
+        _, err = auvctl.communicate(timeout=120)
+    finally:
+        if auvctl.poll() is None:
+            auvctl.kill()
+    assert auvctl.returncode == 130, err[-3000:]
+    assert not trials(optuna.trial.TrialState.RUNNING)
+    assert len(trials(optuna.trial.TrialState.FAIL)) >= 2
+    client = _client(server)
+    runs = client.search_runs([e.experiment_id for e in client.search_experiments()],
+                              "attributes.status = 'RUNNING'")
+    assert not runs, [r.info.run_name for r in runs]
+    tune_runs = [r for r in client.search_runs([e.experiment_id for e in client.search_experiments()])
+                 if r.data.tags.get("study") == "sigterm" and "mlflow.parentRunId" not in r.data.tags]
+    assert [r.info.status for r in tune_runs] == ["KILLED"]

@@ -187,6 +187,7 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
 
         def trial_value(trial: optuna.Trial, tracker: Any) -> float:
             trial.set_user_attr(OWNER_TAG, owner())  # a later tune fails the trial if this process dies with it
+            trial.set_user_attr(TUNE_RUN_ATTR, parent_id)  # (this command fails it if a Ray worker is lost with it)
             params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
             controller_cfg = dataclasses.replace(cfg.controller, **params)
             validate(controller_cfg, "controller.")
@@ -237,10 +238,11 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
                     worker_error = run_ray_workers(worker_study, open_store, trial_value, cfg.tune.workers,
                                                    cfg.n_trials, report_new)
                 finally:  # a task Ray killed mid-trial (a dead worker, or cancelled on an interrupt) left it open
+                    lost = fail_abandoned_trials(study, parent_id)  # (a later tune cannot: its owner is elsewhere)
                     ended = session.tracker.end_unfinished_children(uri, parent_id)
-                    if ended:
-                        console.print(f"auvctl: ended {len(ended)} trial run(s) a Ray worker left RUNNING, as "
-                                      f"KILLED: {', '.join(ended)}", soft_wrap=True)
+                    if lost or ended:
+                        console.print(f"auvctl: failed {len(lost)} trial(s) and ended {len(ended)} trial run(s) as "
+                                      "KILLED that a lost Ray worker left RUNNING", soft_wrap=True)
             else:
                 worker_error = run_workers(worker_study, open_store, trial_value, cfg.tune.workers, cfg.n_trials,
                                            progress)
@@ -314,6 +316,22 @@ def run_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], No
         return None
     codes = ", ".join(f"{p.name} exit {p.exitcode}" for p in procs if p.exitcode != 0)
     return f"tune worker failed ({codes}): {failed[0] if failed else 'killed'}"
+
+
+TUNE_RUN_ATTR = "auvctl_tune_run"  # a trial's user attribute: the tune run that asked for it
+
+
+def fail_abandoned_trials(study: Any, tune_run: str) -> list[int]:
+    """Fail the trials ``tune_run`` asked for that are still RUNNING once its workers are all
+    gone (cancelled, or dead with their node); their numbers."""
+    import optuna
+
+    lost = [t.number for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+            if t.user_attrs.get(TUNE_RUN_ATTR) == tune_run]
+    for number in lost:
+        with contextlib.suppress(Exception):  # (finished meanwhile: nothing to fail)
+            study.tell(number, state=optuna.trial.TrialState.FAIL)
+    return lost
 
 
 def absolute_storage(url: str) -> str:
