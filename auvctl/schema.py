@@ -457,7 +457,7 @@ class EvalSettings:
 
 
 DEFAULT_TRANSIENT_S = 2.0  # [s] eval.transient_s when null
-CHUNK_EXECUTORS = ("local", "ray", "slurm", "local_submitit")  # eval.executor: auvctl.app.chunks.executor_for
+CHUNK_EXECUTORS = ("local", "ray", "slurm", "local_submitit")  # eval.executor: auvctl.app.chunks.chunk_map
 
 
 def _check_transient(cfg: Any) -> Iterator[Violation]:

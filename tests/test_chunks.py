@@ -4,6 +4,8 @@ for seed, as one batched call."""
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,7 +64,8 @@ def test_chunks_as_submitit_jobs_equal_one_batched_call(tmp_path):
         chunked = evaluate_chunked(scenario, controller, cfg.eval.seed_list(), "iismc", 2, map_chunks)
     np.testing.assert_array_equal(chunked.batch.error_stats, whole.batch.error_stats)
     np.testing.assert_array_equal(chunked.batch.control_stats, whole.batch.control_stats)
-    assert len(list((tmp_path / "submitit").glob("*/*_result.pkl"))) == 2  # two jobs ran and answered
+    assert len(list((tmp_path / "submitit").glob("*/*_log.out"))) == 2  # two jobs ran (their pickles then removed)
+    assert not list((tmp_path / "submitit").glob("*/*.pkl"))
 
 
 def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
@@ -72,19 +75,24 @@ def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
     result = cli(*args, "eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.timeout_min=5")
     chunked = json.loads(result.stdout)["runs"][0]["controllers"]["smc"]
     assert chunked["summary"]["mean_std_12"] == plain["summary"]["mean_std_12"]
-    assert len(list((workdir / "runs" / "submitit").glob("*/*_result.pkl"))) == 2
+    assert len(list((workdir / "runs" / "submitit").glob("*/*_log.out"))) == 2
 
 
 @pytest.mark.parametrize(("override", "message"), [
     (("eval.chunks=0",), "eval.chunks=0: must be a count >= 1"),
+    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.timeout_min=ten"),
+     "eval.submitit={'timeout_min': 'ten'}: submitit refuses it"),
+    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.name=mine"),
+     "eval.submitit.name='mine': is auvctl's"),
     (("eval.executor=dask",), "eval.executor='dask': must be one of local, ray, slurm, local_submitit"),
     (("eval.chunks=2", "eval.executor=slurm"), "eval.executor='slurm': needs a SLURM cluster: srun is not on PATH"),
     (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.queue=x"),
      "eval.submitit={'queue': 'x'}: submitit refuses it: Parameter 'queue' need to be prefixed by an executor name"),
 ])
-def test_bad_chunking_is_refused_in_one_line(cli, workdir, override, message):
-    if "submitit" in " ".join(override):
+def test_bad_chunking_is_refused_in_one_line(cli, workdir, monkeypatch, override, message):
+    if "submitit" in " ".join(override) or "slurm" in " ".join(override):
         pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    monkeypatch.setenv("PATH", str(Path(sys.executable).parent))  # (no srun here, wherever this runs)
     before = sorted((workdir / "runs").rglob("*"))
     result = cli("eval", "--seeds", "3", *override)
     lines = [line for line in result.output.splitlines() if line.strip()]
@@ -108,11 +116,12 @@ def test_killing_auvctl_ends_its_submitit_chunk_jobs(tmp_path, signum):
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline, jobs = time.monotonic() + 120, []
-        while len(jobs) < 2:  # both jobs started
+        while len(jobs) < 2:  # both jobs started (not a job and its watcher, a fork with its command line)
             assert auvctl.poll() is None and time.monotonic() < deadline, "the chunk jobs never started"
             time.sleep(0.5)
-            jobs = subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True,
-                                  text=True).stdout.split()
+            found = subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True,
+                                   text=True).stdout.split()
+            jobs = [pid for pid in found if _parent(pid) not in found]
         time.sleep(1)  # into the kernel
         os.kill(auvctl.pid, signum)
         auvctl.wait(timeout=60)
@@ -154,3 +163,20 @@ def test_front_with_chunks_from_the_cli_equals_front_without(cli, workdir):
     chunked = json.loads(cli(*args, "front.study=chunked", "eval.chunks=2").stdout)["runs"][0]["front"]
     assert chunked["trials"] == plain["trials"] and len(plain["trials"]) == 8  # (the same sampler seed)
     assert chunked["front"] == plain["front"]
+
+
+def _parent(pid: str) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[1]
+    except (OSError, IndexError):
+        return ""
+
+
+def test_a_front_on_submitit_chunks_is_checked_before_any_run(cli, workdir, monkeypatch):
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    monkeypatch.setenv("PATH", str(Path(sys.executable).parent))
+    before = sorted((workdir / "runs").rglob("*"))
+    result = cli("front", "n_trials=4", "eval.chunks=2", "eval.executor=slurm")
+    assert result.exit_code == 2 and "eval.executor='slurm': needs a SLURM cluster" in result.output, result.output
+    assert sorted((workdir / "runs").rglob("*")) == before

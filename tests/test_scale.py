@@ -334,12 +334,27 @@ def test_tune_workers_as_ray_tasks_share_one_study(tmp_path, ray_head, server):
 
 def test_tune_workers_on_ray_need_a_tracking_server(tmp_path):
     pytest.importorskip("ray", reason="no Ray (pip install -e '.[ray]')")
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     done = subprocess.run([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "2",
                            "tune.executor=ray", "tune.storage=journal:///runs/optuna.journal"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+                          env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "tune.executor='ray': Ray workers log their trials to a tracking server" in \
         done.stderr, done.stderr
     assert not (tmp_path / "runs" / "mlflow.db").exists()
+
+
+def _sigterm_once(auvctl: subprocess.Popen, ready, what: str) -> str:
+    """SIGTERM to ``auvctl`` once ``ready()`` (within 180 s, else fail with ``what``); its stderr."""
+    try:
+        deadline = time.monotonic() + 180
+        while not ready():
+            assert auvctl.poll() is None and time.monotonic() < deadline, what
+            time.sleep(0.3)
+        auvctl.send_signal(signal.SIGTERM)
+        return auvctl.communicate(timeout=120)[1]
+    finally:
+        if auvctl.poll() is None:
+            auvctl.kill()
 
 
 def test_sigterm_to_auvctl_mid_ray_sweep_ends_the_runs_killed(tmp_path, ray_head, server):
@@ -354,16 +369,7 @@ def test_sigterm_to_auvctl_mid_ray_sweep_ends_the_runs_killed(tmp_path, ray_head
                                "sim.duration=20", "eval.seeds=3000", "hydra/launcher=ray_cluster",
                                f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}"],
                               cwd=workdir, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 180
-        while not _ray_job_pids():  # a job runs on the cluster
-            assert auvctl.poll() is None and time.monotonic() < deadline, "no job started"
-            time.sleep(0.3)
-        auvctl.send_signal(signal.SIGTERM)
-        _, err = auvctl.communicate(timeout=120)
-    finally:
-        if auvctl.poll() is None:
-            auvctl.kill()
+    err = _sigterm_once(auvctl, lambda: bool(_ray_job_pids()), "no job started on the cluster")
     assert auvctl.returncode == 130, err[-3000:]
     runs = [r for r in client.search_runs([e.experiment_id for e in client.search_experiments()])
             if r.info.run_id not in before]
@@ -422,16 +428,8 @@ def test_sigterm_mid_tune_on_ray_fails_the_trials_in_flight(tmp_path, ray_head, 
                                   storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal))))
         return study.get_trials(deepcopy=False, states=states)
 
-    try:
-        deadline = time.monotonic() + 180
-        while len(trials(optuna.trial.TrialState.RUNNING)) < 2:  # both workers in a trial
-            assert auvctl.poll() is None and time.monotonic() < deadline, "no trial started"
-            time.sleep(0.3)
-        auvctl.send_signal(signal.SIGTERM)
-        _, err = auvctl.communicate(timeout=120)
-    finally:
-        if auvctl.poll() is None:
-            auvctl.kill()
+    err = _sigterm_once(auvctl, lambda: len(trials(optuna.trial.TrialState.RUNNING)) >= 2,
+                        "the two workers never were in a trial at once")
     assert auvctl.returncode == 130, err[-3000:]
     assert not trials(optuna.trial.TrialState.RUNNING)
     assert len(trials(optuna.trial.TrialState.FAIL)) >= 2

@@ -88,11 +88,13 @@ def ray_session(init: dict[str, Any] | None = None) -> Iterator[Any]:
     started = not ray.is_initialized()
     if started:
         ours = signal.getsignal(signal.SIGTERM)
-        if init is None:
-            ray.init(address=os.environ.get("RAY_ADDRESS") or None, log_to_driver=False, include_dashboard=False)
-        else:
-            ray.init(**init)
-        signal.signal(signal.SIGTERM, ours)
+        try:
+            if init is None:
+                ray.init(address=os.environ.get("RAY_ADDRESS") or None, log_to_driver=False, include_dashboard=False)
+            else:
+                ray.init(**init)
+        finally:
+            signal.signal(signal.SIGTERM, ours)
     try:
         yield ray
     finally:
@@ -169,14 +171,17 @@ def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str
     n = len(calls)
     jobs = executor.map_array(_in_submitit_job, [threads] * n, [submitter] * n, [fn] * n, *zip(*calls, strict=True))
     try:
-        return [job.result() for job in jobs]
-    except BaseException:
+        results = [job.result() for job in jobs]
+    except BaseException:  # (the folder stays: the jobs' logs say what happened)
         for job in jobs:
             try:
                 job.cancel(check=False)
             except Exception:  # noqa: BLE001, S110 - finished or gone already
                 pass
         raise
+    for pickle in [*folder.glob("*_submitted.pkl"), *folder.glob("*_result.pkl")]:
+        pickle.unlink(missing_ok=True)  # the calls and their answers (a front's generations add up); logs stay
+    return results
 
 
 def check_submitit(cluster: str, parameters: dict[str, Any]) -> tuple[str, Any, str] | None:
@@ -195,12 +200,15 @@ def check_submitit(cluster: str, parameters: dict[str, Any]) -> tuple[str, Any, 
                 "node; local_submitit runs the same jobs here)")
     import submitit
 
+    if "name" in parameters:
+        return "eval.submitit.name", parameters["name"], "is auvctl's (its chunk jobs are named auvctl-chunk)"
     with tempfile.TemporaryDirectory() as folder:
         try:
             submitit.AutoExecutor(folder=folder, cluster="local").update_parameters(
                 **{**SUBMITIT_DEFAULTS, **parameters})
-        except (NameError, ValueError, TypeError) as exc:
-            return "eval.submitit", parameters, f"submitit refuses it: {str(exc).splitlines()[0]}"
+        except (NameError, ValueError, TypeError, AssertionError) as exc:  # (a wrong type: submitit asserts)
+            why = (str(exc).splitlines() or [""])[0] or f"a value of the wrong type ({type(exc).__name__})"
+            return "eval.submitit", parameters, f"submitit refuses it: {why}"
     return None
 
 

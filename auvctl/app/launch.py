@@ -374,11 +374,7 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
             _wait_for_submitit_jobs(sweep_dir, launcher)
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
-            # a job whose process died (killed, its node lost), or one an interrupt left on a cluster
-            ended = tracker.end_unfinished_children(uri, parent.run_id)
-            if ended:
-                typer.echo(f"auvctl: ended {len(ended)} job run(s) a dead or abandoned job process left RUNNING, "
-                           f"as KILLED: {', '.join(ended)}", err=True)
+            _end_abandoned_jobs(tracker, uri, parent.run_id)
         results = _collect_results(sweep_dir, jobs)
         summary = log_sweep_summary(parent, results, objective, training=COMMANDS[command].training)
     return results, parent.run_id, summary
@@ -411,6 +407,20 @@ def _quoted(value: str) -> str:
     return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
+def _end_abandoned_jobs(tracker: Tracker, uri: str, parent_run_id: str) -> None:
+    """End KILLED the job runs a dead job process (killed, its node lost), or an interrupt on a
+    cluster, left RUNNING. Best effort: a store that fails here must not hide what failed the sweep
+    (the next command ends what is left: auvctl.tracking.owner)."""
+    try:
+        ended = tracker.end_unfinished_children(uri, parent_run_id)
+    except Exception as exc:  # noqa: BLE001 - see the docstring
+        typer.echo(f"auvctl: could not end the sweep's unfinished job runs: {_first_line(exc)}", err=True)
+        return
+    if ended:
+        typer.echo(f"auvctl: ended {len(ended)} job run(s) a dead or abandoned job process left RUNNING, "
+                   f"as KILLED: {', '.join(ended)}", err=True)
+
+
 def _ray_for(command: str, job: list[str]) -> Any:
     """Ray started here as hydra-ray-launcher would (its init settings), before it: the plugin
     then joins it, and auvctl keeps its SIGTERM handler (see auvctl.app.chunks.ray_session)."""
@@ -421,6 +431,7 @@ def _ray_for(command: str, job: list[str]) -> Any:
 
 
 SUBMITIT_LAUNCHERS = ("local_submitit", "slurm")
+SLURM_POLL_S, UNKNOWN_POLLS = 10.0, 6  # a SLURM job unknown to sacct for a minute has ended
 
 
 def _died_without_result(exc: BaseException) -> bool:
@@ -448,11 +459,12 @@ def _wait_for_submitit_jobs(sweep_dir: Path, launcher: str) -> None:
     if launcher == "slurm":
         import submitit
 
-        for folder in folders:
-            try:
-                submitit.SlurmJob(folder.parent / "%j", folder.name).wait()
-            except Exception:  # noqa: BLE001, S110 - a job sacct no longer knows has ended
-                pass
+        jobs = [submitit.SlurmJob(folder.parent / "%j", folder.name) for folder in folders]
+        unknown = dict.fromkeys(range(len(jobs)), 0)
+        while jobs_left := [k for k, job in enumerate(jobs) if unknown[k] < UNKNOWN_POLLS and not job.done()]:
+            for k in jobs_left:  # a job sacct has forgotten stays UNKNOWN (submitit counts it not done)
+                unknown[k] = unknown[k] + 1 if jobs[k].state == "UNKNOWN" else 0
+            time.sleep(SLURM_POLL_S)
         return
     while any(pid_alive(int(f.name)) for f in folders if f.name.isdigit()):
         time.sleep(0.5)

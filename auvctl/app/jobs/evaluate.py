@@ -213,8 +213,11 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
         from auvctl.app.chunks import chunk_map
         from auvctl.evaluation import evaluate_chunked
 
-        with chunk_map(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir, chunks) as map_chunks:
-            ev, error = _attempt(lambda: evaluate_chunked(scenario, controller, seeds, name, chunks, map_chunks))
+        def chunked() -> Any:  # (an executor that cannot start, e.g. Ray unreachable, fails the run too)
+            with chunk_map(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir, chunks) as map_chunks:
+                return evaluate_chunked(scenario, controller, seeds, name, chunks, map_chunks)
+
+        ev, error = _attempt(chunked)
     else:
         ev, error = _attempt(lambda: evaluate(scenario, controller, seeds, name))
     with _figures(session, cfg, {name: ev.episode} if ev else {}) as log_figures:

@@ -146,6 +146,9 @@ def check_front(cfg: Any, scenario: Scenario | None = None, fetch: Fetch | None 
     ``front.save`` names is a completed trial of it (ConfigError otherwise, naming the key)."""
     import optuna
 
+    from auvctl.app.jobs.evaluate import check_chunks
+
+    check_chunks(cfg)  # (its generations go where eval.executor runs chunks)
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:

@@ -318,6 +318,7 @@ def run_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], No
     return f"tune worker failed ({codes}): {failed[0] if failed else 'killed'}"
 
 
+CANCEL_WAIT_S = 15.0  # the longest an interrupted tune waits for its cancelled Ray tasks to end
 TUNE_RUN_ATTR = "auvctl_tune_run"  # a trial's user attribute: the tune run that asked for it
 
 
@@ -339,7 +340,7 @@ def absolute_storage(url: str) -> str:
     local = local_file(url)
     if local is None or local.is_absolute():
         return url
-    return url[: len(url) - len(str(local))] + str(local.absolute())
+    return url[: url.index(":///") + 4] + str(local.absolute())
 
 
 class _TrialCounter:
@@ -359,8 +360,8 @@ def run_ray_workers(make_study: Callable[[int], Any], open_store: Callable[[Any]
     """:func:`run_workers` as Ray tasks on the cluster ``RAY_ADDRESS`` names (without it, a Ray
     instance of this machine, ended after): each logs its trials' runs straight to the tracking
     server; a shared counter (an actor) hands out exactly ``n_trials``; the trials are reported
-    here as they end (``report_new``, polled). An interrupt cancels the tasks (their trials' runs
-    are then ended KILLED by the caller, the trials failed by the next tune)."""
+    here as they end (``report_new``, polled). An interrupt cancels the tasks (the caller then
+    fails their trials and ends their runs KILLED)."""
     from auvctl.app.chunks import ray_session
     from auvctl.app.launch import job_mlflow_env
 
@@ -392,6 +393,8 @@ def _ray_workers(ray: Any, env: dict[str, str], make_study: Callable[[int], Any]
         for ref in pending:
             with contextlib.suppress(Exception):
                 ray.cancel(ref, force=True)
+        with contextlib.suppress(Exception):  # the tasks gone before their trials and runs are cleaned up
+            ray.wait(pending, num_returns=len(pending), timeout=CANCEL_WAIT_S)
         raise
 
 
