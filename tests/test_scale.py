@@ -17,6 +17,8 @@ from pathlib import Path
 import pytest
 from live import ray_env, start_mlflow, start_ray, stop_group
 
+from auvctl.app.session import pid_alive
+
 HERE = Path(__file__).resolve().parent
 JOBS = 8
 
@@ -213,7 +215,7 @@ def test_killing_auvctl_mid_submitit_sweep_ends_its_jobs_and_their_runs(tmp_path
         os.kill(auvctl.pid, signal.SIGKILL)
         auvctl.wait()
         deadline = time.monotonic() + 60
-        while any(_alive(int(pid)) for pid in jobs):
+        while any(pid_alive(int(pid)) for pid in jobs):
             assert time.monotonic() < deadline, "submitit's jobs outlived auvctl"
             time.sleep(0.5)
     finally:
@@ -290,14 +292,6 @@ def _running_children(store: Path) -> list[str]:
                 "WHERE runs.status = 'RUNNING' AND tags.key = 'mlflow.parentRunId'")]
     except sqlite3.Error:  # (not created yet)
         return []
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def test_tune_workers_as_ray_tasks_share_one_study(tmp_path, ray_head, server):
