@@ -80,13 +80,52 @@ def test_only_shows_one_law_and_its_legend(episodes):
         plots._pyplot().close(fig)
 
 
-def test_the_shares_balance_and_cover_every_figure(tmp_path):
-    shares = render.plan({"a": None, "b": None}, tmp_path, apart=("a", "b"))
+@pytest.mark.parametrize("figure", ["tracking_errors", "pose_tracking", "velocity_tracking", "trajectory_3d"])
+def test_the_views_drawn_once_are_the_files_a_full_draw_writes(episodes, tmp_path, figure):
+    """_save_views paints the laws' layers on one background; every pixel equals savefig's of
+    the overlay and of each law's view after _only (a 3-D axes takes the full draws)."""
+    import numpy as np
+    from PIL import Image
+
+    plt = plots._pyplot()
+    views = {law: tmp_path / "fast" / law / "f.png" for law in episodes}
+    (tmp_path / "fast").mkdir()
+    fig = plots.FIGURES[figure](episodes)
+    try:
+        plots._save_views(fig, tmp_path / "fast" / "f.png", views)
+    finally:
+        plt.close(fig)
+    expected = {None: tmp_path / "slow" / "f.png", **{law: tmp_path / "slow" / law / "f.png" for law in episodes}}
+    for law, to in expected.items():
+        fig = plots.FIGURES[figure](episodes)
+        try:
+            if law is not None:
+                plots._only(fig, law)
+            to.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(to, dpi=plots.DPI)
+        finally:
+            plt.close(fig)
+    drawn = {None: tmp_path / "fast" / "f.png", **views}
+    for law, to in expected.items():
+        a, b = np.asarray(Image.open(drawn[law])), np.asarray(Image.open(to))
+        assert a.shape == b.shape and np.array_equal(a, b), (figure, law, int((a != b).any(axis=-1).sum()))
+    laws = [np.asarray(Image.open(views[law])) for law in episodes]
+    assert not np.array_equal(laws[0], laws[1])  # each view is its own law's
+
+
+def test_the_shares_balance_and_cover_every_figure_drawn(episodes, tmp_path):
+    shares = render.plan(episodes, tmp_path, apart=("smc", "iismc"))
     assert len(shares) == render.RENDERERS
     figures = sorted(name for share in shares for _, _, names, _ in share for name in names)
     assert figures == sorted(plots.FIGURES)
     own = [apart for share in shares for _, _, names, apart in share if names[0] in plots.OWN_FIGURES]
-    assert own == [{"a": tmp_path / "0", "b": tmp_path / "1"}]
+    assert own == [{"smc": tmp_path / "0", "iismc": tmp_path / "1"}]
+    loads = [sum(render.COST[n] for _, _, names, _ in share for n in names) for share in shares]
+    assert max(loads) - min(loads) <= max(render.COST.values())
+    # without an estimate to show, the disturbance figure costs nothing and gets no share
+    fed = {name: dataclasses.replace(ep, tau_d_hat=ep.tau_d) for name, ep in episodes.items()}
+    fed_figures = {n for share in render.plan(fed, tmp_path) for _, _, names, _ in share for n in names}
+    assert fed_figures == set(plots.FIGURES) - {"disturbance_estimate"}
 
 
 @contextlib.contextmanager

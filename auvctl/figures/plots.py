@@ -16,6 +16,10 @@ if TYPE_CHECKING:
 POSE_LABELS = ("x [m]", "y [m]", "z [m]", "phi [rad]", "theta [rad]", "psi [rad]")
 VELOCITY_LABELS = ("u [m/s]", "v [m/s]", "w [m/s]", "p [rad/s]", "q [rad/s]", "r [rad/s]")
 ERROR_UNITS = CHANNEL_UNITS
+DPI = 100  # of every PNG
+# zlib level 1, not PIL's 6: half the encoding time (~40 ms against ~80 ms a figure here, ~10
+# figures a compare) for files ~15 % larger; the pixels are the same.
+PNG_OPTIONS = {"compress_level": 1}
 
 
 def _pyplot():
@@ -390,7 +394,7 @@ def save_figure(fig: Figure, path: Path) -> Path:
     plt = _pyplot()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=100)
+        fig.savefig(path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
     finally:
         plt.close(fig)
     return path
@@ -412,6 +416,16 @@ FIGURES = {
 OWN_FIGURES = ("tracking_errors",)
 
 
+def drawn_figures(episodes: dict[str, Episode]) -> tuple[str, ...]:
+    """The FIGURES that ``episodes`` (drawable ones) have something to show in."""
+    skipped = set()
+    if all(ep.gains is None for ep in episodes.values()):
+        skipped.add("gain_schedule")  # no tuned controller among them
+    if not _estimated(episodes):
+        skipped.add("disturbance_estimate")  # every law was handed the disturbance acting
+    return tuple(name for name in FIGURES if name not in skipped)
+
+
 def _drawable(episodes: dict[str, Episode]) -> dict[str, Episode]:
     return {name: ep for name, ep in episodes.items() if len(ep.t) > 1}
 
@@ -427,21 +441,71 @@ def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] 
     folder.mkdir(parents=True, exist_ok=True)
     plt = _pyplot()
     paths = []
+    drawn = drawn_figures(shown)
     for name in names or tuple(FIGURES):
-        if name == "gain_schedule" and all(ep.gains is None for ep in shown.values()):
-            continue  # no tuned controller among them
-        if name == "disturbance_estimate" and not _estimated(shown):
-            continue  # every law was handed the disturbance acting
+        if name not in drawn:
+            continue
         fig = FIGURES[name](shown)
         try:
             path = folder / f"{name}.png"
-            fig.savefig(path, dpi=100)
+            views = {law: where / f"{name}.png" for law, where in (apart or {}).items()
+                     if name in OWN_FIGURES and law in shown}
+            if views:
+                _save_views(fig, path, views)
+            else:
+                fig.savefig(path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
             paths.append(path)
-            for law, where in (apart or {}).items() if name in OWN_FIGURES else ():
-                if law in shown:
-                    _only(fig, law)
-                    where.mkdir(parents=True, exist_ok=True)
-                    fig.savefig(where / f"{name}.png", dpi=100)
         finally:
             plt.close(fig)
     return paths
+
+
+def _save_views(fig: Figure, path: Path, views: dict[str, Path]) -> None:
+    """``fig`` to ``path``, and the view of each law in ``views`` alone (:func:`_only`) to its file,
+    with the axes drawn once. Each axes' artists from the lowest z-order of its laws' up (the laws'
+    lines, a zero line over them, the spines, the legend) are left out of that one draw and painted
+    on a copy of it for each view, in the order a full draw paints them: every file is the one
+    ``savefig`` writes, pixel for pixel (tested), for about a third of the cost of a redraw."""
+    from matplotlib.image import imsave
+
+    if any(ax.name == "3d" for ax in fig.axes):  # a 3-D axes orders its artists by the view: drawn whole
+        fig.savefig(path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
+        for law, to in views.items():
+            _only(fig, law)
+            to.parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(to, dpi=DPI, pil_kwargs=PNG_OPTIONS)
+        return
+    fig.set_dpi(DPI)
+    layers = []  # per axes: its artists above the background, in a full draw's order
+    for ax in fig.axes:
+        children = ax.get_children()
+        laws = [a.get_zorder() for a in children if (a.get_gid() or "").startswith("law:")]
+        if laws:
+            floor = min(laws)
+            # sorted() is stable, as the Axes' own draw: equal z-orders keep get_children's order
+            top = sorted((a for a in children if a.get_zorder() >= floor), key=lambda a: a.get_zorder())
+            layers.append((ax, top))
+    for _, top in layers:
+        for artist in top:
+            artist.set_animated(True)
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+
+    def paint(to: Path) -> None:
+        canvas.restore_region(background)
+        for ax, _ in layers:
+            # the artists again: _only makes new legends (an animated old one is no longer a child)
+            for artist in sorted((a for a in ax.get_children() if a.get_animated()), key=lambda a: a.get_zorder()):
+                if artist.get_visible():
+                    ax.draw_artist(artist)
+        to.parent.mkdir(parents=True, exist_ok=True)
+        imsave(to, canvas.buffer_rgba(), format="png", dpi=DPI, pil_kwargs=PNG_OPTIONS)
+
+    paint(path)
+    for law, to in views.items():
+        _only(fig, law)
+        for ax, _ in layers:
+            if ax.get_legend() is not None:
+                ax.get_legend().set_animated(True)
+        paint(to)

@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from auvctl.figures.plots import OWN_FIGURES, _drawable, _pyplot, save_all
+from auvctl.figures.plots import OWN_FIGURES, _drawable, _pyplot, drawn_figures, save_all
 from auvctl.forked import can_fork, fork_server
 
 if TYPE_CHECKING:
@@ -46,18 +46,20 @@ def _save_work(work: Work) -> None:
         save_all(episodes, folder, names, apart)
 
 
-# Seconds to draw each figure here (three laws on one axes), and to draw it again with one law
-# alone (measured); the renderers' shares are balanced by them.
-COST = {"tracking_errors": 0.55, "gain_schedule": 0.5, "pose_tracking": 0.3, "disturbance_estimate": 0.3,
-        "velocity_tracking": 0.24, "thruster_commands": 0.2, "trajectory_3d": 0.15}
-REDRAW_COST = 0.17
+# Seconds to draw and save each figure here (three laws on one axes; medians of 5, 2026-12-17), and
+# to paint a law's view on the overlay's background (plots._save_views; 0.17 s drawn whole); the
+# renderers' shares are balanced by them.
+COST = {"tracking_errors": 0.5, "gain_schedule": 0.43, "disturbance_estimate": 0.31, "velocity_tracking": 0.3,
+        "pose_tracking": 0.29, "thruster_commands": 0.27, "trajectory_3d": 0.15}
+REDRAW_COST = 0.06
 RENDERERS = 2  # one per core here
 
 
 def plan(episodes: dict[str, Episode], folder: Path, apart: tuple[str, ...] = ()) -> list[Work]:
-    """The renderers' shares: every figure of ``episodes`` in ``folder``, and OWN_FIGURES of each
-    law named in ``apart`` alone in ``folder/<its index>`` (see :meth:`BackgroundFigures.own`),
-    longest first to the least loaded renderer."""
+    """The renderers' shares: every figure ``episodes`` draw (a figure with nothing to show costs
+    nothing, so it is left out) in ``folder``, and OWN_FIGURES of each law named in ``apart``
+    alone in ``folder/<its index>`` (see :meth:`BackgroundFigures.own`), longest first to the
+    least loaded renderer."""
     own = {name: folder / str(i) for i, name in enumerate(apart)}
 
     def cost(figure: str) -> float:
@@ -65,7 +67,7 @@ def plan(episodes: dict[str, Episode], folder: Path, apart: tuple[str, ...] = ()
 
     shares: list[Work] = [[] for _ in range(RENDERERS)]
     load = [0.0] * RENDERERS
-    for figure in sorted(COST, key=cost, reverse=True):
+    for figure in sorted(drawn_figures(episodes), key=cost, reverse=True):
         k = load.index(min(load))
         shares[k].append((episodes, folder, (figure,), own if figure in OWN_FIGURES else {}))
         load[k] += cost(figure)
