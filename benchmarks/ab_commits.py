@@ -70,7 +70,8 @@ def main() -> None:
     base = Path(tempfile.mkdtemp(prefix="auvctl-ab-")) / "base"
     subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(base), args.base], check=True)
     try:
-        (base / "auvctl" / "conf").symlink_to(base / "conf")
+        if not (base / "auvctl" / "conf").exists():  # commits before 2026-12-17 have no link
+            (base / "auvctl" / "conf").symlink_to(base / "conf")
         trees = {"base": base, "new": REPO}
         folders = {name: tempfile.mkdtemp(prefix=f"auvctl-ab-{name}-") for name in trees}
         if args.bench == "cli":

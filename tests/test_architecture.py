@@ -217,3 +217,29 @@ def test_the_state_walk_sees_globals_mutable_values_and_class_attributes():
     tree = ast.parse("import threading\n_a, b = threading.Event(), threading.Event()\nc = []\nLIMITS = {}\n"
                      "class K:\n    used = False\ndef f():\n    global g\n    g = 1\n    K.used = True\n")
     assert _module_state(tree, "m") == {"m._a", "m.b", "m.c", "m.g", "m.K"}
+
+
+def test_an_editable_install_builds_without_a_setuptools_warning(tmp_path):
+    """conf/ is linked in as auvctl/conf and every package lies under ".", so setuptools' PEP 660
+    build takes its plain .pth (no meta-path finder and no "Editable installation" warning)."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+
+    root = PACKAGE.parent
+    assert (root / "auvctl" / "conf").is_symlink() and (root / "auvctl" / "conf").resolve() == (root / "conf")
+    tree = tmp_path / "tree"
+    shutil.copytree(root, tree, symlinks=True,
+                    ignore=shutil.ignore_patterns(".git", ".venv", "runs", "build", "*.egg-info", "__pycache__"))
+    wheels = tmp_path / "wheels"
+    wheels.mkdir()
+    build = f"import setuptools.build_meta as b; print(b.build_editable({str(wheels)!r}))"
+    done = subprocess.run([sys.executable, "-W", "always", "-c", build], cwd=tree, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    said = done.stdout + done.stderr
+    assert "Editable installation" not in said and "meta path finder" not in said, said
+    assert not [line for line in said.splitlines() if "Warning" in line], said
+    pth = [n for n in zipfile.ZipFile(next(wheels.glob("*.whl"))).namelist() if n.endswith(".pth")]
+    assert pth, "the editable wheel has no .pth"
