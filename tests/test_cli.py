@@ -580,3 +580,37 @@ def test_a_sweeps_cfg_shows_its_first_jobs_composition(cli, workdir):
     assert result.exit_code == 0, result.output
     assert "(job 0 of 2: " in result.output and "lam: 3" in result.output and "lam: 4" not in result.output
     assert sorted((workdir / "runs").rglob("*")) == before
+
+
+@pytest.mark.parametrize("command, job_overrides, draws", [
+    ("simulate", [[]], True),
+    ("simulate", [["mlflow.log_figures=false"]], False),
+    ("simulate", [["++mlflow.log_figures=False"]], False),
+    ("simulate", [["mlflow.log_figures=false", "mlflow.log_figures=true"]], True),  # the last one holds
+    ("eval", [["mlflow.log_figures=false"], ["mlflow.log_figures=true"]], True),  # one job draws
+    ("compare", [["mlflow.log_figures=false", "controller.lam=2"]] * 2, False),
+    ("train", [[]], False),  # a command that never draws
+])
+def test_the_figure_server_starts_only_where_a_job_may_draw(command, job_overrides, draws):
+    from auvctl.app.launch import draws_figures
+
+    assert draws_figures(command, job_overrides) is draws
+
+
+def test_a_run_without_figures_forks_no_figure_server(cli, monkeypatch):
+    """matplotlib's import (~0.5 s of CPU) is not paid by a command whose figures are off."""
+    from auvctl.figures import render
+
+    started = []
+    real = render.figure_server
+
+    def counted():
+        started.append(True)
+        return real()
+
+    monkeypatch.setattr(render, "figure_server", counted)
+    parse(cli("simulate", "sim.duration=0.2", "mlflow.log_figures=false", "mlflow.log_timeseries=false", "--json"))
+    assert started == []
+    report = parse(cli("simulate", "sim.duration=0.2", "mlflow.log_timeseries=false", "--json"))
+    assert started == [True]
+    assert report["runs"][0]["status"] == "completed"

@@ -149,11 +149,25 @@ def _exit_if_orphaned() -> None:
         os._exit(EXIT_INTERRUPTED)
 
 
+def draws_figures(command: str, jobs: list[list[str]]) -> bool:
+    """Whether some job of ``command`` may draw: a command that draws, unless every job's command
+    line switches figures off (its last ``mlflow.log_figures`` is false). A preset that switches
+    them off still gets the server: it costs only matplotlib's import, ~0.5 s of CPU."""
+    if not COMMANDS[command].figures:
+        return False
+
+    def switched_off(job: list[str]) -> bool:
+        values = [o.partition("=")[2] for o in job if o.lstrip("+~").partition("=")[0] == "mlflow.log_figures"]
+        return bool(values) and values[-1].strip().lower() == "false"
+
+    return not all(switched_off(job) for job in jobs)
+
+
 @contextmanager
-def _figure_server(command: str) -> Iterator[FigureServer | None]:
+def _figure_server(draws: bool) -> Iterator[FigureServer | None]:
     """A figure server for the commands that draw (imported after the tracking process forked:
     auvctl.figures pulls in numpy)."""
-    if not COMMANDS[command].figures:
+    if not draws:
         yield None
         return
     from auvctl.figures.render import figure_server
@@ -228,7 +242,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         # MLflow and matplotlib load in forked processes while this one composes and simulates.
         # pandas (and numpy) first: the three processes all need it; imported once, shared.
         import pandas  # noqa: F401
-        with Tracker.forked(interrupt) as tracker, _figure_server(command) as figures, _stdout_kept_for(as_json):
+        draws = draws_figures(command, jobs)
+        with Tracker.forked(interrupt) as tracker, _figure_server(draws) as figures, _stdout_kept_for(as_json):
             session = Session(command, tracker, debug, figures=figures)
             configs = check_jobs(command, jobs, tracker)
             uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
