@@ -10,6 +10,7 @@ STAMP := $(VENV)/.installed
 .PHONY: install demo test test-fast lint bench policy clean
 
 $(STAMP): pyproject.toml
+	@test -f auvctl/conf/compare.yaml || { echo "auvctl/conf must be the link to conf/ that git checks out; in a checkout without symlinks (core.symlinks=false, a zip) run: git config core.symlinks true && git checkout -- auvctl/conf"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q --upgrade pip setuptools wheel
 	$(BIN)/python -m pip install $(PIP_FLAGS) -q "$(TORCH_SPEC)"

@@ -221,17 +221,21 @@ def test_the_state_walk_sees_globals_mutable_values_and_class_attributes():
 
 def test_an_editable_install_builds_without_a_setuptools_warning(tmp_path):
     """conf/ is linked in as auvctl/conf and every package lies under ".", so setuptools' PEP 660
-    build takes its plain .pth (no meta-path finder and no "Editable installation" warning)."""
+    build takes its plain .pth (no meta-path finder and no "Editable installation" warning).
+    The price: the checkout's root is on sys.path in its environment (tests/, examples/ import)."""
     import shutil
     import subprocess
     import sys
     import zipfile
 
     root = PACKAGE.parent
-    assert (root / "auvctl" / "conf").is_symlink() and (root / "auvctl" / "conf").resolve() == (root / "conf")
+    link = root / "auvctl" / "conf"
+    assert link.is_symlink() and link.resolve() == (root / "conf").resolve()
     tree = tmp_path / "tree"
-    shutil.copytree(root, tree, symlinks=True,
-                    ignore=shutil.ignore_patterns(".git", ".venv", "runs", "build", "*.egg-info", "__pycache__"))
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True, text=True, check=True)
+    for name in filter(None, tracked.stdout.split("\0")):  # the files a clone has, nothing built or run
+        (tree / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(root / name, tree / name, follow_symlinks=False)
     wheels = tmp_path / "wheels"
     wheels.mkdir()
     build = f"import setuptools.build_meta as b; print(b.build_editable({str(wheels)!r}))"
@@ -239,7 +243,9 @@ def test_an_editable_install_builds_without_a_setuptools_warning(tmp_path):
                           timeout=300)
     assert done.returncode == 0, done.stderr
     said = done.stdout + done.stderr
-    assert "Editable installation" not in said and "meta path finder" not in said, said
-    assert not [line for line in said.splitlines() if "Warning" in line], said
-    pth = [n for n in zipfile.ZipFile(next(wheels.glob("*.whl"))).namelist() if n.endswith(".pth")]
-    assert pth, "the editable wheel has no .pth"
+    for warning in ("Editable installation", "meta path finder", "SetuptoolsDeprecationWarning"):
+        assert warning not in said, said
+    wheel = zipfile.ZipFile(next(wheels.glob("*.whl")))
+    assert not [n for n in wheel.namelist() if "finder" in n], wheel.namelist()
+    (pth,) = [n for n in wheel.namelist() if n.endswith(".pth")]
+    assert wheel.read(pth).decode().strip() == str(tree)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -80,37 +81,78 @@ def test_only_shows_one_law_and_its_legend(episodes):
         plots._pyplot().close(fig)
 
 
-@pytest.mark.parametrize("figure", ["tracking_errors", "pose_tracking", "velocity_tracking", "trajectory_3d"])
-def test_the_views_drawn_once_are_the_files_a_full_draw_writes(episodes, tmp_path, figure):
+@pytest.mark.parametrize("figure, settings, one_pass", [
+    ("tracking_errors", {}, True),  # the one a compare's children carry
+    ("pose_tracking", {}, True),
+    ("velocity_tracking", {}, True),
+    ("tracking_errors", {"image.origin": "lower"}, True),  # the canvas is written as it lies
+    ("tracking_errors", {"savefig.facecolor": "0.9"}, False),  # savefig's own settings: drawn whole
+    ("trajectory_3d", {}, False),  # a 3-D axes orders its artists by the view: drawn whole
+])
+def test_the_views_drawn_once_are_the_files_a_full_draw_writes(episodes, tmp_path, figure, settings, one_pass):
     """_save_views paints the laws' layers on one background; every pixel equals savefig's of
-    the overlay and of each law's view after _only (a 3-D axes takes the full draws)."""
-    import numpy as np
+    the overlay and of each law's view after _only, and the figure draws whole afterwards."""
+    import matplotlib
     from PIL import Image
 
     plt = plots._pyplot()
     views = {law: tmp_path / "fast" / law / "f.png" for law in episodes}
     (tmp_path / "fast").mkdir()
-    fig = plots.FIGURES[figure](episodes)
-    try:
-        plots._save_views(fig, tmp_path / "fast" / "f.png", views)
-    finally:
-        plt.close(fig)
     expected = {None: tmp_path / "slow" / "f.png", **{law: tmp_path / "slow" / law / "f.png" for law in episodes}}
-    for law, to in expected.items():
+    with matplotlib.rc_context(settings):
         fig = plots.FIGURES[figure](episodes)
         try:
-            if law is not None:
-                plots._only(fig, law)
-            to.parent.mkdir(parents=True, exist_ok=True)
-            fig.savefig(to, dpi=plots.DPI)
+            assert plots._paintable(fig) is one_pass
+            plots._save_views(fig, tmp_path / "fast" / "f.png", views)
+            assert not [a for a in fig.findobj() if a.get_animated()]  # nothing left out of a later draw
         finally:
             plt.close(fig)
+        for law, to in expected.items():
+            fig = plots.FIGURES[figure](episodes)
+            try:
+                if law is not None:
+                    plots._only(fig, law)
+                to.parent.mkdir(parents=True, exist_ok=True)
+                fig.savefig(to, dpi=plots.DPI)
+            finally:
+                plt.close(fig)
     drawn = {None: tmp_path / "fast" / "f.png", **views}
     for law, to in expected.items():
         a, b = np.asarray(Image.open(drawn[law])), np.asarray(Image.open(to))
         assert a.shape == b.shape and np.array_equal(a, b), (figure, law, int((a != b).any(axis=-1).sum()))
     laws = [np.asarray(Image.open(views[law])) for law in episodes]
     assert not np.array_equal(laws[0], laws[1])  # each view is its own law's
+
+
+def test_a_figure_title_over_the_axes_is_painted_after_them(episodes, tmp_path):
+    """The figure's own artists come after every axes in a full draw: a title overlapping the
+    top axes, and a figure legend, are painted after the laws' layers, as savefig paints them."""
+    from PIL import Image
+
+    plt = plots._pyplot()
+
+    def drawn() -> Any:
+        fig = plots.tracking_errors(episodes)
+        fig.suptitle("an overlapping title", y=0.93, fontsize=40)
+        fig.legend(*fig.axes[0].get_legend_handles_labels(), loc="center")
+        return fig
+
+    fig = drawn()
+    try:
+        assert plots._paintable(fig)
+        plots._save_views(fig, tmp_path / "fast.png", {"iismc": tmp_path / "fast-iismc.png"})
+    finally:
+        plt.close(fig)
+    for law, to in ((None, tmp_path / "slow.png"), ("iismc", tmp_path / "slow-iismc.png")):
+        fig = drawn()
+        try:
+            if law is not None:
+                plots._only(fig, law)
+            fig.savefig(to, dpi=plots.DPI)
+        finally:
+            plt.close(fig)
+    for fast, slow in (("fast.png", "slow.png"), ("fast-iismc.png", "slow-iismc.png")):
+        assert np.array_equal(np.asarray(Image.open(tmp_path / fast)), np.asarray(Image.open(tmp_path / slow))), fast
 
 
 def test_the_shares_balance_and_cover_every_figure_drawn(episodes, tmp_path):
@@ -120,8 +162,15 @@ def test_the_shares_balance_and_cover_every_figure_drawn(episodes, tmp_path):
     assert figures == sorted(plots.FIGURES)
     own = [apart for share in shares for _, _, names, apart in share if names[0] in plots.OWN_FIGURES]
     assert own == [{"smc": tmp_path / "0", "iismc": tmp_path / "1"}]
-    loads = [sum(render.COST[n] for _, _, names, _ in share for n in names) for share in shares]
-    assert max(loads) - min(loads) <= max(render.COST.values())
+    # the costlier share within 10 % of the best split of these figures over two renderers
+    def cost(name: str) -> float:
+        return render.COST[name] + (2 * render.REDRAW_COST if name in plots.OWN_FIGURES else 0.0)
+
+    loads = [sum(cost(n) for _, _, names, _ in share for n in names) for share in shares]
+    drawn = plots.drawn_figures(episodes)
+    best = min(max(sum(cost(n) for i, n in enumerate(drawn) if mask >> i & 1),
+                   sum(cost(n) for i, n in enumerate(drawn) if not mask >> i & 1)) for mask in range(2 ** len(drawn)))
+    assert max(loads) <= 1.1 * best, (loads, best)
     # without an estimate to show, the disturbance figure costs nothing and gets no share
     fed = {name: dataclasses.replace(ep, tau_d_hat=ep.tau_d) for name, ep in episodes.items()}
     fed_figures = {n for share in render.plan(fed, tmp_path) for _, _, names, _ in share for n in names}

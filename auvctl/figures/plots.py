@@ -39,11 +39,12 @@ def _law(name: str) -> str:
 def _only(fig: Figure, name: str) -> None:
     """Show law ``name``'s artists alone (the others' hidden, the legends redrawn without them),
     on the same axes as the figure of every law: one law's figures line up side by side."""
-    for artist in fig.findobj(lambda a: (a.get_gid() or "").startswith("law:")):
+    laws = fig.findobj(lambda a: (a.get_gid() or "").startswith("law:"))
+    for artist in laws:
         artist.set_visible(artist.get_gid() == _law(name))
     for ax in fig.axes:
         legend = ax.get_legend()
-        if legend is None:
+        if legend is None or not any(a.axes is ax for a in laws):  # a legend of no law's stays as it is
             continue
         handles, labels = ax.get_legend_handles_labels()
         shown = [(h, lab) for h, lab in zip(handles, labels, strict=True) if h.get_visible()]
@@ -463,49 +464,90 @@ def save_all(episodes: dict[str, Episode], folder: Path, names: tuple[str, ...] 
 def _save_views(fig: Figure, path: Path, views: dict[str, Path]) -> None:
     """``fig`` to ``path``, and the view of each law in ``views`` alone (:func:`_only`) to its file,
     with the axes drawn once. Each axes' artists from the lowest z-order of its laws' up (the laws'
-    lines, a zero line over them, the spines, the legend) are left out of that one draw and painted
-    on a copy of it for each view, in the order a full draw paints them: every file is the one
-    ``savefig`` writes, pixel for pixel (tested), for about a third of the cost of a redraw."""
+    lines, a zero line over them, the spines, the legend), and the figure's own (its title), are
+    left out of that one draw and painted on a copy of it for each view, in the order a full draw
+    paints them: every file is the one ``savefig`` writes, pixel for pixel (tested), for about a
+    third of the cost of a redraw. A figure that one pass cannot reproduce is drawn whole."""
+    if not _paintable(fig):
+        _save_views_whole(fig, path, views)
+        return
     from matplotlib.image import imsave
 
-    if any(ax.name == "3d" for ax in fig.axes):  # a 3-D axes orders its artists by the view: drawn whole
-        fig.savefig(path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
-        for law, to in views.items():
-            _only(fig, law)
-            to.parent.mkdir(parents=True, exist_ok=True)
-            fig.savefig(to, dpi=DPI, pil_kwargs=PNG_OPTIONS)
-        return
-    fig.set_dpi(DPI)
-    layers = []  # per axes: its artists above the background, in a full draw's order
+    dpi = fig.get_dpi()
+    layers = []  # per axes: its artists above the background
     for ax in fig.axes:
-        children = ax.get_children()
+        children = [a for a in ax.get_children() if a is not ax.patch]  # the patch: always first, as Axes.draw
         laws = [a.get_zorder() for a in children if (a.get_gid() or "").startswith("law:")]
         if laws:
-            floor = min(laws)
-            # sorted() is stable, as the Axes' own draw: equal z-orders keep get_children's order
-            top = sorted((a for a in children if a.get_zorder() >= floor), key=lambda a: a.get_zorder())
-            layers.append((ax, top))
-    for _, top in layers:
-        for artist in top:
+            layers.append((ax, [a for a in children if a.get_zorder() >= min(laws)]))
+    # the figure's own artists (suptitle, a figure legend) come after every axes in Figure.draw
+    above = [a for a in fig.get_children() if a is not fig.patch and a not in fig.axes]
+    animated = [a for _, top in layers for a in top] + above
+    try:
+        fig.set_dpi(DPI)
+        for artist in animated:
             artist.set_animated(True)
-    canvas = fig.canvas
-    canvas.draw()
-    background = canvas.copy_from_bbox(fig.bbox)
+        canvas = fig.canvas
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
 
-    def paint(to: Path) -> None:
-        canvas.restore_region(background)
-        for ax, _ in layers:
-            # the artists again: _only makes new legends (an animated old one is no longer a child)
-            for artist in sorted((a for a in ax.get_children() if a.get_animated()), key=lambda a: a.get_zorder()):
+        def paint(to: Path) -> None:
+            canvas.restore_region(background)
+            for ax, _ in layers:
+                # asked again, not kept: _only makes new legends (the old one is no longer a child).
+                # sorted() is stable, as the Axes' own draw: equal z-orders keep get_children's order
+                for artist in sorted((a for a in ax.get_children() if a.get_animated()), key=_zorder):
+                    if artist.get_visible():
+                        ax.draw_artist(artist)
+            for artist in sorted(above, key=_zorder):
                 if artist.get_visible():
-                    ax.draw_artist(artist)
-        to.parent.mkdir(parents=True, exist_ok=True)
-        imsave(to, canvas.buffer_rgba(), format="png", dpi=DPI, pil_kwargs=PNG_OPTIONS)
+                    fig.draw_artist(artist)
+            to.parent.mkdir(parents=True, exist_ok=True)
+            imsave(to, canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI, pil_kwargs=PNG_OPTIONS)
 
-    paint(path)
+        paint(path)
+        for law, to in views.items():
+            _only(fig, law)
+            for ax, _ in layers:
+                if ax.get_legend() is not None:
+                    ax.get_legend().set_animated(True)
+            paint(to)
+    finally:  # the figure draws whole again afterwards
+        for ax in fig.axes:
+            for artist in [*ax.get_children(), *animated]:
+                artist.set_animated(False)
+        fig.set_dpi(dpi)
+
+
+def _zorder(artist: Any) -> float:
+    return artist.get_zorder()
+
+
+# savefig's settings the one-pass views reproduce only at their defaults (the canvas is the file)
+_SAVEFIG_DEFAULTS = {"savefig.bbox": (None, "standard"), "savefig.transparent": (False,),
+                     "savefig.facecolor": ("auto",), "savefig.edgecolor": ("auto",),
+                     "savefig.orientation": ("portrait",)}
+
+
+def _paintable(fig: Figure) -> bool:
+    """Whether one draw plus painted layers gives savefig's pixels: 2-D axes that do not overlap
+    (a later or twin axes would be painted over), each with its frame and axis on, and savefig's
+    settings at their defaults."""
+    import matplotlib
+
+    if any(matplotlib.rcParams[key] not in allowed for key, allowed in _SAVEFIG_DEFAULTS.items()):
+        return False
+    boxes = []
+    for ax in fig.axes:
+        if ax.name != "rectilinear" or not (ax.axison and ax.get_frame_on()):
+            return False
+        boxes.append(ax.get_position())
+    return not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+
+def _save_views_whole(fig: Figure, path: Path, views: dict[str, Path]) -> None:
+    fig.savefig(path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
     for law, to in views.items():
         _only(fig, law)
-        for ax, _ in layers:
-            if ax.get_legend() is not None:
-                ax.get_legend().set_animated(True)
-        paint(to)
+        to.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(to, dpi=DPI, pil_kwargs=PNG_OPTIONS)
