@@ -293,3 +293,40 @@ def test_the_disturbance_figure_needs_a_law_not_handed_the_disturbance(episodes,
     assert "disturbance_estimate.png" not in _names(plots.save_all(fed, tmp_path / "fed"))
     drawn = _names(plots.save_all({"iismc": episodes["iismc"]}, tmp_path / "observed"))
     assert "disturbance_estimate.png" in drawn
+
+
+@pytest.mark.parametrize("change, one_pass", [("twin", False), ("frameless", False), ("inset", True)])
+def test_other_axes_layouts_are_still_savefigs_files(episodes, tmp_path, change, one_pass):
+    """A twin axes would be painted over by the layers under it, an axes without its frame would
+    get spines painted: those figures are drawn whole. An inset is a child of its axes, above the
+    laws' lines, so it is painted in its layer. Every file is savefig's either way."""
+    from PIL import Image
+
+    plt = plots._pyplot()
+
+    def drawn() -> Any:
+        fig = plots.tracking_errors(episodes)
+        if change == "twin":
+            fig.axes[0].twinx().plot([0, 1], [0, 1], "k:")
+        elif change == "inset":
+            fig.axes[0].inset_axes([0.6, 0.1, 0.3, 0.3]).plot([0, 1], [1, 0])
+        else:
+            fig.axes[1].set_frame_on(False)
+        return fig
+
+    fig = drawn()
+    try:
+        assert plots._paintable(fig) is one_pass
+        plots._save_views(fig, tmp_path / "fast.png", {"smc": tmp_path / "fast-smc.png"})
+    finally:
+        plt.close(fig)
+    for law, to in ((None, tmp_path / "slow.png"), ("smc", tmp_path / "slow-smc.png")):
+        fig = drawn()
+        try:
+            if law is not None:
+                plots._only(fig, law)
+            fig.savefig(to, dpi=plots.DPI)
+        finally:
+            plt.close(fig)
+    for fast, slow in (("fast.png", "slow.png"), ("fast-smc.png", "slow-smc.png")):
+        assert np.array_equal(np.asarray(Image.open(tmp_path / fast)), np.asarray(Image.open(tmp_path / slow))), fast
