@@ -124,12 +124,33 @@ def test_the_views_drawn_once_are_the_files_a_full_draw_writes(episodes, tmp_pat
     assert not np.array_equal(laws[0], laws[1])  # each view is its own law's
 
 
-def test_a_figure_title_over_the_axes_is_painted_after_them(episodes, tmp_path):
-    """The figure's own artists come after every axes in a full draw: a title overlapping the
-    top axes, and a figure legend, are painted after the laws' layers, as savefig paints them."""
+def _views_equal_savefigs(drawn: Any, law: str, tmp_path, one_pass: bool) -> None:
+    """The overlay and ``law``'s view of the figure ``drawn()`` makes, written by _save_views (in
+    one pass or whole, as ``one_pass`` says), are pixel for pixel the files savefig writes."""
     from PIL import Image
 
     plt = plots._pyplot()
+    fig = drawn()
+    try:
+        assert plots._paintable(fig) is one_pass
+        plots._save_views(fig, tmp_path / "fast.png", {law: tmp_path / "fast-law.png"})
+    finally:
+        plt.close(fig)
+    for only, to in ((None, tmp_path / "slow.png"), (law, tmp_path / "slow-law.png")):
+        fig = drawn()
+        try:
+            if only is not None:
+                plots._only(fig, only)
+            fig.savefig(to, dpi=plots.DPI)
+        finally:
+            plt.close(fig)
+    for fast, slow in (("fast.png", "slow.png"), ("fast-law.png", "slow-law.png")):
+        assert np.array_equal(np.asarray(Image.open(tmp_path / fast)), np.asarray(Image.open(tmp_path / slow))), fast
+
+
+def test_a_figure_title_over_the_axes_is_painted_after_them(episodes, tmp_path):
+    """The figure's own artists come after every axes in a full draw: a title overlapping the
+    top axes, and a figure legend, are painted after the laws' layers, as savefig paints them."""
 
     def drawn() -> Any:
         fig = plots.tracking_errors(episodes)
@@ -137,22 +158,7 @@ def test_a_figure_title_over_the_axes_is_painted_after_them(episodes, tmp_path):
         fig.legend(*fig.axes[0].get_legend_handles_labels(), loc="center")
         return fig
 
-    fig = drawn()
-    try:
-        assert plots._paintable(fig)
-        plots._save_views(fig, tmp_path / "fast.png", {"iismc": tmp_path / "fast-iismc.png"})
-    finally:
-        plt.close(fig)
-    for law, to in ((None, tmp_path / "slow.png"), ("iismc", tmp_path / "slow-iismc.png")):
-        fig = drawn()
-        try:
-            if law is not None:
-                plots._only(fig, law)
-            fig.savefig(to, dpi=plots.DPI)
-        finally:
-            plt.close(fig)
-    for fast, slow in (("fast.png", "slow.png"), ("fast-iismc.png", "slow-iismc.png")):
-        assert np.array_equal(np.asarray(Image.open(tmp_path / fast)), np.asarray(Image.open(tmp_path / slow))), fast
+    _views_equal_savefigs(drawn, "iismc", tmp_path, one_pass=True)
 
 
 def test_the_shares_balance_and_cover_every_figure_drawn(episodes, tmp_path):
@@ -300,9 +306,6 @@ def test_other_axes_layouts_are_still_savefigs_files(episodes, tmp_path, change,
     """A twin axes would be painted over by the layers under it, an axes without its frame would
     get spines painted: those figures are drawn whole. An inset is a child of its axes, above the
     laws' lines, so it is painted in its layer. Every file is savefig's either way."""
-    from PIL import Image
-
-    plt = plots._pyplot()
 
     def drawn() -> Any:
         fig = plots.tracking_errors(episodes)
@@ -314,19 +317,4 @@ def test_other_axes_layouts_are_still_savefigs_files(episodes, tmp_path, change,
             fig.axes[1].set_frame_on(False)
         return fig
 
-    fig = drawn()
-    try:
-        assert plots._paintable(fig) is one_pass
-        plots._save_views(fig, tmp_path / "fast.png", {"smc": tmp_path / "fast-smc.png"})
-    finally:
-        plt.close(fig)
-    for law, to in ((None, tmp_path / "slow.png"), ("smc", tmp_path / "slow-smc.png")):
-        fig = drawn()
-        try:
-            if law is not None:
-                plots._only(fig, law)
-            fig.savefig(to, dpi=plots.DPI)
-        finally:
-            plt.close(fig)
-    for fast, slow in (("fast.png", "slow.png"), ("fast-smc.png", "slow-smc.png")):
-        assert np.array_equal(np.asarray(Image.open(tmp_path / fast)), np.asarray(Image.open(tmp_path / slow))), fast
+    _views_equal_savefigs(drawn, "smc", tmp_path, one_pass)
