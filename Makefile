@@ -7,7 +7,7 @@ PIP_FLAGS ?= --disable-pip-version-check
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-fast lint bench policy clean
+.PHONY: install demo test test-live test-all test-fast lint bench policy clean
 
 $(STAMP): pyproject.toml
 	@test -f auvctl/conf/compare.yaml || { echo "auvctl/conf must be the link to conf/ that git checks out; in a checkout without symlinks (core.symlinks=false, a zip) run: git config core.symlinks true && git checkout -- auvctl/conf"; exit 1; }
@@ -29,11 +29,23 @@ demo: install
 	@echo "Results: MLflow store runs/mlflow.db, artifacts in runs/artifacts, Hydra outputs in runs/outputs."
 	@echo "Open the UI with: $(BIN)/auvctl ui   (then http://127.0.0.1:5000)"
 
+# Everything but the live tier (~8 min here, 2 cores): physics, configs, every command through the
+# CLI in process, its runs in MLflow, figures, reports, bad input.
 test: install
+	$(BIN)/python -m pytest -q -m "not live"
+
+# The live tier (~12 min here): auvctl processes killed (-9), signalled and raced on a fresh store,
+# a full and a read-only disk, parallel workers and launchers (joblib, submitit, a live Ray head),
+# a live `mlflow server`, the MLflow UI in Chromium. Tests marked @pytest.mark.live (pyproject.toml).
+test-live: install
+	$(BIN)/python -m pytest -q -m live
+
+# Both tiers in one session: what CI runs (.ci/run).
+test-all: install
 	$(BIN)/python -m pytest -q
 
 # The inner loop: the model's physics, the integrator, scenarios, metrics, every config option
-# and the import direction (~50 s here); `make test` runs everything.
+# and the import direction (~50 s here); `make test` runs more, `make test-all` everything.
 FAST_TESTS := tests/test_vehicle.py tests/test_integrator.py tests/test_scenario.py tests/test_metrics.py \
 	tests/test_config.py tests/test_architecture.py
 test-fast: install

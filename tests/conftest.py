@@ -42,3 +42,20 @@ def cli(workdir, monkeypatch):
         return runner.invoke(app, list(args), catch_exceptions=False)
 
     return invoke
+
+
+@pytest.fixture()
+def cli_in(monkeypatch):
+    """``cli_in(folder, "simulate", ...)``: as ``cli``, in ``folder`` (a fresh store, a spoilt one)."""
+    from typer.testing import CliRunner
+
+    from auvctl.app.cli import app
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    runner = CliRunner()
+
+    def invoke(folder: Path, *args: str):
+        monkeypatch.chdir(folder)
+        return runner.invoke(app, list(args), catch_exceptions=False)
+
+    return invoke

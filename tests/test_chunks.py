@@ -25,6 +25,7 @@ def test_the_seeds_split_into_balanced_consecutive_chunks():
     assert split_seeds(seeds, 1) == [seeds]
 
 
+@pytest.mark.live
 @pytest.mark.parametrize("law", ["smc", "iismc", "diismc"])
 def test_chunks_in_other_processes_equal_one_batched_call(law):
     cfg = compose_config("eval", [f"controller={law}", "sim.duration=1", "eval.seeds=7"])
@@ -50,6 +51,7 @@ def test_eval_with_chunks_reports_what_eval_without_reports(cli):
         assert chunked["summary"][key] == plain["summary"][key]
 
 
+@pytest.mark.live
 def test_chunks_as_submitit_jobs_equal_one_batched_call(tmp_path):
     """eval.executor=local_submitit: the chunks as submitit jobs (the SLURM path, on this machine:
     pickled calls, a job process each, result pickles read back), merged seed for seed."""
@@ -68,6 +70,7 @@ def test_chunks_as_submitit_jobs_equal_one_batched_call(tmp_path):
     assert not list((tmp_path / "submitit").glob("*/*.pkl"))
 
 
+@pytest.mark.live
 def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     args = ("eval", "--controller", "smc", "--seeds", "4", "sim.duration=1", "mlflow.log_figures=false", "--json")
@@ -100,6 +103,7 @@ def test_bad_chunking_is_refused_in_one_line(cli, workdir, monkeypatch, override
     assert sorted((workdir / "runs").rglob("*")) == before  # no run, no output folder, no job
 
 
+@pytest.mark.live
 @pytest.mark.parametrize("signum", [9, 15])
 def test_killing_auvctl_ends_its_submitit_chunk_jobs(tmp_path, signum):
     """kill -9 (nobody left to read a result) or SIGTERM (the interrupt cancels them) of auvctl
@@ -136,6 +140,7 @@ def test_killing_auvctl_ends_its_submitit_chunk_jobs(tmp_path, signum):
             pass
 
 
+@pytest.mark.live
 def test_a_fronts_generations_split_over_workers_equal_one_batched_call(tmp_path):
     """front with eval.chunks=2: each generation's gain sets in two shares on the local workers
     (one pool for the whole search): the same statistics, trial for trial."""

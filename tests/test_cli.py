@@ -15,6 +15,7 @@ import pytest
 from store import all_runs, client
 
 SHORT = "sim.duration=1"
+QUICK = (SHORT, "mlflow.log_figures=false")  # where no figure is checked: drawing is most of a short run
 
 
 
@@ -50,7 +51,7 @@ def test_simulate_json_and_what_the_run_logs(cli, workdir):
 
 
 def test_eval_reports_mean_and_spread_over_seeds(cli):
-    report = parse(cli("eval", "--controller", "iismc", "--seeds", "3", SHORT, "--json"))
+    report = parse(cli("eval", "--controller", "iismc", "--seeds", "3", *QUICK, "--json"))
     result = report["runs"][0]["controllers"]["iismc"]
     assert result["seeds"] == [0, 1, 2]
     x_std = result["channels"]["x"]["std"]
@@ -78,7 +79,7 @@ def test_compare_has_a_child_per_controller_and_table4(cli, workdir):
 
 
 def test_multirun_two_jobs_are_two_children_of_one_parent(cli, workdir):
-    report = parse(cli("simulate", "-m", "controller.lam=5,10", SHORT, "--json"))
+    report = parse(cli("simulate", "-m", "controller.lam=5,10", *QUICK, "--json"))
     assert len(report["runs"]) == 2 and report["parent_run_id"]
     assert [r["overrides"][0] for r in report["runs"]] == ["controller.lam=5", "controller.lam=10"]
     for r in report["runs"]:
@@ -161,7 +162,7 @@ def test_config_show(cli):
 
 
 def test_readable_tables_without_json(cli):
-    result = cli("compare", "--seeds", "1", SHORT)
+    result = cli("compare", "--seeds", "1", *QUICK)
     assert result.exit_code == 0
     assert "Table 4" in result.stdout and "paper" in result.stdout and "auvctl ui" in result.stdout
 
@@ -182,6 +183,7 @@ def test_help_imports_no_heavy_module(tmp_path):
     assert "simulate" in out.stdout and "compare" in out.stdout
 
 
+@pytest.mark.live
 def test_entry_point_as_subprocess(workdir):
     done = run_cli("simulate", "--controller", "iismc", "sim.duration=0.5", "--json", cwd=workdir)
     assert done.returncode == 0, done.stderr
@@ -193,6 +195,7 @@ def test_entry_point_as_subprocess(workdir):
     (signal.SIGTERM, ["eval", "-m", "controller=smc,iismc", "eval.seeds=20000"]),
     (signal.SIGINT, ["sweep", "controller=iismc", "controller.lam=2,5", "eval.seeds=20000"]),  # one batch
 ])
+@pytest.mark.live
 def test_interrupt_leaves_no_run_running(workdir, sig, command):
     """Ctrl-C or kill in the middle of a multirun: the parent (created before the jobs) ends KILLED."""
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
@@ -257,20 +260,22 @@ def test_ui_serves_the_local_store_on_localhost(cli, monkeypatch):
     assert "Creating initial MLflow database tables" not in result.stderr
 
 
+@pytest.mark.live
 def test_joblib_launcher_runs_jobs_in_parallel_processes(cli, workdir):
-    report = parse(cli("simulate", "-m", "controller=smc,iismc", SHORT, "hydra/launcher=joblib",
+    report = parse(cli("simulate", "-m", "controller=smc,iismc", *QUICK, "hydra/launcher=joblib",
                        "hydra.launcher.n_jobs=2", "--json"))
     assert [r["status"] for r in report["runs"]] == ["completed", "completed"]
     for r in report["runs"]:
         assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == report["parent_run_id"]
 
 
+@pytest.mark.live
 def test_four_parallel_jobs_on_a_brand_new_store_and_the_pipe_closes_with_auvctl(tmp_path):
     """hydra/launcher=joblib, 4 jobs, no store yet: 4 of 4 child runs. auvctl's stdout is a
     pipe here: it must reach EOF when auvctl exits, not when joblib's idle workers (which
     inherit it) time out 300 s later."""
     t0 = time.monotonic()
-    done = run_cli("simulate", "-m", "controller.lam=2,4,6,8", SHORT, "hydra/launcher=joblib",
+    done = run_cli("simulate", "-m", "controller.lam=2,4,6,8", *QUICK, "hydra/launcher=joblib",
                    "hydra.launcher.n_jobs=2", "--json", cwd=tmp_path, timeout=280)
     assert done.returncode == 0, done.stderr
     assert time.monotonic() - t0 < 150
@@ -330,7 +335,7 @@ def test_hydra_still_has_the_mode_lookup_the_cli_skips():
 
 
 def test_sweep_ranks_the_jobs_and_names_the_best(cli, workdir):
-    report = parse(cli("sweep", "controller=iismc", "controller.lam=2,10", "eval.seeds=2", SHORT, "--json"))
+    report = parse(cli("sweep", "controller=iismc", "controller.lam=2,10", "eval.seeds=2", *QUICK, "--json"))
     sweep = report["sweep"]
     assert (sweep["objective"], sweep["direction"]) == ("mean_std_12", "minimize")
     values = [r["controllers"]["iismc"]["summary"]["mean_std_12"] for r in report["runs"]]
@@ -350,14 +355,15 @@ def test_sweep_ranks_the_jobs_and_names_the_best(cli, workdir):
 
 def test_sweep_of_compares_by_a_named_controller_and_can_maximize(cli):
     report = parse(cli("sweep", "--command", "compare", "--of", "smc", "--objective", "chattering", "--maximize",
-                       "controllers.smc.lam=2,10", "eval.seeds=1", SHORT, "--json"))
+                       "controllers.smc.lam=2,10", "eval.seeds=1", *QUICK, "--json"))
     values = [r["controllers"]["smc"]["summary"]["chattering"] for r in report["runs"]]
     assert report["sweep"]["best_job"] == int(np.argmax(values))
     assert all(j["controller"] == "smc" for j in report["sweep"]["jobs"])
 
 
+@pytest.mark.live
 def test_sweep_jobs_option_runs_in_parallel_workers(cli, workdir):
-    report = parse(cli("sweep", "--command", "simulate", "--jobs", "2", "controller.lam=3,6", SHORT, "--json"))
+    report = parse(cli("sweep", "--command", "simulate", "--jobs", "2", "controller.lam=3,6", *QUICK, "--json"))
     assert [r["status"] for r in report["runs"]] == ["completed", "completed"]
     launched = client(workdir).get_run(report["parent_run_id"]).data.tags["overrides"].split()
     assert {"hydra/launcher=joblib", "hydra.launcher.n_jobs=2"} <= set(launched)
@@ -376,7 +382,7 @@ def test_a_job_that_raises_is_failed_and_the_sweep_goes_on(cli, workdir, monkeyp
         return real(scenario, controller, seeds, name)
 
     monkeypatch.setattr(auvctl.app.jobs.evaluate, "evaluate", evaluate)
-    result = cli("sweep", "--command", "simulate", "controller=smc", "controller.lam=7,3", SHORT, "--json")
+    result = cli("sweep", "--command", "simulate", "controller=smc", "controller.lam=7,3", *QUICK, "--json")
     assert result.exit_code == 1
     report = parse(result, check=False)
     assert [r["status"] for r in report["runs"]] == ["failed", "completed"]
@@ -420,7 +426,7 @@ def test_a_multiruns_jobs_get_absolute_folders_and_this_processs_mlflow_settings
     and the MLflow settings auvctl set in its own environment, as the job's env_set."""
     from omegaconf import OmegaConf
 
-    report = parse(cli("sweep", "controller=iismc", "controller.lam=1,2", "eval.seeds=1", SHORT, "--no-batch",
+    report = parse(cli("sweep", "controller=iismc", "controller.lam=1,2", "eval.seeds=1", *QUICK, "--no-batch",
                        "--json"))
     sweep_dir = Path(report["runs"][0]["output_dir"]).parent
     hydra = OmegaConf.load(sweep_dir / "multirun.yaml").hydra
@@ -459,10 +465,27 @@ def test_a_launchers_own_options_may_be_added():
         expand_sweeps(["+hydra.job.name=x"], True)
 
 
+def test_a_multiruns_jobs_are_spelled_as_hydras_sweeper_spells_them():
+    """One entry per key, at its first place, with its last value, in Hydra's form: a batched
+    sweep reports the overrides its Hydra jobs (--no-batch) get. A single run keeps them as typed."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from auvctl.app.overrides import expand_sweeps
+
+    typed = ["mlflow.log_figures=false", "controller.lam=2,10", "sim.duration=1.50", "eval.seeds=[0, 1]",
+             "mlflow.log_figures=true", "controller.lam=3,4", "~noise"]
+    hydras = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(typed), None)[0]
+    assert expand_sweeps(typed, True) == hydras == [
+        ["mlflow.log_figures=True", f"controller.lam={lam}", "sim.duration=1.5", "eval.seeds=[0,1]", "~noise=null"]
+        for lam in (3, 4)]
+    assert expand_sweeps(typed[:1] + typed[2:5], False) == [typed[:1] + typed[2:5]]
+
+
 def test_eval_jobs_that_differ_only_in_gains_run_as_one_batch(cli, workdir):
     """The batched sweep: one engine call for every job's members, the same numbers as a Hydra
     job each (--no-batch), the same parent, children and summary."""
-    sweep = ["sweep", "controller=iismc", "controller.lam=2,10", "controller.xi=0.01,0.03", "eval.seeds=2", SHORT,
+    sweep = ["sweep", "controller=iismc", "controller.lam=2,10", "controller.xi=0.01,0.03", "eval.seeds=2", *QUICK,
              "--json"]
     batched = parse(cli(*sweep))
     one_each = parse(cli(*sweep, "--no-batch"))
@@ -488,7 +511,7 @@ def test_eval_jobs_that_differ_only_in_gains_run_as_one_batch(cli, workdir):
 
 def test_compare_children_are_named_by_controller_and_sweep(cli, workdir):
     report = parse(cli("sweep", "--command", "compare", "--no-batch", "controllers.smc.lam=2,5", "eval.seeds=1",
-                       SHORT, "--json"))
+                       *QUICK, "--json"))
     for job, lam in zip(report["runs"], (2, 5), strict=True):
         assert client(workdir).get_run(job["run_id"]).info.run_name == f"compare smc.lam={lam}"
         children = {client(workdir).get_run(c["run_id"]).info.run_name for c in job["controllers"].values()}
@@ -496,19 +519,19 @@ def test_compare_children_are_named_by_controller_and_sweep(cli, workdir):
 
 
 def test_jobs_differing_in_more_than_gains_are_hydra_jobs(cli):
-    report = parse(cli("sweep", "controller=iismc", "controller.switching=sign,tanh", "eval.seeds=1", SHORT,
+    report = parse(cli("sweep", "controller=iismc", "controller.switching=sign,tanh", "eval.seeds=1", *QUICK,
                        "--json"))
     assert all(r["output_dir"] for r in report["runs"])
 
 
 def test_a_seed_sweep_is_one_batch_too(cli):
-    report = parse(cli("sweep", "controller=smc", "eval.seeds=[0],[1,2]", SHORT, "--json"))
+    report = parse(cli("sweep", "controller=smc", "eval.seeds=[0],[1,2]", *QUICK, "--json"))
     assert [r["output_dir"] for r in report["runs"]] == [None, None]
     assert [r["controllers"]["smc"]["seeds"] for r in report["runs"]] == [[0], [1, 2]]
 
 
 def test_compare_jobs_differing_in_one_controllers_gains_run_as_one_batch(cli, workdir):
-    sweep = ["sweep", "--command", "compare", "controllers.smc.lam=2,10", "eval.seeds=1", SHORT, "--json"]
+    sweep = ["sweep", "--command", "compare", "controllers.smc.lam=2,10", "eval.seeds=1", *QUICK, "--json"]
     batched, one_each = parse(cli(*sweep)), parse(cli(*sweep, "--no-batch"))
     for a, b in zip(batched["runs"], one_each["runs"], strict=True):
         assert a["output_dir"] is None and b["output_dir"]
@@ -529,7 +552,7 @@ def test_the_terminal_tables_fit_80_columns_whole(cli, command):
 
     from auvctl.app.report import print_report
 
-    report = parse(cli(command, "--seeds", "2", SHORT, "--json"))
+    report = parse(cli(command, "--seeds", "2", *QUICK, "--json"))
     console = Console(width=80, record=True, force_terminal=False, file=open(os.devnull, "w"))  # noqa: SIM115
     print_report(report, console)
     text = console.export_text()

@@ -18,6 +18,7 @@ from store import all_runs, client
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SHORT = "sim.duration=1"
+QUICK = (SHORT, "mlflow.log_figures=false")  # where no figure is checked: drawing is most of a short run
 CANARY = "extension_canary"  # a module that leaves a file behind when it is imported
 
 CONFIGS = {
@@ -147,17 +148,18 @@ def test_simulate_a_controller_from_runs_conf_is_logged_like_a_builtin(user_cli,
 
 def test_the_example_pid_tracks_the_helix(user_cli):
     # 10 s of the paper's scenario (Eq. 28 disturbance, noise): centimetres, as the sliding-mode laws
-    report = parse(user_cli("eval", "controller=my_pid", "--seeds", "1", "sim.duration=10", "--json"))
+    report = parse(user_cli("eval", "controller=my_pid", "--seeds", "1", "sim.duration=10", "mlflow.log_figures=false",
+                            "--json"))
     summary = report["runs"][0]["controllers"]["my_pid"]["summary"]
     assert report["status"] == "completed"
     assert summary["pose_rms"] < 0.05 and summary["pose_rms_steady"] < 0.03
     untuned = parse(user_cli("eval", "controller=my_pid", "--seeds", "1", "sim.duration=10", "controller.kp=1",
-                             "controller.kd=1", "controller.ki=0", "--json"))
+                             "controller.kd=1", "controller.ki=0", "mlflow.log_figures=false", "--json"))
     assert untuned["runs"][0]["controllers"]["my_pid"]["summary"]["pose_rms"] > 2 * summary["pose_rms"]
 
 
 def test_eval_and_a_name_from_the_yaml(user_cli, user_tree):
-    report = parse(user_cli("eval", "controller=pid_named", "--seeds", "2", SHORT, "--json"))
+    report = parse(user_cli("eval", "controller=pid_named", "--seeds", "2", *QUICK, "--json"))
     result = report["runs"][0]["controllers"]["pid_fast"]  # its YAML's name, not the file's
     assert result["seeds"] == [0, 1] and result["channels"]["x"]["std"]["spread"] > 0
     params = client(user_tree).get_run(report["runs"][0]["run_id"]).data.params
@@ -166,7 +168,7 @@ def test_eval_and_a_name_from_the_yaml(user_cli, user_tree):
 
 def test_compare_with_a_user_controller_among_the_builtins(user_cli, user_tree):
     report = parse(user_cli("compare", "~controller@controllers.diismc", "+controller@controllers.my_pid=my_pid",
-                            "+controller@controllers.factory=pid_factory", "--seeds", "2", SHORT, "--json"))
+                            "+controller@controllers.factory=pid_factory", "--seeds", "2", *QUICK, "--json"))
     run = report["runs"][0]
     assert list(run["controllers"]) == ["smc", "iismc", "my_pid", "factory"]
     assert {"my_pid vs smc", "factory vs my_pid"} <= set(run["pairs"])
@@ -182,28 +184,29 @@ def test_compare_with_a_user_controller_among_the_builtins(user_cli, user_tree):
 
 def test_a_user_controller_placed_on_a_front_as_a_reference(user_cli):
     report = parse(user_cli("front", "+controller@references.my_pid=my_pid", "--trials", "2", "front.population=2",
-                            "eval.seeds=1", SHORT, "--json"))
+                            "eval.seeds=1", *QUICK, "--json"))
     references = report["runs"][0]["front"]["references"]
     assert references["my_pid"]["controller"] == "my_pid" and references["my_pid"]["status"] == "completed"
 
 
 def test_a_controller_config_shipped_in_a_package(user_cli):
-    report = parse(user_cli("simulate", "controller=pkg_pid", "hydra.searchpath=[pkg://user_pkg.conf]", SHORT,
+    report = parse(user_cli("simulate", "controller=pkg_pid", "hydra.searchpath=[pkg://user_pkg.conf]", *QUICK,
                             "--json"))
     assert list(report["runs"][0]["controllers"]) == ["packaged"]
 
 
+@pytest.mark.live
 def test_the_console_command_with_the_module_on_pythonpath(user_tree):
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     env["PYTHONPATH"] = os.pathsep.join([str(user_tree), env.get("PYTHONPATH", "")])
-    done = subprocess.run([sys.executable, "-m", "auvctl", "simulate", "controller=my_pid", SHORT, "--json"],
+    done = subprocess.run([sys.executable, "-m", "auvctl", "simulate", "controller=my_pid", *QUICK, "--json"],
                           cwd=user_tree, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["runs"][0]["controllers"]["my_pid"]["status"] == "completed"
 
 
 def test_a_user_vehicle_changes_the_results_and_is_logged(user_cli, user_tree):
-    quiet = ("noise=none", SHORT, "controller=smc", "--json")
+    quiet = ("noise=none", *QUICK, "controller=smc", "--json")
     paper = parse(user_cli("simulate", *quiet))["runs"][0]
     heavy = parse(user_cli("simulate", "vehicle=my_auv", *quiet))["runs"][0]
     assert heavy["status"] == "completed"
@@ -215,7 +218,7 @@ def test_a_user_vehicle_changes_the_results_and_is_logged(user_cli, user_tree):
     assert params["vehicle.name"] == "my_auv" and params["vehicle.mass"] == "14.0"
     # and with a user controller, in a compare
     report = parse(user_cli("compare", "vehicle=my_auv", "~controller@controllers.diismc",
-                            "+controller@controllers.my_pid=my_pid", "--seeds", "1", SHORT, "--json"))
+                            "+controller@controllers.my_pid=my_pid", "--seeds", "1", *QUICK, "--json"))
     assert report["runs"][0]["controllers"]["my_pid"]["status"] == "completed"
 
 
@@ -247,7 +250,7 @@ REFUSED = [
 @pytest.mark.parametrize(("args", "message"), REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
 def test_bad_user_input_is_one_line_exit_2_and_no_run(user_cli, user_tree, args, message):
     before = len(all_runs(user_tree))
-    result = user_cli(*args, SHORT)
+    result = user_cli(*args, *QUICK)
     assert result.exit_code == 2, result.output
     assert message in result.stderr
     assert "Traceback" not in result.output and len(result.stderr.strip().splitlines()) == 1
@@ -310,7 +313,7 @@ def _forget_canary(folder: Path) -> None:
 def test_the_canary_is_imported_when_the_users_own_config_names_it(user_cli, user_tree):
     # the check below can fail: the same _target_ from the composed config does import
     _forget_canary(user_tree)
-    parse(user_cli("simulate", "controller=canary", SHORT, "--json"))
+    parse(user_cli("simulate", "controller=canary", *QUICK, "--json"))
     assert _canary_imported(user_tree)
     _forget_canary(user_tree)
 
@@ -322,7 +325,7 @@ def test_a_target_inside_a_policy_file_imports_nothing(user_cli, user_tree):
     policy.meta.update({"_target_": f"{CANARY}.Canary", "controller": {"_target_": f"{CANARY}.Canary"}})
     path = policy.save(user_tree / "handed_policy.npz")
     _forget_canary(user_tree)
-    report = parse(user_cli("eval", "controller=diismc", f"policy={path}", "--seeds", "1", SHORT, "--json"))
+    report = parse(user_cli("eval", "controller=diismc", f"policy={path}", "--seeds", "1", *QUICK, "--json"))
     assert report["runs"][0]["controllers"]["diismc"]["status"] == "completed"
     assert not _canary_imported(user_tree)
 

@@ -175,7 +175,8 @@ def test_the_front_run_resumes_and_saves_a_point_that_evaluates_to_its_row(cli, 
     refs = front["references"]
     assert list(refs) == ["smc", "iismc", "diismc"] and refs["diismc"]["policy"] == "shipped"
     assert all(r["status"] == "completed" and r["dominated_by"] >= 0 for r in refs.values())
-    iismc = front_of(cli("eval", "controller=iismc", "eval.seeds=2", "sim.duration=2", "--json"))
+    iismc = front_of(cli("eval", "controller=iismc", "eval.seeds=2", "sim.duration=2", "mlflow.log_figures=false",
+                         "--json"))
     assert iismc["controllers"]["iismc"]["summary"]["pose_rms"] == pytest.approx(refs["iismc"]["pose_rms"], rel=1e-12)
 
     # the same study again: resumed, the first trials kept, new gains sampled
@@ -200,7 +201,7 @@ def test_the_front_run_resumes_and_saves_a_point_that_evaluates_to_its_row(cli, 
     assert written["name"] == "iismc" and written["lam1"] == pytest.approx(row["lam1"])
     assert Path(entry["controller_yaml"]) == (workdir / "runs/conf/controller" / f"front_e2e_{point}.yaml").resolve()
     assert "controller" in {a.path for a in store.list_artifacts(saved["run_id"])}
-    again = front_of(cli("eval", entry["use"], "eval.seeds=2", "sim.duration=2", "--json"))
+    again = front_of(cli("eval", entry["use"], "eval.seeds=2", "sim.duration=2", "mlflow.log_figures=false", "--json"))
     summary = again["controllers"]["iismc"]["summary"]
     assert summary["pose_rms"] == pytest.approx(row["pose_rms"], rel=1e-12)
     assert summary["chattering"] == pytest.approx(row["chattering"], rel=1e-12)

@@ -34,16 +34,14 @@ def _store_state(db: Path) -> tuple[str, list[str], str]:
     return integrity, tables, revision
 
 
-def test_an_unknown_run_id_creates_no_store(tmp_path):
+def test_an_unknown_run_id_creates_no_store(cli_in, tmp_path):
     for args in (("eval", "--controller", "diismc", f"policy=runs:/{UNKNOWN}/policy", "--seeds", "1"),
                  ("train", "--resume", UNKNOWN)):
-        done = _start(tmp_path, *args)
-        out, err = done.communicate(timeout=300)
-        assert done.returncode == 2, err
-        assert len([line for line in err.splitlines() if line.strip()]) == 1 and UNKNOWN in err, err
+        assert UNKNOWN in _one_line_of(cli_in(tmp_path, *args))
         assert not (tmp_path / "runs" / "mlflow.db").exists()
 
 
+@pytest.mark.live
 def test_concurrent_starts_on_a_fresh_folder_leave_a_sound_store(tmp_path):
     """compare, simulate, an unknown runs:/ policy and an unknown --resume, started together on a
     fresh folder, again and again: the store is whole and at the revision a lone start gives."""
@@ -198,6 +196,7 @@ def test_owner_of_a_run(tmp_path):
     assert not is_gone("junk")
 
 
+@pytest.mark.live
 def test_a_killed_process_group_leaves_its_run_to_the_next_command(tmp_path):
     """kill -9 of auvctl and its tracking process together: nobody can end the run, so the next
     command on the store finds its owner gone, ends it KILLED and says so in one line."""
@@ -217,6 +216,7 @@ def test_a_killed_process_group_leaves_its_run_to_the_next_command(tmp_path):
     assert _runs(db)[run_id] == "KILLED"
 
 
+@pytest.mark.live
 def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
     db = tmp_path / "runs" / "mlflow.db"
     with _session(tmp_path, *TRAIN) as proc:
@@ -230,6 +230,7 @@ def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
     assert _runs(db)[run_id] == "FAILED"
 
 
+@pytest.mark.live
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGTERM, signal.SIGINT])
 def test_a_signal_to_the_group_ends_the_run_killed(tmp_path, sig):
     """SIGHUP to the group, as when the terminal closes; SIGTERM or SIGINT to it (kill -- -PGID,
@@ -244,6 +245,7 @@ def test_a_signal_to_the_group_ends_the_run_killed(tmp_path, sig):
     assert _runs(db)[run_id] == "KILLED"
 
 
+@pytest.mark.live
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_to_a_parallel_multiruns_main_process_ends_every_run(tmp_path, sig):
     """To the main pid only (not its group): joblib SIGKILLs its workers, whose runs the parent
@@ -259,6 +261,7 @@ def test_a_signal_to_a_parallel_multiruns_main_process_ends_every_run(tmp_path, 
     assert len(statuses) >= 3 and set(statuses.values()) == {"KILLED"}, statuses
 
 
+@pytest.mark.live
 def test_kill_9_of_a_parallel_multiruns_main_process_stops_its_workers(tmp_path):
     """The workers see their parent gone: each ends its job's run KILLED and exits at once,
     instead of running the rest of the sweep for nobody; the tracking process ends the parent."""
@@ -296,6 +299,7 @@ def _mount_tiny_tmpfs(folder: Path, size: str) -> bool:
     return done.returncode == 0
 
 
+@pytest.mark.live
 def test_a_store_that_cannot_grow_is_one_line_and_no_run_stays_running(tmp_path):
     first = _start(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
     assert first.wait(timeout=300) == 0
@@ -308,6 +312,7 @@ def test_a_store_that_cannot_grow_is_one_line_and_no_run_stays_running(tmp_path)
     assert "RUNNING" not in _runs(db).values(), _runs(db)
 
 
+@pytest.mark.live
 def test_a_full_disk_is_one_line_and_the_next_command_ends_what_it_left(tmp_path):
     """A 2.2 MB tmpfs as the working folder (root only: elsewhere the RLIMIT_FSIZE test above
     stands in): the runs cannot even be marked ended; the next command, given room, ends them."""
@@ -338,11 +343,19 @@ def _one_line(done) -> str:
     return lines[0]
 
 
+def _one_line_of(result) -> str:
+    """_one_line of a command run in this process (the cli fixtures)."""
+    lines = [line for line in (result.stderr + result.stdout).splitlines() if line.strip()]
+    assert result.exit_code == 2 and len(lines) == 1 and "Traceback" not in lines[0], (result.exit_code, lines)
+    return lines[0]
+
+
 def _run(folder: Path, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "auvctl", *args], cwd=folder, env=_env(), capture_output=True,
                           text=True, timeout=timeout)
 
 
+@pytest.mark.live
 def test_a_server_that_answers_health_but_never_the_api_times_out(tmp_path):
     import http.server
     import threading
@@ -380,22 +393,23 @@ def test_a_server_that_answers_health_but_never_the_api_times_out(tmp_path):
     (lambda db: db.write_bytes(b"not a database" * 100), "not a sqlite database"),
     (lambda db: db.write_bytes(b"SQLite format 3\x00" + b"garbage" * 100), "not a sqlite database"),
 ])
-def test_a_store_path_that_is_no_store_is_named(tmp_path, make, said):
+def test_a_store_path_that_is_no_store_is_named(cli_in, tmp_path, make, said):
     (tmp_path / "runs").mkdir()
     make(tmp_path / "runs" / "mlflow.db")
     t0 = time.monotonic()
-    line = _one_line(_run(tmp_path, "simulate", "sim.duration=0.2"))
+    line = _one_line_of(cli_in(tmp_path, "simulate", "sim.duration=0.2"))
     assert said in line and "runs/mlflow.db" in line, line
     assert time.monotonic() - t0 < 30
 
 
 @pytest.mark.parametrize("scheme", ["http", "mysql", "postgresql"])
-def test_a_password_in_the_tracking_uri_is_never_echoed(tmp_path, scheme):
-    line = _one_line(_run(tmp_path, "simulate", f"mlflow.tracking_uri={scheme}://someone:s3cret@127.0.0.1:9/db",
-                          "sim.duration=0.2"))
+def test_a_password_in_the_tracking_uri_is_never_echoed(cli_in, tmp_path, scheme):
+    line = _one_line_of(cli_in(tmp_path, "simulate", f"mlflow.tracking_uri={scheme}://someone:s3cret@127.0.0.1:9/db",
+                               "sim.duration=0.2"))
     assert "s3cret" not in line and "someone:***@127.0.0.1" in line, line
 
 
+@pytest.mark.live
 def test_read_only_runs_and_store_are_one_line(tmp_path):
     """(root only: a read-only tmpfs; root writes through file modes)"""
     folder = tmp_path / "ro"
@@ -417,6 +431,7 @@ def test_read_only_runs_and_store_are_one_line(tmp_path):
         subprocess.run(["umount", "-l", str(folder)], capture_output=True)
 
 
+@pytest.mark.live
 def test_resuming_a_run_killed_before_its_first_checkpoint_is_one_line(tmp_path):
     db = tmp_path / "runs" / "mlflow.db"
     with _session(tmp_path, *TRAIN) as proc:  # its first checkpoint only at the end
@@ -432,6 +447,7 @@ def _trial_states(db: Path) -> dict[int, str]:
     return _pairs(db, "SELECT number, state FROM trials")
 
 
+@pytest.mark.live
 def test_a_trial_killed_mid_tune_is_failed_by_the_next_tune(tmp_path):
     optuna_db = tmp_path / "runs" / "optuna.db"
     args = ("tune", "--trials", "50", "eval.seeds=20", "mlflow.log_figures=false")

@@ -20,6 +20,7 @@ from live import ray_env, start_mlflow, start_ray, stop_group
 from auvctl.app.session import pid_alive
 
 HERE = Path(__file__).resolve().parent
+pytestmark = pytest.mark.live
 JOBS = 8
 
 

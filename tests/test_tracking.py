@@ -204,6 +204,7 @@ def test_opt_out_makes_the_calls_in_process(store, monkeypatch):
         assert tracker.process is None
 
 
+@pytest.mark.live
 def test_killed_cli_process_leaves_no_run_running(store, tmp_path):
     """kill -9 of the process that holds a run: the tracking process sees the pipe close and
     ends the run as KILLED."""

@@ -39,11 +39,23 @@ def policy_of(report: dict):
     return GainPolicy.load(report["runs"][0]["policy_dir"])
 
 
-def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(workdir):
-    done = auvctl("train", "--episodes", "4", *TINY, "--json", cwd=workdir)
-    assert done.returncode == 0, done.stderr
-    report = json.loads(done.stdout)
-    (run,) = report["runs"]
+@pytest.fixture(scope="module")
+def trained(workdir) -> dict:
+    """One short training run (4 episodes, a checkpoint every 2), in this process: its --json report."""
+    from typer.testing import CliRunner
+
+    from auvctl.app.cli import app
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(workdir)
+        patch.delenv("MLFLOW_TRACKING_URI", raising=False)
+        done = CliRunner().invoke(app, ["train", "--episodes", "4", *TINY, "--json"], catch_exceptions=False)
+    assert done.exit_code == 0, done.output
+    return json.loads(done.stdout)
+
+
+def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(cli_in, workdir, trained):
+    (run,) = trained["runs"]
     assert run["status"] == "completed" and run["train"]["episodes"] == 4
     c = client(workdir)
     logged = c.get_run(run["run_id"])
@@ -59,12 +71,14 @@ def test_train_logs_episodes_evaluations_checkpoints_and_the_policy(workdir):
     # store the config names (here from another folder)
     elsewhere = workdir / "elsewhere"
     elsewhere.mkdir(exist_ok=True)
-    ev = auvctl("eval", "--controller", "diismc", f"policy={run['policy']}", "--seeds", "2", "sim.duration=2",
-                f"mlflow.tracking_uri=sqlite:///{workdir}/runs/mlflow.db", "--json", cwd=elsewhere)
-    assert ev.returncode == 0, ev.stderr
+    ev = cli_in(elsewhere, "eval", "--controller", "diismc", f"policy={run['policy']}", "--seeds", "2",
+                "sim.duration=2", "mlflow.log_figures=false", f"mlflow.tracking_uri=sqlite:///{workdir}/runs/mlflow.db",
+                "--json")
+    assert ev.exit_code == 0, ev.output
     assert json.loads(ev.stdout)["runs"][0]["status"] == "completed"
 
 
+@pytest.mark.live
 def test_kill_9_then_resume_equals_an_uninterrupted_run(workdir):
     """Only the episodes since the last checkpoint are redone, and the result is the same."""
     episodes = "16"
@@ -108,12 +122,11 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(workdir):
         np.testing.assert_array_equal(wa, wb)
 
 
-def test_resume_keeps_the_runs_own_config(workdir):
-    done = auvctl("train", "--resume", "0123", "trainer.gamma=0.5", cwd=workdir)
-    assert done.returncode == 2
-    assert "--resume continues the run with its own config" in done.stderr and "Traceback" not in done.stderr
-    missing = auvctl("train", "--resume", "0123", cwd=workdir)
-    assert missing.returncode == 2 and "0123" in missing.stderr and "Traceback" not in missing.stderr
+def test_resume_keeps_the_runs_own_config(cli):
+    done = cli("train", "--resume", "0123", "trainer.gamma=0.5")
+    assert done.exit_code == 2 and "--resume continues the run with its own config" in done.stderr
+    missing = cli("train", "--resume", "0123")
+    assert missing.exit_code == 2 and "0123" in missing.stderr
 
 
 class _Payload:
@@ -124,29 +137,29 @@ class _Payload:
         return os.system, (f"touch {self.marker}",)
 
 
-def test_resume_from_a_crafted_checkpoint_runs_nothing(workdir):
-    """A checkpoint.pt that would call os.system on unpickling: refused in one line, exit 2."""
+def test_resume_from_a_crafted_checkpoint_runs_nothing(cli, workdir, trained):
+    """A checkpoint.pt that would call os.system on unpickling: refused in one line, exit 2.
+    (It spoils the shared run's checkpoint: the last test of the module to use it.)"""
     import torch
 
-    done = auvctl("train", "--episodes", "2", *TINY, ONE_EVAL, "--json", cwd=workdir)
-    assert done.returncode == 0, done.stderr
-    run_id = json.loads(done.stdout)["runs"][0]["run_id"]
+    run_id = trained["runs"][0]["run_id"]
     checkpoint = workdir / "runs" / "checkpoints" / run_id / "checkpoint.pt"
     payload = torch.load(checkpoint, weights_only=True)
     marker = workdir / "pwned"
     payload["state"] = _Payload(marker)
     torch.save(payload, checkpoint)
-    resumed = auvctl("train", "--resume", run_id, "--episodes", "4", cwd=workdir)
-    assert resumed.returncode == 2, resumed.stderr
+    resumed = cli("train", "--resume", run_id, "--episodes", "4")
+    assert resumed.exit_code == 2, resumed.output
     lines = [line for line in resumed.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "--resume" in lines[0] and "refused unread" in lines[0], resumed.stderr
     assert not marker.exists()
     checkpoint.write_bytes(b"")  # an empty (truncated) checkpoint: one line as well
-    empty = auvctl("train", "--resume", run_id, "--episodes", "4", cwd=workdir)
-    assert empty.returncode == 2 and "not a readable checkpoint" in empty.stderr and "Traceback" not in empty.stderr
+    empty = cli("train", "--resume", run_id, "--episodes", "4")
+    assert empty.exit_code == 2 and "not a readable checkpoint" in empty.stderr
     assert client(workdir).get_run(run_id).info.status == "FINISHED"  # the run itself untouched
 
 
+@pytest.mark.live
 def test_several_training_seeds_on_one_parent(workdir):
     """--seeds 2: a job per seed (two processes), one parent with every seed and their mean and spread."""
     done = auvctl("train", "--seeds", "2", "--episodes", "2", *TINY, ONE_EVAL, "--json", cwd=workdir)

@@ -117,6 +117,7 @@ def test_a_study_made_with_other_settings_is_refused(cli):
     assert result.exit_code == 2 and "another controller" in result.stderr
 
 
+@pytest.mark.live
 def test_two_workers_share_one_study_exactly_n_trials(cli, workdir):
     """--workers 2 on a journal storage: the study gains exactly n_trials finished trials,
     numbered without gaps or twins, each a FINISHED child run of the tune run; nothing RUNNING."""

@@ -23,7 +23,8 @@ from store import client
 
 CHROMIUM = os.environ.get("AUVCTL_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
 
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt install chromium; or AUVCTL_CHROMIUM)")
+pytestmark = [pytest.mark.live,
+              pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt install chromium; or AUVCTL_CHROMIUM)")]
 
 
 def _env() -> dict[str, str]:

@@ -77,7 +77,10 @@ OPEN_KEYS = ("hydra.launcher.", "eval.submitit.")
 
 
 def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
-    """Every job's overrides: the cartesian product of the sweep values (Hydra's basic sweeper order)."""
+    """Every job's overrides: the cartesian product of the sweep values, spelled as Hydra's basic
+    sweeper spells a multirun's jobs (one entry per key, at its first place, holding its last
+    value; values in Hydra's form: ``false`` is ``False``), so that a batched sweep reports the
+    overrides its Hydra jobs would have. A single run keeps the overrides as typed."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
@@ -85,8 +88,8 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
         parsed = OverridesParser.create().parse_overrides(overrides)
     except HydraException as exc:
         raise BadInput(f"invalid override syntax: {str(exc).splitlines()[0]}") from exc
-    choices: list[list[str]] = []
-    for override in parsed:
+    by_key: dict[str, list[str]] = {}  # (BasicSweeper.split_arguments)
+    for index, override in enumerate(parsed):
         key = override.get_key_element()
         if override.key_or_group in RESERVED_KEYS:
             raise BadInput(f"{override.input_line}: {override.key_or_group} is set by auvctl "
@@ -109,14 +112,17 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
             except (HydraException, ValueError) as exc:
                 raise BadInput(f"{override.input_line}: only choice (a,b,c) and range() sweeps can be listed "
                                f"({str(exc).splitlines()[0]})") from exc
-            choices.append([f"{key}={value}" for value in values])
-            if math.prod(len(c) for c in choices) > MAX_SWEEP_JOBS:
-                count = math.prod(len(c) for c in choices[:-1]) * len(values)
+            by_key[key] = [f"{key}={value}" for value in values]
+            if math.prod(len(c) for c in by_key.values()) > MAX_SWEEP_JOBS:
+                count = math.prod(len(c) for c in by_key.values())
                 raise BadInput(f"{override.input_line}: the sweep would be {count:,} jobs, more than "
                                f"{MAX_SWEEP_JOBS:,}; sweep fewer values, or search the space with auvctl tune "
                                "or auvctl front")
+        elif multirun:
+            by_key[key] = [f"{key}={override.get_value_element_as_str()}"]
         else:
-            choices.append([override.input_line])
+            by_key[str(index)] = [override.input_line]
+    choices = list(by_key.values())
     return [list(combo) for combo in itertools.product(*choices)] if choices else [[]]
 
 
