@@ -40,7 +40,7 @@ test: install
 test-live: install
 	$(BIN)/python -m pytest -q -m live
 
-# Both tiers in one session: what CI runs (.ci/run).
+# Both tiers in one session (.ci/run runs them one after the other).
 test-all: install
 	$(BIN)/python -m pytest -q
 

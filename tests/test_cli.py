@@ -183,11 +183,15 @@ def test_help_imports_no_heavy_module(tmp_path):
     assert "simulate" in out.stdout and "compare" in out.stdout
 
 
-@pytest.mark.live
 def test_entry_point_as_subprocess(workdir):
+    """The console entry point itself (the other tests of make test drive the app in process): a
+    run, and bad input as one line on stderr, exit 2, no traceback."""
     done = run_cli("simulate", "--controller", "iismc", "sim.duration=0.5", "--json", cwd=workdir)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["status"] == "completed"
+    bad = run_cli("simulate", "controller.lam=-2", cwd=workdir)
+    lines = [line for line in (bad.stderr + bad.stdout).splitlines() if line.strip()]
+    assert bad.returncode == 2 and len(lines) == 1 and "controller.lam=-2: must be > 0" in lines[0], lines
 
 
 @pytest.mark.parametrize(("sig", "command"), [
@@ -471,6 +475,7 @@ def test_a_multiruns_jobs_are_spelled_as_hydras_sweeper_spells_them():
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    from auvctl.app.errors import BadInput
     from auvctl.app.overrides import expand_sweeps
 
     typed = ["mlflow.log_figures=false", "controller.lam=2,10", "sim.duration=1.50", "eval.seeds=[0, 1]",
@@ -480,6 +485,13 @@ def test_a_multiruns_jobs_are_spelled_as_hydras_sweeper_spells_them():
         ["mlflow.log_figures=True", f"controller.lam={lam}", "sim.duration=1.5", "eval.seeds=[0,1]", "~noise=null"]
         for lam in (3, 4)]
     assert expand_sweeps(typed[:1] + typed[2:5], False) == [typed[:1] + typed[2:5]]
+    # a sweep overridden by a plain value is one job, as Hydra runs it (it used to be two, and
+    # the second was reported as a job that wrote no result)
+    assert expand_sweeps(["controller.lam=2,10", "controller.lam=3"], True) == [["controller.lam=3"]]
+    assert expand_sweeps(["controller.lam=range(0,20000)", "controller.lam=3"], True) == [["controller.lam=3"]]
+    with pytest.raises(BadInput, match=r"^controller.lam=range\(0,200\) controller.xi=range\(0,200\): the sweep would "
+                       "be 40,000 jobs, more than 10,000"):
+        expand_sweeps(["controller.lam=range(0,200)", "sim.duration=1", "controller.xi=range(0,200)"], True)
 
 
 def test_eval_jobs_that_differ_only_in_gains_run_as_one_batch(cli, workdir):

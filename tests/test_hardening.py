@@ -402,6 +402,24 @@ def test_a_store_path_that_is_no_store_is_named(cli_in, tmp_path, make, said):
     assert time.monotonic() - t0 < 30
 
 
+@pytest.mark.live
+@pytest.mark.parametrize("args, said", [
+    (("eval", "--controller", "diismc", f"policy=runs:/{UNKNOWN}/policy", "--seeds", "1"), UNKNOWN),
+    (("simulate", "mlflow.tracking_uri=http://someone:s3cret@127.0.0.1:9", "sim.duration=0.2"), "someone:***@"),
+    (("simulate", "sim.duration=0.2"), "not a sqlite database"),
+])
+def test_bad_input_is_one_line_from_the_console_command_too(tmp_path, args, said):
+    """What the in-process tests above check, from `python -m auvctl`: its forked processes and
+    its way out included; no store created, no password echoed."""
+    if said == "not a sqlite database":
+        (tmp_path / "runs").mkdir()
+        (tmp_path / "runs" / "mlflow.db").write_bytes(b"not a database" * 100)
+    line = _one_line(_run(tmp_path, *args))
+    assert said in line and "s3cret" not in line, line
+    if said != "not a sqlite database":
+        assert not (tmp_path / "runs" / "mlflow.db").exists()
+
+
 @pytest.mark.parametrize("scheme", ["http", "mysql", "postgresql"])
 def test_a_password_in_the_tracking_uri_is_never_echoed(cli_in, tmp_path, scheme):
     line = _one_line_of(cli_in(tmp_path, "simulate", f"mlflow.tracking_uri={scheme}://someone:s3cret@127.0.0.1:9/db",

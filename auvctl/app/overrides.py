@@ -89,6 +89,7 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
     except HydraException as exc:
         raise BadInput(f"invalid override syntax: {str(exc).splitlines()[0]}") from exc
     by_key: dict[str, list[str]] = {}  # (BasicSweeper.split_arguments)
+    swept: dict[str, str] = {}  # key -> the sweep override that lists its values
     for index, override in enumerate(parsed):
         key = override.get_key_element()
         if override.key_or_group in RESERVED_KEYS:
@@ -113,16 +114,17 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
                 raise BadInput(f"{override.input_line}: only choice (a,b,c) and range() sweeps can be listed "
                                f"({str(exc).splitlines()[0]})") from exc
             by_key[key] = [f"{key}={value}" for value in values]
-            if math.prod(len(c) for c in by_key.values()) > MAX_SWEEP_JOBS:
-                count = math.prod(len(c) for c in by_key.values())
-                raise BadInput(f"{override.input_line}: the sweep would be {count:,} jobs, more than "
-                               f"{MAX_SWEEP_JOBS:,}; sweep fewer values, or search the space with auvctl tune "
-                               "or auvctl front")
+            swept[key] = override.input_line
         elif multirun:
             by_key[key] = [f"{key}={override.get_value_element_as_str()}"]
+            swept.pop(key, None)  # a later plain value ends the key's sweep, as in Hydra
         else:
             by_key[str(index)] = [override.input_line]
     choices = list(by_key.values())
+    count = math.prod(len(c) for c in choices)
+    if count > MAX_SWEEP_JOBS:
+        raise BadInput(f"{' '.join(swept.values())}: the sweep would be {count:,} jobs, more than "
+                       f"{MAX_SWEEP_JOBS:,}; sweep fewer values, or search the space with auvctl tune or auvctl front")
     return [list(combo) for combo in itertools.product(*choices)] if choices else [[]]
 
 
