@@ -29,7 +29,7 @@ demo: install
 	@echo "Results: MLflow store runs/mlflow.db, artifacts in runs/artifacts, Hydra outputs in runs/outputs."
 	@echo "Open the UI with: $(BIN)/auvctl ui   (then http://127.0.0.1:5000)"
 
-# Everything but the live tier (~7.5 min here, 2 cores): physics, configs, every command through the
+# Everything but the live tier (7-10 min here, 2 cores): physics, configs, every command through the
 # CLI in process, its runs in MLflow, figures, reports, bad input.
 test: install
 	$(BIN)/python -m pytest -q -m "not live"
