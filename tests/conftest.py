@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -28,25 +29,8 @@ def workdir(tmp_path_factory, request) -> Path:
 
 
 @pytest.fixture()
-def cli(workdir, monkeypatch):
-    """``cli("eval", "--json", ...)``: the Typer app in this process, in ``workdir``, on its local store."""
-    from typer.testing import CliRunner
-
-    from auvctl.app.cli import app
-
-    monkeypatch.chdir(workdir)
-    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
-    runner = CliRunner()
-
-    def invoke(*args: str):
-        return runner.invoke(app, list(args), catch_exceptions=False)
-
-    return invoke
-
-
-@pytest.fixture()
 def cli_in(monkeypatch):
-    """``cli_in(folder, "simulate", ...)``: as ``cli``, in ``folder`` (a fresh store, a spoilt one)."""
+    """``cli_in(folder, "simulate", ...)``: the Typer app in this process, in ``folder``, on its local store."""
     from typer.testing import CliRunner
 
     from auvctl.app.cli import app
@@ -59,3 +43,10 @@ def cli_in(monkeypatch):
         return runner.invoke(app, list(args), catch_exceptions=False)
 
     return invoke
+
+
+@pytest.fixture()
+def cli(workdir, cli_in, monkeypatch):
+    """``cli("eval", "--json", ...)``: ``cli_in`` in the module's ``workdir`` (one store a module)."""
+    monkeypatch.chdir(workdir)
+    return functools.partial(cli_in, workdir)

@@ -120,7 +120,7 @@ BAD = [
     (["config", "show", "--bogus"], "--bogus: no such option"),
     (["eval", "--controller", "diismc", "policy=/no/such/policy.npz"], "controller.policy='/no/such/policy.npz'"),
     (["eval", "--controller", "diismc", "policy=runs:/0123/policy"], "cannot fetch runs:/0123/policy"),
-    (["compare", "controllers.diismc.policy=runs/mlflow.db"], "is not a policy file"),
+    (["compare", f"controllers.diismc.policy={Path(__file__).resolve()}"], "is not a policy file"),  # a file, not one
     (["simulate", "--controller", "diismc", "sim.dt=0.02"], "trained at dt = 0.01 s"),
 ]
 

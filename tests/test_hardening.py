@@ -37,7 +37,7 @@ def _store_state(db: Path) -> tuple[str, list[str], str]:
 def test_an_unknown_run_id_creates_no_store(cli_in, tmp_path):
     for args in (("eval", "--controller", "diismc", f"policy=runs:/{UNKNOWN}/policy", "--seeds", "1"),
                  ("train", "--resume", UNKNOWN)):
-        assert UNKNOWN in _one_line_of(cli_in(tmp_path, *args))
+        assert UNKNOWN in _one_line(cli_in(tmp_path, *args))
         assert not (tmp_path / "runs" / "mlflow.db").exists()
 
 
@@ -338,15 +338,11 @@ def test_a_full_disk_is_one_line_and_the_next_command_ends_what_it_left(tmp_path
 # --- item 4: no hangs; item 5: a store that cannot be used is one line, exit 2 -----------------
 
 def _one_line(done) -> str:
+    """The one line a refusal says, exit 2: of a process (CompletedProcess) or of a command run in
+    this process (the cli fixtures' Result)."""
+    code = done.returncode if isinstance(done, subprocess.CompletedProcess) else done.exit_code
     lines = [line for line in (done.stderr + done.stdout).splitlines() if line.strip()]
-    assert done.returncode == 2 and len(lines) == 1 and "Traceback" not in lines[0], (done.returncode, lines)
-    return lines[0]
-
-
-def _one_line_of(result) -> str:
-    """_one_line of a command run in this process (the cli fixtures)."""
-    lines = [line for line in (result.stderr + result.stdout).splitlines() if line.strip()]
-    assert result.exit_code == 2 and len(lines) == 1 and "Traceback" not in lines[0], (result.exit_code, lines)
+    assert code == 2 and len(lines) == 1 and "Traceback" not in lines[0], (code, lines)
     return lines[0]
 
 
@@ -397,7 +393,7 @@ def test_a_store_path_that_is_no_store_is_named(cli_in, tmp_path, make, said):
     (tmp_path / "runs").mkdir()
     make(tmp_path / "runs" / "mlflow.db")
     t0 = time.monotonic()
-    line = _one_line_of(cli_in(tmp_path, "simulate", "sim.duration=0.2"))
+    line = _one_line(cli_in(tmp_path, "simulate", "sim.duration=0.2"))
     assert said in line and "runs/mlflow.db" in line, line
     assert time.monotonic() - t0 < 30
 
@@ -422,8 +418,8 @@ def test_bad_input_is_one_line_from_the_console_command_too(tmp_path, args, said
 
 @pytest.mark.parametrize("scheme", ["http", "mysql", "postgresql"])
 def test_a_password_in_the_tracking_uri_is_never_echoed(cli_in, tmp_path, scheme):
-    line = _one_line_of(cli_in(tmp_path, "simulate", f"mlflow.tracking_uri={scheme}://someone:s3cret@127.0.0.1:9/db",
-                               "sim.duration=0.2"))
+    line = _one_line(cli_in(tmp_path, "simulate", f"mlflow.tracking_uri={scheme}://someone:s3cret@127.0.0.1:9/db",
+                            "sim.duration=0.2"))
     assert "s3cret" not in line and "someone:***@127.0.0.1" in line, line
 
 

@@ -90,7 +90,7 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
         raise BadInput(f"invalid override syntax: {str(exc).splitlines()[0]}") from exc
     by_key: dict[str, list[str]] = {}  # (BasicSweeper.split_arguments)
     swept: dict[str, str] = {}  # key -> the sweep override that lists its values
-    for index, override in enumerate(parsed):
+    for override in parsed:
         key = override.get_key_element()
         if override.key_or_group in RESERVED_KEYS:
             raise BadInput(f"{override.input_line}: {override.key_or_group} is set by auvctl "
@@ -115,11 +115,11 @@ def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:
                                f"({str(exc).splitlines()[0]})") from exc
             by_key[key] = [f"{key}={value}" for value in values]
             swept[key] = override.input_line
-        elif multirun:
+        else:
             by_key[key] = [f"{key}={override.get_value_element_as_str()}"]
             swept.pop(key, None)  # a later plain value ends the key's sweep, as in Hydra
-        else:
-            by_key[str(index)] = [override.input_line]
+    if not multirun:
+        return [[override.input_line for override in parsed]]
     choices = list(by_key.values())
     count = math.prod(len(c) for c in choices)
     if count > MAX_SWEEP_JOBS:
