@@ -58,6 +58,20 @@ def name_user_controllers(cfg: Any, choices: Any) -> None:
                 node["name"] = option.rpartition("/")[2]
 
 
+def compose_job(config_name: str, overrides: Sequence[str] = ()) -> tuple[Any, Any, Any]:
+    """One job's one composition: (the DictConfig the job runs, Hydra's own node of it, the
+    schema objects with every value rule checked; raises ConfigError)."""
+    from omegaconf import OmegaConf, open_dict
+
+    node = compose_raw(config_name, overrides, return_hydra_config=True)
+    hydra_node = OmegaConf.create(OmegaConf.to_container(node.hydra))  # (detached: the job's node has none)
+    with open_dict(node):
+        del node["hydra"]
+    cfg = OmegaConf.to_object(node)
+    validate(cfg)
+    return node, hydra_node, cfg
+
+
 def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ()) -> Any:
     """The composed config as schema objects, every value rule checked (raises ConfigError)."""
     from omegaconf import OmegaConf

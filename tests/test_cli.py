@@ -194,6 +194,21 @@ def test_entry_point_as_subprocess(workdir):
     assert bad.returncode == 2 and len(lines) == 1 and "controller.lam=-2: must be > 0" in lines[0], lines
 
 
+@pytest.mark.parametrize("args, said", [
+    (("simulate", "contoller.lam=2"), "contoller.lam=2: unknown key"),  # the names check, before the command
+    (("eval", "controller.lam=-2"), "controller.lam=-2: must be > 0"),  # the config's checks
+    (("sweep", "--command", "train"), "--command='train': must be one of"),  # the command's own option
+])
+def test_a_refusal_with_json_is_one_object_on_stdout(tmp_path, args, said):
+    """With --json a refusal printed nothing on stdout (`auvctl ... --json | jq` read nothing):
+    now the one line on stderr, and on stdout an object with status "refused" and the same reason."""
+    bad = run_cli(*args, "--json", cwd=tmp_path)
+    answer = json.loads(bad.stdout)
+    assert bad.returncode == 2 and answer["status"] == "refused" and answer["reason"].startswith(said), bad
+    assert answer["command"] == args[0] and bad.stderr.strip() == f"error: {answer['reason']}", bad.stderr
+    assert not (tmp_path / "runs").exists()
+
+
 @pytest.mark.parametrize(("sig", "command"), [
     (signal.SIGINT, ["eval", "-m", "controller=smc,iismc", "eval.seeds=20000"]),  # Hydra's jobs
     (signal.SIGTERM, ["eval", "-m", "controller=smc,iismc", "eval.seeds=20000"]),
@@ -372,21 +387,44 @@ def test_an_interrupt_that_surfaces_as_another_exception_is_still_an_interrupt(c
     assert (run.info.status, run.data.tags["reason"]) == ("KILLED", "interrupted")
 
 
-def test_hydra_still_has_the_mode_lookup_the_cli_skips():
-    """The CLI replaces Hydra.get_mode (a whole composition just to read hydra.mode) while
-    hydra.main runs; if Hydra renames or reshapes it, this fails instead of the CLI going slow."""
-    import inspect
+@pytest.mark.parametrize("command", ["simulate", "eval", "compare"])
+def test_a_run_of_its_own_is_composed_once_and_runs_what_the_checks_passed(cli, workdir, monkeypatch, command):
+    """Issue 27.3: a job was composed by the checks, then again by hydra.main (with sys.argv
+    swapped and Hydra's private Hydra.get_mode patched), and validated twice. Now one
+    composition: the DictConfig the checks validated is the one the job gets, and no hydra.main."""
+    import hydra
 
-    from hydra._internal.hydra import Hydra
+    import auvctl.compose
+    from auvctl.app import registry
 
-    from auvctl.app import launch, overrides
+    composed, ran = [], []
+    real_compose, real_run_job = auvctl.compose.compose_raw, registry.run_job
 
-    assert list(inspect.signature(Hydra.get_mode).parameters) == ["self", "config_name", "overrides"]
-    original = Hydra.get_mode
-    with launch._mode_from_flag():
-        assert Hydra.get_mode(None, "compare", []) is None
-    assert Hydra.get_mode is original
-    assert "hydra.mode" in overrides.RESERVED_KEYS  # so the -m flag alone decides the mode
+    def counting(*args, **kwargs):
+        node = real_compose(*args, **kwargs)
+        composed.append(node)
+        return node
+
+    def recording(session, cfg_node, overrides):
+        ran.append(cfg_node)
+        return real_run_job(session, cfg_node, overrides)
+
+    monkeypatch.setattr(auvctl.compose, "compose_raw", counting)
+    monkeypatch.setattr(registry, "run_job", recording)
+    monkeypatch.setattr(hydra, "main", lambda *a, **k: pytest.fail("hydra.main ran a run of its own"))
+    report = parse(cli(command, SHORT, "eval.seeds=1", "mlflow.log_figures=false", "--json"))
+    assert report["status"] == "completed" and len(composed) == 1 and ran == [composed[0]], (len(composed), ran)
+    hydra_files = Path(report["runs"][0]["output_dir"]) / ".hydra"
+    assert sorted(p.name for p in hydra_files.iterdir()) == ["config.yaml", "hydra.yaml", "overrides.yaml"]
+    assert "sim.duration=" in (hydra_files / "overrides.yaml").read_text()
+
+
+def test_no_module_patches_hydras_private_parts():
+    """The app layer uses Hydra's public seams only (hydra.main, the Compose API, HydraConfig)."""
+    import auvctl
+
+    sources = [p.read_text() for p in Path(auvctl.__file__).parent.rglob("*.py")]
+    assert not [s for s in sources if "hydra._internal" in s or "get_mode" in s]
 
 
 # --- sweep -------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import json
 import os
 import signal
 import sqlite3
@@ -328,6 +329,7 @@ def test_a_killed_process_group_leaves_its_run_to_the_next_command(tmp_path):
 
 @pytest.mark.live
 def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
+    """The run FAILED at once; the command exits 1, a fault: it exited 2, which says bad input."""
     db = tmp_path / "runs" / "mlflow.db"
     with _session(tmp_path, *TRAIN) as proc:
         (run_id,) = _wait(lambda: [r for r, s in _runs(db).items() if s == "RUNNING"], 120, "the training run")
@@ -335,7 +337,7 @@ def test_kill_9_of_the_tracking_process_fails_the_run_at_once(tmp_path):
                       if Path(f"/proc/{c}/comm").read_text().strip() == "auvctl-tracking"]
         os.kill(tracker, signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 2 and err.count("tracking process ended unexpectedly") == 1, err
+    assert proc.returncode == 1 and err.count("tracking process ended unexpectedly") == 1, err
     assert "Traceback" not in err and "INFO" not in err, err
     assert _runs(db)[run_id] == "FAILED"
 
@@ -636,6 +638,18 @@ def test_a_store_path_that_is_no_store_is_named(cli_in, tmp_path, make, said):
     assert time.monotonic() - t0 < 30
 
 
+def test_a_store_in_a_folder_that_does_not_exist_outside_the_working_folder_is_refused(cli_in, tmp_path):
+    """sqlite:////nonexistent/x.db made /nonexistent (as root) and a store there: a typo's folders
+    at the root. Folders are made inside the working folder only (runs/ and below, as before)."""
+    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
+    work.mkdir()
+    line = _one_line(cli_in(work, "simulate", "sim.duration=0.2", f"mlflow.tracking_uri=sqlite:///{elsewhere}/x/m.db"))
+    assert f"{elsewhere}/x does not exist" in line and not elsewhere.exists(), line
+    done = cli_in(work, "simulate", "sim.duration=0.2", "mlflow.log_figures=false",
+                  "mlflow.tracking_uri=sqlite:///stores/a/m.db")
+    assert done.exit_code == 0 and (work / "stores" / "a" / "m.db").is_file(), done.output[-2000:]
+
+
 @pytest.mark.live
 @pytest.mark.parametrize("args, said", [
     (("eval", "--controller", "diismc", f"policy=runs:/{UNKNOWN}/policy", "--seeds", "1"), UNKNOWN),
@@ -739,9 +753,12 @@ def test_numbers_near_the_float_limit_diverge_without_runtime_warnings(cli_in, t
 
 
 @pytest.mark.parametrize("when, said", [("check_jobs", "interrupted before any run was created"),
-                                        ("run_job", "interrupted: runs ended as KILLED")])
+                                        ("run_job", "interrupted: runs ended as KILLED"),
+                                        ("after_run", "interrupted after its runs had ended (they keep their status)")])
 def test_an_interrupt_says_what_it_ended(cli_in, tmp_path, monkeypatch, when, said):
-    """Item 13: Ctrl-C during the checks said "runs ended as KILLED" with no run created."""
+    """Item 13: Ctrl-C during the checks said "runs ended as KILLED" with no run created; after
+    the run had FINISHED (the orphan sweep, the report) it said so too, of a run left FINISHED.
+    With --json, stdout is one object that says the same."""
     from auvctl.app import launch
     from auvctl.app.jobs import evaluate
 
@@ -755,15 +772,19 @@ def test_an_interrupt_says_what_it_ended(cli_in, tmp_path, monkeypatch, when, sa
 
     if when == "check_jobs":
         monkeypatch.setattr(launch, "check_jobs", interrupted)
-    else:
+    elif when == "run_job":
         monkeypatch.setattr(evaluate, "single_controller_job", interrupted_job)
-    done = cli_in(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false")
+    else:
+        monkeypatch.setattr(launch, "_say_orphans_ended", interrupted)
+    done = cli_in(tmp_path, "simulate", "sim.duration=0.2", "mlflow.log_figures=false", "--json")
     assert done.exit_code == 130 and said in done.output, done.output[-2000:]
+    answer = json.loads(done.output[done.output.index("{"):done.output.rindex("}") + 1])
+    assert answer["status"] == "interrupted" and answer["reason"] == said and answer["command"] == "simulate"
     db = tmp_path / "runs" / "mlflow.db"
     if when == "check_jobs":
         assert not db.exists()
     else:
-        assert set(_runs(db).values()) == {"KILLED"}, _runs(db)
+        assert set(_runs(db).values()) == {"KILLED" if when == "run_job" else "FINISHED"}, _runs(db)
 
 
 @pytest.mark.parametrize("args, said", [

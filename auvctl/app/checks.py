@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -97,7 +98,18 @@ def _siblings(err: Any, command: str | None, job: Sequence[str], key: str) -> li
     return found
 
 
-def check_jobs(command: str, jobs: list[list[str]], tracker: Tracker | None = None) -> list[Any]:
+@dataclass(frozen=True)
+class CheckedJob:
+    """A job composed once and validated: ``node`` is the DictConfig the job runs (a run of its
+    own runs it as it is), ``hydra`` Hydra's own node of that composition, ``config`` its schema
+    objects (the values the checks passed)."""
+
+    node: Any
+    hydra: Any
+    config: Any
+
+
+def check_jobs(command: str, jobs: list[list[str]], tracker: Tracker | None = None) -> list[CheckedJob]:
     """Compose and validate every job before any runs; the first bad one raises BadInput.
     ``tracker`` fetches the ``runs:/`` policies the jobs name (in-process when None)."""
     configs = []
@@ -124,15 +136,15 @@ def _checking_bar(total: int) -> Iterator[Callable[[], None]]:
         yield lambda: bar.update(task, advance=1, refresh=True)
 
 
-def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tracker | None) -> Any:
+def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tracker | None) -> CheckedJob:
     """One job composed and validated; BadInput naming the job if it is bad."""
-    from auvctl.compose import compose_config
+    from auvctl.compose import compose_job
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
     from auvctl.tracking import Tracker
 
     try:
-        cfg = compose_config(command, job)
+        node, hydra, cfg = compose_job(command, job)
         scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
         fetch = (tracker or Tracker()).artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies are
         for key, controller in COMMANDS[command].controllers(cfg).items():
@@ -145,7 +157,7 @@ def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tra
             raise
         where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
         raise BadInput(message + where) from exc
-    return cfg
+    return CheckedJob(node, hydra, cfg)
 
 
 def _null_parent_message(command: str, job: list[str], exc: BaseException) -> str | None:

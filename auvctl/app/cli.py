@@ -58,7 +58,7 @@ def _names_first(group: TyperGroup, ctx: typer.Context, args: list[str]) -> None
     try:
         check_names(config, with_local_configs(overrides))
     except BadInput as exc:
-        fail(str(exc), bool(opts.get("debug")), exc)
+        fail(str(exc), bool(opts.get("debug")), exc, as_json=bool(opts.get("as_json")), command=config)
 
 
 app = typer.Typer(
@@ -117,7 +117,7 @@ def evaluate(
             shown = " ".join(extra) or ("--controller" if controller is not None else
                                         "--seeds" if seeds is not None else "--multirun")
             fail(f"{shown}: --resume goes on with the eval's own config, in its own experiment; only "
-                 "mlflow.tracking_uri may change", debug, BadInput(shown))
+                 "mlflow.tracking_uri may change", debug, BadInput(shown), as_json=as_json, command="eval")
     execute("eval", ctx.args, {"controller": controller, "eval.seeds": seeds,
                                "resume": resume if "resume=" not in " ".join(ctx.args) else None},
             multirun, as_json, debug, lifetime=ctx.obj)
@@ -155,15 +155,16 @@ def sweep(
     """A multirun of simulate, eval or compare over the sweep overrides (controller.lam=1,5,10): an
     MLflow parent with a child per job, the jobs ranked by the objective, the best one named [OVERRIDES]."""
     if command not in SWEEP_COMMANDS:
-        fail(f"--command={command!r}: must be one of {', '.join(SWEEP_COMMANDS)}", debug, BadInput(command))
+        fail(f"--command={command!r}: must be one of {', '.join(SWEEP_COMMANDS)}", debug, BadInput(command),
+             as_json=as_json, command="sweep")
     try:
         ranking = Objective(objective, maximize, of)
     except ValueError as exc:
-        fail(str(exc), debug, exc)
+        fail(str(exc), debug, exc, as_json=as_json, command="sweep")
     resumed = next((a for a in ctx.args if a.lstrip("+").startswith("resume=")), None)
     if resumed is not None:  # (each job would reopen the one run: a chunked eval resumes alone)
         fail(f"{resumed}: resume is eval's (auvctl eval --resume RUN_ID); a sweep's jobs do not resume", debug,
-             BadInput(resumed))
+             BadInput(resumed), as_json=as_json, command="sweep")
     options = {"hydra/launcher": "joblib", "hydra.launcher.n_jobs": jobs} if jobs else {}
     execute(command, ctx.args, options, True, as_json, debug, ranking, batch, lifetime=ctx.obj)
 
@@ -258,14 +259,15 @@ def train(
         if extra or seed is not None or trainer is not None:
             shown = " ".join(extra) or ("--seed" if seed is not None else "--trainer")
             fail(f"{shown}: --resume continues the run with its own config; only --episodes "
-                  "(trainer.episodes) and mlflow.* may change", debug, BadInput(shown))
+                  "(trainer.episodes) and mlflow.* may change", debug, BadInput(shown), as_json=as_json,
+                 command="train")
     options = {"resume": resume if "resume=" not in " ".join(ctx.args) else None, "trainer.episodes": episodes,
                "seed": seed, "trainer": trainer}
     multirun = False
     if seeds is not None:
         if resume or seed is not None or any(a.startswith("seed=") for a in ctx.args):
             fail(f"--seeds={seeds}: trains seeds 0..{seeds - 1}; it does not go with --resume, --seed or seed=",
-                  debug, BadInput("--seeds"))
+                  debug, BadInput("--seeds"), as_json=as_json, command="train")
         options["seed"] = ",".join(str(s) for s in range(seeds))
         if seeds > 1 and not any(a.startswith("hydra/launcher=") for a in ctx.args):
             # one process per seed, torch on one thread each: the cores are the parallelism

@@ -23,6 +23,7 @@ import typer
 
 from auvctl.app.checks import (
     REMOTE_LAUNCHERS,
+    CheckedJob,
     check_jobs,
     check_launcher,
     check_objective,
@@ -30,7 +31,7 @@ from auvctl.app.checks import (
     joblib_workers,
     launcher_of,
 )
-from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, fail
+from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, answer_in_json, fail
 from auvctl.app.jobs.sweep import (
     JOB_ENV,
     SWEPT_ENV,
@@ -64,35 +65,16 @@ def _hydra_run(session: Session, argv: list[str]) -> None:
     @hydra.main(version_base=None, config_path="pkg://auvctl.conf", config_name=command)
     def task(cfg) -> None:
         hc = HydraConfig.get()
-        overrides = list(hc.overrides.task)
         out = Path(hc.runtime.output_dir)
         if hc.output_subdir:  # Hydra wrote the job's config, overrides and its own config there as typed
             for name in ("config.yaml", "overrides.yaml", "hydra.yaml"):
                 redact_file(out / hc.output_subdir / name)
-        _watch_parent(session)
-        if hc.mode.name == "MULTIRUN":  # (a worker runs job after job: each sets its own)
-            os.environ[JOB_ENV] = str(hc.job.num)
-        try:
-            result = _job_result(session, cfg, overrides)
-        finally:
-            os.environ.pop(JOB_ENV, None)
-            _exit_if_orphaned()
-        result["job"] = hc.job.num if hc.mode.name == "MULTIRUN" else 0
-        result["overrides"] = overrides
-        result["output_dir"] = str(out)
-        try:
-            (out / "result.json").write_text(redact_text(json.dumps(result, indent=1)))
-        except OSError as exc:  # a full disk: the report says the job wrote no result, this line why
-            (out / "result.json").unlink(missing_ok=True)
-            result["reason"] = f"{result.get('reason') or ''}; its result.json: {exc}".lstrip("; ")
-            result["status"] = "failed"
-            result.pop("store_error", None)
-        if not (result.get("store_error") and hc.mode.name != "MULTIRUN"):  # (else execute says it)
-            _progress(result)
+        _run_job_in(session, cfg, list(hc.overrides.task), out, hc.job.num if hc.mode.name == "MULTIRUN" else None)
 
     from hydra.core.global_hydra import GlobalHydra
 
     GlobalHydra.instance().clear()  # a Compose-API session (the checks above) may have left it set
+    # hydra.main reads its command line from sys.argv alone: Hydra's one entry to its launchers
     saved = sys.argv
     sys.argv = [f"auvctl {command}", *argv]
     # A launcher's error reaches auvctl as itself (Hydra would print its traceback and exit 1):
@@ -100,8 +82,7 @@ def _hydra_run(session: Session, argv: list[str]) -> None:
     full_error = os.environ.get("HYDRA_FULL_ERROR")
     os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
-        with _mode_from_flag():
-            task()
+        task()
     finally:
         sys.argv = saved
         GlobalHydra.instance().clear()
@@ -109,6 +90,59 @@ def _hydra_run(session: Session, argv: list[str]) -> None:
             os.environ.pop("HYDRA_FULL_ERROR", None)
         else:
             os.environ["HYDRA_FULL_ERROR"] = full_error
+
+
+def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: Path) -> None:
+    """A run of its own, on the composition its checks passed (no second composition, no
+    hydra.main): Hydra's files of the job written as Hydra's run mode writes them (redacted),
+    its ``hydra.job.env_set`` set for the job, its result in ``out``."""
+    from omegaconf import OmegaConf
+
+    hydra = job.hydra
+    hydra.run.dir = hydra.runtime.output_dir = str(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if hydra.output_subdir:
+        folder = out / hydra.output_subdir
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, content in (("config.yaml", job.node), ("overrides.yaml", OmegaConf.create(overrides)),
+                              ("hydra.yaml", OmegaConf.create({"hydra": hydra}))):
+            (folder / name).write_text(redact_text(OmegaConf.to_yaml(content)))
+    env = {str(k): str(v) for k, v in (hydra.job.env_set or {}).items()}
+    saved = {key: os.environ.get(key) for key in env}
+    os.environ.update(env)
+    try:
+        _run_job_in(session, job.node, overrides, out, None)
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _run_job_in(session: Session, cfg: Any, overrides: list[str], out: Path, job_num: int | None) -> None:
+    """Run one job (``job_num``: its number in a multirun, None for a run of its own) and write
+    its result.json in ``out``."""
+    _watch_parent(session)
+    if job_num is not None:  # (a worker runs job after job: each sets its own)
+        os.environ[JOB_ENV] = str(job_num)
+    try:
+        result = _job_result(session, cfg, overrides)
+    finally:
+        os.environ.pop(JOB_ENV, None)
+        _exit_if_orphaned()
+    result["job"] = job_num or 0
+    result["overrides"] = overrides
+    result["output_dir"] = str(out)
+    try:
+        (out / "result.json").write_text(redact_text(json.dumps(result, indent=1)))
+    except OSError as exc:  # a full disk: the report says the job wrote no result, this line why
+        (out / "result.json").unlink(missing_ok=True)
+        result["reason"] = f"{result.get('reason') or ''}; its result.json: {exc}".lstrip("; ")
+        result["status"] = "failed"
+        result.pop("store_error", None)
+    if not (result.get("store_error") and job_num is None):  # (else execute says it)
+        _progress(result)
 
 
 def _job_result(session: Session, cfg: Any, overrides: list[str]) -> dict[str, Any]:
@@ -122,7 +156,7 @@ def _job_result(session: Session, cfg: Any, overrides: list[str]) -> dict[str, A
 
         if session.interrupt.requested:  # an interrupt that surfaced as another exception: stop
             raise KeyboardInterrupt from exc
-        if isinstance(exc, TrackingError):  # the store, not the job: a one-line error, exit 2
+        if isinstance(exc, TrackingError) and not exc.fault:  # the store, not the job: a one-line error, exit 2
             return {"status": "failed", "reason": f"TrackingError: {exc}", "controllers": {}, "store_error": str(exc),
                     "run_id": getattr(exc, "run_id", None)}
         if session.debug:
@@ -192,24 +226,6 @@ def _figure_server(draws: bool) -> Iterator[FigureServer | None]:
         yield server
 
 
-@contextmanager
-def _mode_from_flag() -> Iterator[None]:
-    """Let the -m flag alone decide run or multirun, as it does here (hydra.mode is a reserved key).
-
-    hydra.main composes the whole config once only to read hydra.mode (Hydra.get_mode), then
-    again to run: ~0.35 s of the ~1 s a command spends composing. Its answer None means "take
-    the flag", which is what auvctl's configs, never setting hydra.mode, would give anyway.
-    """
-    from hydra._internal.hydra import Hydra
-
-    original = Hydra.get_mode
-    Hydra.get_mode = lambda self, config_name, overrides: None
-    try:
-        yield
-    finally:
-        Hydra.get_mode = original
-
-
 def _progress(result: dict[str, Any]) -> None:
     line = f"[job {result['job']}] {' '.join(result['overrides']) or '(defaults)'}: {result['status']}"
     if result.get("reason"):
@@ -265,7 +281,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         # never get here (check_names above); the figure server forks once every check is passed.
         import pandas  # noqa: F401
         with Tracker.forked(interrupt) as tracker, _stdout_kept_for(as_json):
-            configs = check_jobs(command, jobs, tracker)
+            checked = check_jobs(command, jobs, tracker)
+            configs = [job.config for job in checked]
             uri = tracking.tracking_uri(configs[0].mlflow.tracking_uri)
             experiment = configs[0].mlflow.experiment
             check_workspace(command, multirun)
@@ -283,28 +300,31 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
                 if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
                     results, parent_id, summary = _launch_batched(session, overrides, jobs, configs, objective)
                 else:
-                    results, parent_id, summary = _launch(session, overrides, flags, multirun, configs[0], jobs,
+                    results, parent_id, summary = _launch(session, overrides, flags, multirun, checked, jobs,
                                                           objective, lifetime, launcher)
             _say_orphans_ended(tracker, uri)
         if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
             raise BadInput(results[0]["store_error"])
         lifetime.ran = True
     except BadInput as exc:
-        fail(str(exc), debug, exc)
+        fail(str(exc), debug, exc, as_json=as_json, command=command)
     except KeyboardInterrupt:
-        _say_interrupted(tracker)
+        _say_interrupted(tracker, command, as_json)
         raise typer.Exit(EXIT_INTERRUPTED) from None
     except Exception as exc:  # noqa: BLE001 - reported in one line unless --debug
         from auvctl.tracking import TrackingError
 
         if interrupt.requested:  # what an interrupt turned into
-            _say_interrupted(tracker)
+            _say_interrupted(tracker, command, as_json)
             raise typer.Exit(EXIT_INTERRUPTED) from None
-        if isinstance(exc, TrackingError):
-            fail(str(exc), debug, exc)
+        if isinstance(exc, TrackingError) and not exc.fault:
+            fail(str(exc), debug, exc, as_json=as_json, command=command)
         if debug:
             raise
-        typer.echo(f"error: {type(exc).__name__}: {redact_text(str(exc))} (--debug shows the traceback)", err=True)
+        said = f"{type(exc).__name__}: {redact_text(str(exc))}"
+        typer.echo(f"error: {said} (--debug shows the traceback)", err=True)
+        if as_json:
+            answer_in_json(command, "failed", said)
         raise typer.Exit(1) from None
     finally:
         signal.signal(signal.SIGTERM, previous_term)
@@ -336,12 +356,18 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
 
 
 
-def _say_interrupted(tracker: Any) -> None:
-    """The interrupt's one line: what it ended, or that nothing had started."""
-    if tracker is not None and tracker.runs_opened:
-        typer.echo("interrupted: runs ended as KILLED", err=True)
+def _say_interrupted(tracker: Any, command: str, as_json: bool) -> None:
+    """The interrupt's one line (and with --json its object): what it ended, that the runs had
+    ended before it came (they keep FINISHED), or that nothing had started."""
+    if tracker is None or not tracker.runs:
+        said = "interrupted before any run was created"
+    elif tracker.runs_killed:
+        said = "interrupted: runs ended as KILLED"
     else:
-        typer.echo("interrupted before any run was created", err=True)
+        said = "interrupted after its runs had ended (they keep their status)"
+    typer.echo(said, err=True)
+    if as_json:
+        answer_in_json(command, "interrupted", said)
 
 
 def _say_orphans_ended(tracker: Tracker, uri: str) -> None:
@@ -397,14 +423,15 @@ def _stdout_kept_for(as_json: bool) -> Iterator[None]:
         yield
 
 
-def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, cfg: Any,
+def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, checked: list[CheckedJob],
             jobs: list[list[str]], objective: Objective, lifetime: Lifetime, launcher: str = "basic"
             ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
-    """Prepare the store, open the multirun's parent run, run Hydra, gather the jobs' results
-    (and for a multirun its summary, the jobs ranked by ``objective``)."""
+    """Prepare the store, run the job (a run of its own: the composition the checks passed) or
+    open the multirun's parent run and run Hydra's multirun, gather the jobs' results (and for a
+    multirun its summary, the jobs ranked by ``objective``)."""
     from auvctl.tracking import PARENT_ENV, tracking_uri
 
-    command, tracker = session.command, session.tracker
+    command, tracker, cfg = session.command, session.tracker, checked[0].config
     uri = tracking_uri(cfg.mlflow.tracking_uri)
     tracker.expect_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)  # opened while Hydra composes
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}"
@@ -415,7 +442,7 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
     argv = [*overrides, f"hydra.run.dir={_quoted(str(run_dir))}", f"hydra.sweep.dir={_quoted(str(sweep_dir))}",
             "hydra.job.chdir=False", "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
-        _hydra_run(session, argv)
+        _run_checked(session, checked[0], [o for o in jobs[0] if not _is_hydras(o)], run_dir)
         return _collect_results(run_dir, None, single=True), None, None
     # A multirun creates the store and its parent run once, before any job can touch them.
     experiment_id = tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)

@@ -60,7 +60,9 @@ def check_vector(name: str, value: Any, width: int, rule: str, ok) -> Iterator[V
     arr = vector(value, width)
     if arr is None:
         yield name, value, f"must be a number or a list of {width} numbers"
-    elif not np.all(np.isfinite(arr)) or not np.all(ok(arr)):
+    elif not np.all(np.isfinite(arr)):  # (inf passes "> 0": the rule broken is finiteness)
+        yield name, value, f"must be finite ({rule})"
+    elif not np.all(ok(arr)):
         yield name, value, rule
 
 
@@ -68,7 +70,9 @@ def check_positive(obj: Any, *names: str) -> Iterator[Violation]:
     """Yield a violation for each named scalar field that is not a finite number > 0."""
     for name in names:
         value = getattr(obj, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        if isinstance(value, (int, float)) and not math.isfinite(value):
+            yield name, value, "must be finite (> 0)"
+        elif not (isinstance(value, (int, float)) and value > 0):
             yield name, value, "must be > 0"
 
 

@@ -53,7 +53,7 @@ class Tracker:
 
     def __init__(self, process: Any = None, interrupt: Interrupt | None = None) -> None:
         self.process = process  # a TrackingProcess (auvctl.tracking.process) or None
-        self.runs_opened = 0  # by this process: what an interrupt's message can say was ended
+        self.runs: list[Any] = []  # opened by this process: what an interrupt's message can say it ended
         self.interrupt = interrupt if interrupt is not None else (
             process.interrupt if process is not None else Interrupt())
 
@@ -146,12 +146,19 @@ class Tracker:
     def open_run(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
                  resume_run_id: str | None = None, staged: bool = False) -> Any:
         """A :class:`Run`, or its :class:`~auvctl.tracking.process.RemoteRun` twin in the tracking process."""
-        self.runs_opened += 1
         if self.process is not None:
             from auvctl.tracking.process import RemoteRun
 
-            return RemoteRun(self.process, experiment_id, name, tags, parent_run_id, resume_run_id, staged)
-        return Run(experiment_id, name, tags, parent_run_id, resume_run_id, staged, interrupt=self.interrupt)
+            run = RemoteRun(self.process, experiment_id, name, tags, parent_run_id, resume_run_id, staged)
+        else:
+            run = Run(experiment_id, name, tags, parent_run_id, resume_run_id, staged, interrupt=self.interrupt)
+        self.runs.append(run)
+        return run
+
+    @property
+    def runs_killed(self) -> int:
+        """This process's runs that ended KILLED (an interrupt met them open)."""
+        return sum(1 for run in self.runs if run.status == "KILLED")
 
     def download_artifacts(self, uri: str, store: str | None) -> Path:
         """A ``runs:/<run_id>/<path>`` artifact as a local path, from ``store`` (a config's

@@ -39,6 +39,7 @@ from auvctl.tracking.owner import cpu_time
 from auvctl.tracking.run import Interrupt, Run, outcome
 from auvctl.tracking.store import (
     TrackingError,
+    TrackingFault,
     end_orphans,
     end_unfinished_children,
     fetch_artifacts,
@@ -209,7 +210,7 @@ class TrackingProcess:
             self._send(op, args, _POSTED)
         except (EOFError, OSError) as exc:
             self._end_orphaned()
-            raise TrackingError(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
+            raise TrackingFault(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
 
     def _drain(self) -> None:
         """Read the answers of posted calls that have arrived, keeping the first error."""
@@ -236,7 +237,7 @@ class TrackingProcess:
                 answer = self._receive(key)
         except (EOFError, OSError) as exc:
             self._end_orphaned()
-            raise TrackingError(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
+            raise TrackingFault(f"the tracking process ended unexpectedly ({exc or type(exc).__name__})") from None
         ok, value = answer
         if ok and op == "open":  # (kept first: whatever is raised below, the runs held are known)
             self._open.add(value[0])

@@ -27,7 +27,16 @@ SQLITE_HEADER = b"SQLite format 3\x00"
 
 
 class TrackingError(RuntimeError):
-    """The tracking store cannot be used (unreachable server, unwritable path)."""
+    """The tracking store cannot be used (unreachable server, unwritable path): the command's
+    input, exit 2. A ``fault`` (the tracking process killed) is no input of the user's: exit 1."""
+
+    fault = False
+
+
+class TrackingFault(TrackingError):
+    """The tracking machinery failed under a command whose input was sound (its process killed)."""
+
+    fault = True
 
 
 def tracking_uri(configured: str | None) -> str:
@@ -103,6 +112,11 @@ def _check_sqlite_file(path: Path) -> None:
                 if "locked" not in str(exc):
                     raise TrackingError(f"the tracking store {path} is not a sqlite database ({exc}): "
                                         f"{hint}") from None
+    if not path.parent.exists() and not Path(os.path.abspath(path)).is_relative_to(Path.cwd()):
+        # (mkdir -p of an absolute path, as root, made folders at the root for a typo)
+        raise TrackingError(f"the tracking store's folder {path.parent} does not exist: create it, or keep the store "
+                            "inside the working folder, where auvctl creates its folders (mlflow.tracking_uri / "
+                            "MLFLOW_TRACKING_URI)")
     folder = path.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
