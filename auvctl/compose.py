@@ -59,17 +59,17 @@ def name_user_controllers(cfg: Any, choices: Any) -> None:
 
 
 def compose_job(config_name: str, overrides: Sequence[str] = ()) -> tuple[Any, Any, Any]:
-    """One job's one composition: (the DictConfig the job runs, Hydra's own node of it, the
-    schema objects with every value rule checked; raises ConfigError)."""
+    """One job's one composition: (the DictConfig the job runs, the whole composition with Hydra's
+    own node, the schema objects with every value rule checked; raises ConfigError)."""
     from omegaconf import OmegaConf, open_dict
 
-    node = compose_raw(config_name, overrides, return_hydra_config=True)
-    hydra_node = OmegaConf.create(OmegaConf.to_container(node.hydra))  # (detached: the job's node has none)
+    whole = compose_raw(config_name, overrides, return_hydra_config=True)
+    node = copy.deepcopy(whole)
     with open_dict(node):
         del node["hydra"]
     cfg = OmegaConf.to_object(node)
     validate(cfg)
-    return node, hydra_node, cfg
+    return node, whole, cfg
 
 
 def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ()) -> Any:
@@ -79,30 +79,6 @@ def compose_config(config_name: str = "simulate", overrides: Sequence[str] = ())
     cfg = OmegaConf.to_object(compose_raw(config_name, overrides))
     validate(cfg)
     return cfg
-
-
-def launcher_choice(config_name: str, overrides: Sequence[str] = ()) -> str:
-    """The ``hydra/launcher`` option a composition picks: from the overrides, or from a preset
-    (``experiment=...``) that overrides it (``basic`` when nothing does)."""
-    cfg = compose_raw(config_name, overrides, return_hydra_config=True)
-    return str(cfg.hydra.runtime.choices.get("hydra/launcher") or "basic")
-
-
-def launcher_settings(config_name: str, overrides: Sequence[str] = ()) -> dict[str, Any]:
-    """``hydra.launcher`` of a composition (its ``n_jobs``, a submitit launcher's job parameters)."""
-    from omegaconf import OmegaConf
-
-    cfg = compose_raw(config_name, overrides, return_hydra_config=True)
-    return OmegaConf.to_container(cfg.hydra.launcher, resolve=True)
-
-
-def ray_init_settings(config_name: str, overrides: Sequence[str] = ()) -> dict[str, Any]:
-    """``hydra.launcher.ray.init`` of a composition with hydra/launcher=ray_cluster: what
-    hydra-ray-launcher hands ``ray.init``."""
-    from omegaconf import OmegaConf
-
-    cfg = compose_raw(config_name, overrides, return_hydra_config=True)
-    return OmegaConf.to_container(cfg.hydra.launcher.ray.init, resolve=True)
 
 
 # The root config each group is composed in (its interpolations, e.g. ${compensation}, resolve

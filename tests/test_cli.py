@@ -395,28 +395,67 @@ def test_a_run_of_its_own_is_composed_once_and_runs_what_the_checks_passed(cli, 
     import hydra
 
     import auvctl.compose
-    from auvctl.app import registry
+    from auvctl.app import launch, registry
 
-    composed, ran = [], []
-    real_compose, real_run_job = auvctl.compose.compose_raw, registry.run_job
+    composed, checked, ran = [], [], []
+    real_compose, real_check, real_run_job = auvctl.compose.compose_raw, launch.check_jobs, registry.run_job
 
     def counting(*args, **kwargs):
         node = real_compose(*args, **kwargs)
         composed.append(node)
         return node
 
+    def checking(*args, **kwargs):
+        checked.extend(real_check(*args, **kwargs))
+        return checked
+
     def recording(session, cfg_node, overrides):
         ran.append(cfg_node)
         return real_run_job(session, cfg_node, overrides)
 
     monkeypatch.setattr(auvctl.compose, "compose_raw", counting)
+    monkeypatch.setattr(launch, "check_jobs", checking)
     monkeypatch.setattr(registry, "run_job", recording)
     monkeypatch.setattr(hydra, "main", lambda *a, **k: pytest.fail("hydra.main ran a run of its own"))
     report = parse(cli(command, SHORT, "eval.seeds=1", "mlflow.log_figures=false", "--json"))
-    assert report["status"] == "completed" and len(composed) == 1 and ran == [composed[0]], (len(composed), ran)
+    assert report["status"] == "completed" and len(composed) == 1, len(composed)
+    assert len(ran) == 1 and ran[0] is checked[0].node and checked[0].whole is composed[0]
     hydra_files = Path(report["runs"][0]["output_dir"]) / ".hydra"
     assert sorted(p.name for p in hydra_files.iterdir()) == ["config.yaml", "hydra.yaml", "overrides.yaml"]
     assert "sim.duration=" in (hydra_files / "overrides.yaml").read_text()
+
+
+def test_a_multirun_on_hydras_basic_launcher_runs_the_checked_compositions(cli, workdir, monkeypatch):
+    """Issue 27.3: a multirun composed each job for its checks, then Hydra composed the sweep and
+    each job again (8 compositions for 2 jobs). On the basic launcher (the jobs here, one after the
+    other) auvctl now runs the checked compositions itself: one per job, no hydra.main, and the
+    folders Hydra's launcher makes (sweep_dir/<job>/.hydra, multirun.yaml)."""
+    import hydra
+    from omegaconf import OmegaConf
+
+    import auvctl.compose
+    from auvctl.app import launch, registry
+
+    composed, checked, ran = [], [], []
+    real_compose, real_check, real_run_job = auvctl.compose.compose_raw, launch.check_jobs, registry.run_job
+    monkeypatch.setattr(auvctl.compose, "compose_raw", lambda *a, **k: composed.append(real_compose(*a, **k))
+                        or composed[-1])
+    monkeypatch.setattr(launch, "check_jobs", lambda *a, **k: checked.extend(real_check(*a, **k)) or checked)
+    monkeypatch.setattr(registry, "run_job", lambda session, node, overrides: ran.append(node)
+                        or real_run_job(session, node, overrides))
+    monkeypatch.setattr(hydra, "main", lambda *a, **k: pytest.fail("hydra.main ran a basic multirun"))
+    report = parse(cli("eval", "-m", "controller=smc,iismc", "eval.seeds=1", *QUICK, "--json"))
+    assert report["status"] == "completed" and len(composed) == 2 and ran == [job.node for job in checked]
+    assert [r["overrides"][0] for r in report["runs"]] == ["controller=smc", "controller=iismc"]
+    sweep_dir = Path(report["runs"][0]["output_dir"]).parent
+    assert [Path(r["output_dir"]) for r in report["runs"]] == [sweep_dir / "0", sweep_dir / "1"]
+    env = OmegaConf.load(sweep_dir / "multirun.yaml").hydra.job.env_set
+    assert env.AUVCTL_PARENT_RUN_ID == report["parent_run_id"] and env.AUVCTL_SWEPT == "controller"
+    assert OmegaConf.load(sweep_dir / "1" / ".hydra" / "hydra.yaml").hydra.job.num == 1
+    children = [client(workdir).get_run(r) for r in report["run_ids"]]
+    assert {c.data.tags["mlflow.parentRunId"] for c in children} == {report["parent_run_id"]}
+    assert [c.data.tags["job"] for c in children] == ["0", "1"]
+    assert "AUVCTL_PARENT_RUN_ID" not in os.environ  # (set for each job only)
 
 
 def test_no_module_patches_hydras_private_parts():

@@ -175,10 +175,11 @@ LAUNCHER_TARGETS = {
 def test_launcher_presets_compose(launcher):
     """hydra/launcher=joblib (the plugin's own), slurm and ray_cluster (auvctl's presets, whose
     plugins are optional extras: composing needs none of them)."""
-    from auvctl.compose import compose_raw, launcher_choice
+    from auvctl.app.checks import check_jobs, launcher_of
 
-    cfg = compose_raw("eval", [f"hydra/launcher={launcher}"], return_hydra_config=True)
-    assert launcher_choice("eval", [f"hydra/launcher={launcher}"]) == launcher
+    (job,) = check_jobs("eval", [[f"hydra/launcher={launcher}"]])
+    cfg = job.whole
+    assert launcher_of(job) == launcher
     assert cfg.hydra.launcher._target_ == LAUNCHER_TARGETS[launcher]
     if launcher == "slurm":
         assert cfg.hydra.launcher.timeout_min > 0 and "submitit_folder" in cfg.hydra.launcher

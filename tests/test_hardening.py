@@ -814,10 +814,8 @@ def test_workers_beyond_the_work_are_not_started(cli_in, tmp_path, monkeypatch):
     from auvctl.app.jobs import tune
     from auvctl.app.launch import with_joblib_workers
 
-    jobs = [["controller.lam=2", "hydra/launcher=joblib", "hydra.launcher.n_jobs=8"],
-            ["controller.lam=3", "hydra/launcher=joblib", "hydra.launcher.n_jobs=8"]]
-    assert joblib_workers("simulate", jobs) == 2
-    assert joblib_workers("simulate", [["hydra/launcher=joblib"]] * 50) == min(os.cpu_count(), 50)  # joblib's -1
+    assert joblib_workers({"n_jobs": 8}, 2) == 2
+    assert joblib_workers({"n_jobs": -1}, 50) == min(os.cpu_count(), 50)  # joblib's -1
     assert with_joblib_workers(["a=1", "hydra.launcher.n_jobs=8"], 2) == ["a=1", "hydra.launcher.n_jobs=2"]
     started = []
     monkeypatch.setattr(tune, "run_workers", lambda *args, **kwargs: started.append(args[3]))

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from live import ray_env, start_mlflow, start_ray, stop_group
 
-from auvctl.app.session import pid_alive
+from auvctl.processes import alive as pid_alive
 
 HERE = Path(__file__).resolve().parent
 pytestmark = pytest.mark.live

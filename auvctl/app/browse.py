@@ -121,23 +121,20 @@ def watch_for_death(group: int) -> None:
     """Fork a watcher that ends the server's ``group`` once this process is gone (kill -9 runs no
     handler; the server, in a session of its own, would listen on for nobody). The watcher has a
     session of its own too, so a kill -9 of this process's group leaves it to do so. It leaves
-    with the server."""
+    with the server (ended by this process, or by itself)."""
+    from auvctl.processes import watch_in_process
+
     main = os.getpid()
-    if os.fork() != 0:
-        return
+    watch_in_process(gone=lambda: os.getppid() != main,  # re-parented: this process is gone
+                     act=lambda: _end_group(group), done=lambda: not _group_alive(group), own_session=True)
+
+
+def _group_alive(group: int) -> bool:
     try:
-        os.setsid()
-        while True:
-            try:
-                os.killpg(group, 0)
-            except ProcessLookupError:  # the server is gone (ended by this process, or by itself)
-                break
-            if os.getppid() != main:  # re-parented: this process is gone
-                _end_group(group)
-                break
-            time.sleep(0.5)
-    finally:
-        os._exit(0)
+        os.killpg(group, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 # A log record's first line: uvicorn's "INFO:     ...", MLflow's "2026/12/22 08:00:00 WARNING ...",

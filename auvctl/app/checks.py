@@ -100,13 +100,17 @@ def _siblings(err: Any, command: str | None, job: Sequence[str], key: str) -> li
 
 @dataclass(frozen=True)
 class CheckedJob:
-    """A job composed once and validated: ``node`` is the DictConfig the job runs (a run of its
-    own runs it as it is), ``hydra`` Hydra's own node of that composition, ``config`` its schema
-    objects (the values the checks passed)."""
+    """A job composed once and validated: ``node`` is the DictConfig the job runs (the jobs auvctl
+    runs itself run it as it is), ``whole`` the same composition with Hydra's own node (the
+    launcher, the job's folders), ``config`` its schema objects (the values the checks passed)."""
 
     node: Any
-    hydra: Any
+    whole: Any
     config: Any
+
+    @property
+    def hydra(self) -> Any:
+        return self.whole.hydra
 
 
 def check_jobs(command: str, jobs: list[list[str]], tracker: Tracker | None = None) -> list[CheckedJob]:
@@ -144,7 +148,7 @@ def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tra
     from auvctl.tracking import Tracker
 
     try:
-        node, hydra, cfg = compose_job(command, job)
+        node, whole, cfg = compose_job(command, job)
         scenario = Scenario.from_config(cfg)  # cross-group rules (reference pitch vs limit)
         fetch = (tracker or Tracker()).artifact_fetcher(cfg.mlflow.tracking_uri)  # where runs:/ policies are
         for key, controller in COMMANDS[command].controllers(cfg).items():
@@ -157,7 +161,7 @@ def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tra
             raise
         where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
         raise BadInput(message + where) from exc
-    return CheckedJob(node, hydra, cfg)
+    return CheckedJob(node, whole, cfg)
 
 
 def _null_parent_message(command: str, job: list[str], exc: BaseException) -> str | None:
@@ -242,18 +246,23 @@ def check_local_folders(cfg: Any) -> None:
             raise ConfigError(key, value, f"must be a folder auvctl can write: {why}")
 
 
-def launcher_of(command: str, job: list[str]) -> str:
+def launcher_of(job: CheckedJob) -> str:
     """The launcher a multirun's jobs get (an override or an experiment preset may pick it)."""
-    from auvctl.compose import launcher_choice
+    return str(job.hydra.runtime.choices.get("hydra/launcher") or "basic")
+
+
+def launcher_settings(job: CheckedJob, command: str, overrides: list[str]) -> dict[str, Any]:
+    """``hydra.launcher`` of the job's composition (its ``n_jobs``, a submitit launcher's job
+    parameters), resolved; BadInput naming what does not resolve."""
+    from omegaconf import OmegaConf
 
     try:
-        return launcher_choice(command, job)
+        return OmegaConf.to_container(job.hydra.launcher, resolve=True)
     except Exception as exc:  # noqa: BLE001 - composed cleanly just before: only the hydra part can fail
-        message = config_error_message(exc, command, job)
+        message = config_error_message(exc, command, overrides)
         if message is None:
             raise
         raise BadInput(message) from exc
-
 
 
 REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
@@ -261,7 +270,7 @@ REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
 LOCAL_LAUNCHERS = {"local_submitit": ("hydra_plugins.hydra_submitit_launcher", "slurm")}  # this machine: any store
 
 
-def check_launcher(name: str, cfg: Any, command: str | None = None, jobs: list[list[str]] | None = None) -> None:
+def check_launcher(name: str, cfg: Any, settings: dict[str, Any] | None = None) -> None:
     """A launcher of a plugin needs that plugin; a cluster launcher, a tracking server every node
     reaches; a submitit launcher, parameters submitit takes (those of the jobs' composition)."""
     import importlib.util
@@ -274,8 +283,8 @@ def check_launcher(name: str, cfg: Any, command: str | None = None, jobs: list[l
     module, extra = plugin
     if importlib.util.find_spec(module) is None:
         raise BadInput(f"hydra/launcher={name}: its Hydra plugin is not installed: pip install \"auvctl[{extra}]\"")
-    if command is not None and jobs:
-        refused = check_submitit_launcher(name, launcher_settings_of(command, jobs[0]))
+    if settings is not None:
+        refused = check_submitit_launcher(name, settings)
         if refused is not None:
             raise BadInput(refused)
     if name not in REMOTE_LAUNCHERS:
@@ -287,15 +296,15 @@ def check_launcher(name: str, cfg: Any, command: str | None = None, jobs: list[l
                        "(sqlite on a shared file system is unsafe)")
 
 
-def joblib_workers(command: str, jobs: list[list[str]]) -> int:
-    """The worker processes a joblib multirun gets: its ``hydra.launcher.n_jobs`` (joblib's
-    -1 ... -k: every core but k-1), no more than the jobs; BadInput past the machine's ceiling."""
+def joblib_workers(settings: dict[str, Any], jobs: int) -> int:
+    """The worker processes a joblib multirun of ``jobs`` gets: its ``hydra.launcher.n_jobs``
+    (``settings``; joblib's -1 ... -k: every core but k-1), no more than the jobs; BadInput past
+    the machine's ceiling."""
     import os
 
-    from auvctl.compose import launcher_settings
     from auvctl.config.app import check_local_processes
 
-    n_jobs = launcher_settings(command, jobs[0]).get("n_jobs")
+    n_jobs = settings.get("n_jobs")
     cores = os.cpu_count() or 1
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -cores:
         raise BadInput(f"hydra.launcher.n_jobs={n_jobs}: must be a count >= 1 (or -1: one per core, "
@@ -303,13 +312,7 @@ def joblib_workers(command: str, jobs: list[list[str]]) -> int:
     workers = n_jobs if n_jobs > 0 else cores + 1 + n_jobs
     if rule := check_local_processes(workers):
         raise BadInput(f"hydra.launcher.n_jobs={n_jobs}: {rule}: each job runs in a process of it")
-    return min(workers, len(jobs))
-
-
-def launcher_settings_of(command: str, job: list[str]) -> dict[str, Any]:
-    from auvctl.compose import launcher_settings
-
-    return launcher_settings(command, job)
+    return min(workers, jobs)
 
 
 def check_submitit_launcher(name: str, settings: dict[str, Any]) -> str | None:

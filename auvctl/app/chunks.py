@@ -31,8 +31,7 @@ def _chunk_worker(threads: int) -> None:
     import numba
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if os.path.exists("/proc/self/stat"):  # (the watcher reads /proc; without it, none)
-        _watch_submitter(os.getppid())
+    _watch_submitter(os.getppid())
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
 
 
@@ -173,21 +172,12 @@ def _watch_submitter(submitter: int) -> None:
     result. A process, not a thread: the compiled kernel holds the GIL for a whole chunk, and
     submitit's cancel (SIGINT) waits for it too. The watcher leaves with the job."""
     import signal
-    import time
 
-    from auvctl.app.session import pid_alive
+    from auvctl.processes import alive, watch_in_process
 
     job = os.getpid()
-    if os.fork() != 0:
-        return
-    try:
-        while os.getppid() == job:
-            if not pid_alive(submitter):
-                os.kill(job, signal.SIGKILL)
-                break
-            time.sleep(0.5)
-    finally:
-        os._exit(0)
+    watch_in_process(gone=lambda: not alive(submitter), act=lambda: os.kill(job, signal.SIGKILL),
+                     done=lambda: os.getppid() != job)
 
 
 def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str, parameters: dict[str, Any],

@@ -30,6 +30,7 @@ from auvctl.app.checks import (
     check_workspace,
     joblib_workers,
     launcher_of,
+    launcher_settings,
 )
 from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, answer_in_json, fail
 from auvctl.app.jobs.sweep import (
@@ -45,6 +46,7 @@ from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options,
 from auvctl.app.registry import COMMANDS
 from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker, main_is_alive
 from auvctl.options import redact_text
+from auvctl.processes import alive, watch_in_thread
 
 if TYPE_CHECKING:
     from auvctl.figures.render import FigureServer
@@ -92,14 +94,41 @@ def _hydra_run(session: Session, argv: list[str]) -> None:
             os.environ["HYDRA_FULL_ERROR"] = full_error
 
 
-def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: Path) -> None:
-    """A run of its own, on the composition its checks passed (no second composition, no
-    hydra.main): Hydra's files of the job written as Hydra's run mode writes them (redacted),
-    its ``hydra.job.env_set`` set for the job, its result in ``out``."""
+def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[list[str]], sweep_dir: Path,
+                       overrides: list[str], env: dict[str, str]) -> None:
+    """A multirun on Hydra's basic launcher, run as that launcher runs it (the jobs in this
+    process, one after the other, each in ``sweep_dir/<job>``, ``multirun.yaml`` beside them) but
+    on the compositions the checks passed: no hydra.main, no composition more. ``env``: each
+    job's environment (its parent run, the swept keys, the MLflow settings)."""
+    from omegaconf import OmegaConf
+
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    hydra = OmegaConf.create(OmegaConf.to_container(checked[0].hydra, enum_to_str=True))
+    hydra.sweep.dir, hydra.mode = str(sweep_dir), "MULTIRUN"
+    hydra.overrides.task = [o for o in overrides if not _is_hydras(o)]
+    hydra.job.env_set = {**hydra.job.env_set, **env}
+    whole = OmegaConf.create({"hydra": OmegaConf.to_container(hydra), **OmegaConf.to_container(checked[0].node,
+                                                                                             enum_to_str=True)})
+    (sweep_dir / "multirun.yaml").write_text(redact_text(OmegaConf.to_yaml(whole)))
+    for num, (job, job_overrides) in enumerate(zip(checked, jobs, strict=True)):
+        _run_checked(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env)
+
+
+def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: Path, job_num: int | None = None,
+                 env: dict[str, str] | None = None) -> None:
+    """A job on the composition its checks passed (no second composition, no hydra.main): Hydra's
+    files of the job written as Hydra writes them (redacted), its ``hydra.job.env_set`` and
+    ``env`` set for the job, its result in ``out``. ``job_num``: its number in a multirun."""
     from omegaconf import OmegaConf
 
     hydra = job.hydra
-    hydra.run.dir = hydra.runtime.output_dir = str(out)
+    if job_num is None:
+        hydra.run.dir = str(out)
+    else:
+        hydra.sweep.dir, hydra.sweep.subdir, hydra.job.num = str(out.parent), str(job_num), job_num
+        hydra.mode = "MULTIRUN"
+    hydra.runtime.output_dir = str(out)
+    hydra.job.env_set = {**hydra.job.env_set, **(env or {})}
     out.mkdir(parents=True, exist_ok=True)
     if hydra.output_subdir:
         folder = out / hydra.output_subdir
@@ -111,7 +140,7 @@ def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: P
     saved = {key: os.environ.get(key) for key in env}
     os.environ.update(env)
     try:
-        _run_job_in(session, job.node, overrides, out, None)
+        _run_job_in(session, job.node, overrides, out, job_num)
     finally:
         for key, value in saved.items():
             if value is None:
@@ -181,16 +210,14 @@ def _watch_parent(session: Session) -> None:
         signal.signal(signum, functools.partial(_interrupt, session.interrupt))
     main = int(os.environ[MAIN_PID_ENV])
 
-    def watch() -> None:
-        while main_is_alive(main):
-            time.sleep(0.5)
+    def parent_gone() -> None:
         _parent_gone.set()
         os.kill(os.getpid(), signal.SIGTERM)  # the job's run ends KILLED, then task() exits
         time.sleep(30)
         os._exit(EXIT_INTERRUPTED)  # a job deaf to the interrupt: leave anyway
 
     _watching.set()
-    threading.Thread(target=watch, name="auvctl-parent-watch", daemon=True).start()
+    watch_in_thread(functools.partial(main_is_alive, main), parent_gone, "auvctl-parent-watch")
 
 
 def _exit_if_orphaned() -> None:
@@ -291,10 +318,11 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             tracker.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
             objective = objective or Objective()
             check_objective(command, objective, configs)
-            launcher = launcher_of(command, jobs[0]) if multirun else "basic"
-            check_launcher(launcher, configs[0], command, jobs)
+            launcher = launcher_of(checked[0]) if multirun else "basic"
+            settings = launcher_settings(checked[0], command, jobs[0]) if launcher != "basic" else None
+            check_launcher(launcher, configs[0], settings)
             if launcher == "joblib":  # as many worker processes as jobs at most, and within the machine's ceiling
-                overrides = with_joblib_workers(overrides, joblib_workers(command, jobs))
+                overrides = with_joblib_workers(overrides, joblib_workers(settings, len(jobs)))
             with _figure_server(draws_figures(command, jobs)) as figures:
                 session = Session(command, tracker, debug, figures=figures)
                 if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
@@ -458,8 +486,12 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
         job_env = _job_mlflow_env(cfg, remote=launcher in REMOTE_LAUNCHERS)
         mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in job_env.items()]
         try:
-            with _ray_for(command, jobs[0]) if launcher == "ray_cluster" else contextlib.nullcontext():
-                _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
+            if launcher == "basic" and not flags:  # the jobs here, one after the other, as checked
+                env = {PARENT_ENV: parent.run_id, **({SWEPT_ENV: swept} if swept else {}), **job_env}
+                _run_checked_sweep(session, checked, jobs, sweep_dir, overrides, env)
+            else:  # a launcher's workers (joblib, Ray, SLURM) compose each job where it runs
+                with _ray_for(checked[0]) if launcher == "ray_cluster" else contextlib.nullcontext():
+                    _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
         except Exception as exc:
             if launcher not in SUBMITIT_LAUNCHERS or not _died_without_result(exc):
                 raise
@@ -526,13 +558,15 @@ def _job_runs(tracker: Tracker, uri: str, parent_run_id: str) -> list[tuple[str,
         return []
 
 
-def _ray_for(command: str, job: list[str]) -> Any:
-    """Ray started here as hydra-ray-launcher would (its init settings), before it: the plugin
-    then joins it, and auvctl keeps its SIGTERM handler (see auvctl.app.chunks.ray_session)."""
-    from auvctl.app.chunks import ray_session
-    from auvctl.compose import ray_init_settings
+def _ray_for(job: CheckedJob) -> Any:
+    """Ray started here as hydra-ray-launcher would (its init settings, ``hydra.launcher.ray.init``),
+    before it: the plugin then joins it, and auvctl keeps its SIGTERM handler (see
+    auvctl.app.chunks.ray_session)."""
+    from omegaconf import OmegaConf
 
-    return ray_session(ray_init_settings(command, job))
+    from auvctl.app.chunks import ray_session
+
+    return ray_session(OmegaConf.to_container(job.hydra.launcher.ray.init, resolve=True))
 
 
 SUBMITIT_LAUNCHERS = ("local_submitit", "slurm")
@@ -558,8 +592,6 @@ def _wait_for_submitit_jobs(sweep_dir: Path, launcher: str) -> None:
     """Wait for every job of a submitit sweep (its folders .submitit/<job id>/): the launcher gave
     up at the first job without a result while the later ones run on. Their results are read and
     their runs ended only once they have. A local job's id is its controller's PID."""
-    from auvctl.app.session import pid_alive
-
     folders = sorted(p for p in (sweep_dir / ".submitit").glob("*") if p.is_dir())
     if launcher == "slurm":
         import submitit
@@ -571,7 +603,7 @@ def _wait_for_submitit_jobs(sweep_dir: Path, launcher: str) -> None:
                 unknown[k] = unknown[k] + 1 if jobs[k].state == "UNKNOWN" else 0
             time.sleep(SLURM_POLL_S)
         return
-    while any(pid_alive(int(f.name)) for f in folders if f.name.isdigit()):
+    while any(alive(int(f.name)) for f in folders if f.name.isdigit()):
         time.sleep(0.5)
 
 

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from auvctl.processes import parent_of
+
 if TYPE_CHECKING:
     from auvctl.figures.render import FigureServer
     from auvctl.tracking import Interrupt, Tracker
@@ -35,28 +37,13 @@ def is_local_worker() -> bool:
     return main.isdigit() and int(main) != os.getpid() and main_is_alive(int(main))
 
 
-def pid_alive(pid: int) -> bool:
-    """Process ``pid`` exists and has not ended (a zombie has)."""
-    try:  # /proc/<pid>/stat: "pid (comm) state ..."; comm may hold spaces, so after the last ')'
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
-
-
 def main_is_alive(main: int) -> bool:
     """The auvctl process ``main`` is still this worker's parent (or, for a submitit local job,
     its parent's parent): while it lives, it is; once it dies, the orphan is re-parented."""
     parent = os.getppid()
     if parent == main:
         return True
-    if os.environ.get("SUBMITIT_EXECUTOR") != "local":
-        return False
-    try:  # /proc/<pid>/stat: "pid (comm) state ppid ..."; comm may hold spaces, so after the last ')'
-        with open(f"/proc/{parent}/stat") as fh:
-            return int(fh.read().rsplit(")", 1)[1].split()[1]) == main
-    except (OSError, ValueError, IndexError):
-        return False
+    return os.environ.get("SUBMITIT_EXECUTOR") == "local" and parent_of(parent) == main
 
 
 @dataclass

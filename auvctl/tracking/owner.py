@@ -25,51 +25,16 @@ import os
 import socket
 from typing import Any
 
+from auvctl.processes import pid_namespace, start_time
+
 OWNER_TAG = "auvctl.owner"
 ORPHAN_REASON = "its process was gone (killed, or the store could not be written) before it ended the run"
-
-
-def _start_time(pid: int) -> str | None:
-    """The process's start time in clock ticks since boot (Linux), None where unknown; ''
-    where the process does not exist or is a zombie."""
-    if not os.path.exists("/proc/self/stat"):  # no procfs (macOS): unknown, not gone
-        return None
-    try:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
-    except FileNotFoundError:
-        return ""
-    except OSError:
-        return None
-    if fields[0] in ("Z", "X"):  # dead, not yet reaped: gone all the same
-        return ""
-    return fields[19]  # field 22 of proc(5), counted after the command's name
-
-
-def cpu_time(pid: int) -> int | None:
-    """The CPU time the process has had so far, user and system, in clock ticks (Linux); None
-    where unknown (no procfs, the process gone). A process that waits on a socket spends none; one
-    starved on a loaded machine still gets its slices."""
-    try:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
-        return int(fields[11]) + int(fields[12])  # utime and stime: fields 14 and 15 of proc(5)
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def pid_namespace() -> str:
-    """This process's PID namespace as its inode number (Linux); '' where unknown."""
-    try:
-        return str(os.stat("/proc/self/ns/pid").st_ino)
-    except OSError:
-        return ""
 
 
 @functools.cache
 def owner() -> str:
     """This process as an owner: host, pid, start time and PID namespace."""
-    return f"{socket.gethostname()}:{os.getpid()}:{_start_time(os.getpid()) or ''}:{pid_namespace()}"
+    return f"{socket.gethostname()}:{os.getpid()}:{start_time(os.getpid()) or ''}:{pid_namespace()}"
 
 
 os.register_at_fork(after_in_child=owner.cache_clear)  # a forked child is another owner
@@ -88,7 +53,7 @@ def is_gone(tag: str) -> bool:
         return False
     if namespace and namespace[0] != pid_namespace():  # another container's pid (or ours unknown)
         return False
-    now = _start_time(pid)
+    now = start_time(pid)
     if now is None:  # no /proc: ask the kernel whether the pid exists
         try:
             os.kill(pid, 0)

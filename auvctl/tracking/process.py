@@ -35,7 +35,7 @@ from typing import Any
 
 from auvctl.forked import fork_server
 from auvctl.options import scheme_of
-from auvctl.tracking.owner import cpu_time
+from auvctl.processes import cpu_time
 from auvctl.tracking.run import Interrupt, Run, outcome
 from auvctl.tracking.store import (
     TrackingError,

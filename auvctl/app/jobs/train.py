@@ -19,6 +19,7 @@ checkpoint are redone (and then logged again at the same steps).
 
 from __future__ import annotations
 
+import functools
 import json
 import platform
 import re
@@ -49,17 +50,24 @@ def _episode_metrics(s: Any) -> dict[str, float]:
             "actor_loss": s.actor_loss, "noise_sigma": s.noise_sigma}
 
 
+@functools.lru_cache(maxsize=4)
+def _evaluation_config(experiment: str) -> Any:
+    """The evaluation scenario's config, composed once per process (the checks' Evaluator and the
+    job's read the same; neither changes it)."""
+    from auvctl.compose import compose_config
+
+    return compose_config("eval", [f"experiment={experiment}", "controller=iismc"])
+
+
 class Evaluator:
     """The current actor as DIISMC on the evaluation scenario (``trainer.eval_experiment``)."""
 
     def __init__(self, cfg: Any) -> None:
-        from auvctl.compose import compose_config
         from auvctl.errors import ConfigError
         from auvctl.sim import Scenario
 
         self.cfg = cfg
-        ecfg = compose_config("eval", [f"experiment={cfg.trainer.eval_experiment}", "controller=iismc"])
-        self.scenario = Scenario.from_config(ecfg)
+        self.scenario = Scenario.from_config(_evaluation_config(cfg.trainer.eval_experiment))
         self.seeds = list(range(cfg.trainer.eval_seeds))
         if abs(self.scenario.dt - cfg.sim.dt) > 1e-12:  # before training, not at the first evaluation
             raise ConfigError("sim.dt", cfg.sim.dt, f"must equal the evaluation scenario's "
