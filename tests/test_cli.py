@@ -198,6 +198,7 @@ def test_entry_point_as_subprocess(workdir):
     (("simulate", "contoller.lam=2"), "contoller.lam=2: unknown key"),  # the names check, before the command
     (("eval", "controller.lam=-2"), "controller.lam=-2: must be > 0"),  # the config's checks
     (("sweep", "--command", "train"), "--command='train': must be one of"),  # the command's own option
+    (("simulate", "controller.lam=${oc.select:x,}"), "controller.lam='': must be a number"),  # (OmegaConf warned too)
 ])
 def test_a_refusal_with_json_is_one_object_on_stdout(tmp_path, args, said):
     """With --json a refusal printed nothing on stdout (`auvctl ... --json | jq` read nothing):

@@ -85,7 +85,9 @@ def test_per_dof_gains_and_controller_model():
 INVALID = [
     ("vehicle.mass=-1", "vehicle.mass", "must be > 0"),
     ("vehicle.volume=0", "vehicle.volume", "must be > 0"),
-    ("vehicle.inertia.ixy=1.0", "vehicle.inertia.ixy", "positive definite"),
+    ("vehicle.inertia.ixy=1.0", "vehicle.inertia", "positive definite"),
+    ("vehicle.inertia.ixx=1e-320", "vehicle.inertia", "positive definite"),  # (it named ixy, which was not set)
+    ("sim.duration=inf", "sim.duration", "must be finite (> 0)"),
     ("vehicle.inertia.izz=0", "vehicle.inertia.izz", "must be > 0"),
     ("vehicle.added_mass=[1,2,3]", "vehicle.added_mass", "list of 6 numbers"),
     ("vehicle.linear_damping=[1,1,1,1,1,-1]", "vehicle.linear_damping", ">= 0"),

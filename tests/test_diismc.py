@@ -89,6 +89,9 @@ def _write(path, **arrays):
     # crafted (issue 30.11): RecursionError and MemoryError before
     ("deep", "JSON nested too deep"),
     ("huge", "claims 8,000,000,000,000 bytes"),
+    # an adversarial pass: a string array failed as a bare ValueError (exit 1), a complex one was cast
+    ("strings", "w0 must hold real numbers, not <U1"),
+    ("complex", "obs_scale must hold real numbers, not complex128"),
 ])
 def test_unusable_policy_files_are_clear_config_errors(tmp_path, case, message):
     good = random_policy().save(tmp_path / "good.npz")
@@ -112,6 +115,10 @@ def test_unusable_policy_files_are_clear_config_errors(tmp_path, case, message):
         _write(path, **{**arrays, "policy_period": np.array([2.5, 1.0])})
     elif case == "dt":
         _write(path, **{**arrays, "dt": np.str_("fast")})
+    elif case == "strings":
+        _write(path, **{**arrays, "w0": np.full(arrays["w0"].shape, "a")})
+    elif case == "complex":
+        _write(path, **{**arrays, "obs_scale": arrays["obs_scale"] + 1j})
     elif case == "deep":
         _write(path, **{**arrays, "meta": np.str_("[" * 200_000 + "]" * 200_000)})
     elif case == "huge":  # a member of no meaning whose header claims 8 TB (np.load allocated them)

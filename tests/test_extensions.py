@@ -257,6 +257,33 @@ def test_bad_user_input_is_one_line_exit_2_and_no_run(user_cli, user_tree, args,
     assert len(all_runs(user_tree)) == before
 
 
+HOSTILE = {  # a controller YAML someone handed over: each would act if called, and none builds a Controller
+    "opens": ("_target_: builtins.open\nfile: {out}\nmode: w\n", "is a function of io, Python's own"),
+    "copies": ("_target_: shutil.copyfile\nsrc: /etc/hostname\ndst: {out}\n", "is a function of shutil, Python's own"),
+    "makes_a_folder": ("_target_: pathlib.Path.mkdir\nself: {out}\n", "is a function of pathlib, Python's own"),
+    "makes_a_temp": ("_target_: tempfile.mkdtemp\ndir: {out}\n", "is a function of tempfile, Python's own"),
+    "nested": ("_target_: user_controllers.make_pid\nstiffness: {{_target_: builtins.open, file: {out}, mode: w}}\n",
+               "controller.stiffness._target_='builtins.open': is io's, Python's own"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HOSTILE))
+def test_a_standard_library_target_is_refused_before_it_is_called(user_cli, user_tree, tmp_path, name):
+    """An adversarial pass (issue 30): `_target_: builtins.open` (or shutil.copyfile, Path.mkdir,
+    tempfile.mkdtemp, or one nested in a parameter) was called, and its file written, before the
+    result was refused as no Controller. Now refused, in one line, before any call."""
+    out = tmp_path / "made_by_the_yaml"
+    text, said = HOSTILE[name]
+    (user_tree / "runs" / "conf" / "controller" / f"hostile_{name}.yaml").write_text(text.format(out=out))
+    if name == "makes_a_temp":
+        out.mkdir()
+    before = len(all_runs(user_tree))
+    result = user_cli("simulate", f"controller=hostile_{name}", *QUICK)
+    assert result.exit_code == 2 and said in result.stderr, result.output
+    assert len(result.stderr.strip().splitlines()) == 1 and len(all_runs(user_tree)) == before
+    assert (list(out.iterdir()) == []) if name == "makes_a_temp" else not out.exists()
+
+
 def test_a_sliding_mode_subclass_that_overrides_command_is_refused(user_tree):
     from auvctl.compose import controller_options
     from auvctl.control import SMC

@@ -442,6 +442,28 @@ def test_the_terminal_closing_mid_tune_is_one_line(tmp_path):
 
 
 @pytest.mark.live
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "kill -9 of the tracking process"])
+def test_a_tune_stopped_mid_trial_prints_no_optuna_traceback(tmp_path, how):
+    """An adversarial pass (issue 30): SIGTERM or SIGINT to a one-process tune's main pid, or its
+    tracking process killed, printed Optuna's "Trial N failed ... Traceback" (20-52 lines) before
+    auvctl's line. Now that line alone (and the trials' progress lines)."""
+    db = tmp_path / "runs" / "mlflow.db"
+    with _session(tmp_path, "tune", "--trials", "400", "sim.duration=4", "mlflow.log_figures=false") as proc:
+        _wait(lambda: len(_runs(db)) >= 2 and "RUNNING" in _runs(db).values(), 240, "the tune run and a trial's")
+        time.sleep(1.0)
+        assert proc.poll() is None, "the tune ended before the signal"
+        if how == "SIGTERM" or how == "SIGINT":
+            os.kill(proc.pid, getattr(signal, how))
+        else:
+            (tracker,) = [c for c in _children(proc.pid) if _comm(c) == "auvctl-tracking"]
+            os.kill(tracker, signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("trial ")]
+    assert proc.returncode == (1 if how.startswith("kill") else 130), err
+    assert "Traceback" not in err and "Trial " not in err and len(lines) == 1, err
+
+
+@pytest.mark.live
 @pytest.mark.parametrize("to_group", [False, True])
 def test_stopping_submitit_chunks_prints_no_traceback(tmp_path, to_group):
     """Item 12: SIGTERM mid-chunks (eval.executor=local_submitit): auvctl cancels the jobs, and
@@ -812,11 +834,9 @@ def test_workers_beyond_the_work_are_not_started(cli_in, tmp_path, monkeypatch):
     import auvctl.evaluation
     from auvctl.app.checks import joblib_workers
     from auvctl.app.jobs import tune
-    from auvctl.app.launch import with_joblib_workers
 
     assert joblib_workers({"n_jobs": 8}, 2) == 2
     assert joblib_workers({"n_jobs": -1}, 50) == min(os.cpu_count(), 50)  # joblib's -1
-    assert with_joblib_workers(["a=1", "hydra.launcher.n_jobs=8"], 2) == ["a=1", "hydra.launcher.n_jobs=2"]
     started = []
     monkeypatch.setattr(tune, "run_workers", lambda *args, **kwargs: started.append(args[3]))
     done = cli_in(tmp_path, "tune", "--workers", "3", "--trials", "1", "tune.storage=journal:///runs/optuna.journal",

@@ -14,6 +14,7 @@ import threading
 import time
 import traceback
 import uuid
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -95,11 +96,13 @@ def _hydra_run(session: Session, argv: list[str]) -> None:
 
 
 def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[list[str]], sweep_dir: Path,
-                       overrides: list[str], env: dict[str, str]) -> None:
-    """A multirun on Hydra's basic launcher, run as that launcher runs it (the jobs in this
-    process, one after the other, each in ``sweep_dir/<job>``, ``multirun.yaml`` beside them) but
-    on the compositions the checks passed: no hydra.main, no composition more. ``env``: each
-    job's environment (its parent run, the swept keys, the MLflow settings)."""
+                       overrides: list[str], env: dict[str, str], parallel: dict[str, Any] | None = None) -> None:
+    """A multirun on this machine, run as Hydra's launcher runs it (each job in
+    ``sweep_dir/<job>``, ``multirun.yaml`` beside them) but on the compositions the checks passed:
+    no hydra.main, no composition more. The jobs in this process one after the other (Hydra's
+    basic launcher), or in ``joblib.Parallel(**parallel)``'s worker processes (hydra/launcher=joblib:
+    its settings, as hydra-joblib-launcher hands them over). ``env``: each job's environment (its
+    parent run, the swept keys, the MLflow settings)."""
     from omegaconf import OmegaConf
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
@@ -110,8 +113,19 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
     whole = OmegaConf.create({"hydra": OmegaConf.to_container(hydra), **OmegaConf.to_container(checked[0].node,
                                                                                              enum_to_str=True)})
     (sweep_dir / "multirun.yaml").write_text(redact_text(OmegaConf.to_yaml(whole)))
-    for num, (job, job_overrides) in enumerate(zip(checked, jobs, strict=True)):
-        _run_checked(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env)
+    calls = [(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env)
+             for num, (job, job_overrides) in enumerate(zip(checked, jobs, strict=True))]
+    if parallel is None:
+        for call in calls:
+            _run_checked(*call)
+        return
+    from joblib import Parallel, delayed
+
+    settings = {key: value for key, value in parallel.items() if key != "_target_"}
+    for key in ("pre_dispatch", "batch_size", "max_nbytes"):  # (numbers the plugin's schema keeps as text)
+        with contextlib.suppress(TypeError, ValueError):
+            settings[key] = int(settings[key]) if settings.get(key) else settings.get(key)
+    Parallel(**{**settings, "backend": "loky"})(delayed(_run_checked)(*call) for call in calls)
 
 
 def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: Path, job_num: int | None = None,
@@ -130,12 +144,15 @@ def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: P
     hydra.runtime.output_dir = str(out)
     hydra.job.env_set = {**hydra.job.env_set, **(env or {})}
     out.mkdir(parents=True, exist_ok=True)
-    if hydra.output_subdir:
+    if hydra.output_subdir:  # (best effort, as the record they are: the run's own is in MLflow)
         folder = out / hydra.output_subdir
-        folder.mkdir(parents=True, exist_ok=True)
         for name, content in (("config.yaml", job.node), ("overrides.yaml", OmegaConf.create(overrides)),
                               ("hydra.yaml", OmegaConf.create({"hydra": hydra}))):
-            (folder / name).write_text(redact_text(OmegaConf.to_yaml(content)))
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                (folder / name).write_text(redact_text(OmegaConf.to_yaml(content)))
+            except OSError:  # a full disk: no half-written file left behind
+                (folder / name).unlink(missing_ok=True)
     env = {str(k): str(v) for k, v in (hydra.job.env_set or {}).items()}
     saved = {key: os.environ.get(key) for key in env}
     os.environ.update(env)
@@ -280,6 +297,9 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
     # the terminal closed; unless started under nohup (SIGHUP ignored): a run then outlives it
     previous_hup = signal.signal(signal.SIGHUP, on_signal) if not _hup_ignored() else None
     os.environ[MAIN_PID_ENV] = str(os.getpid())  # a job whose parent this is watches it (_watch_parent)
+    # OmegaConf's grammar warns of an empty element (`${oc.select:x,}`) on stderr, beside the one
+    # line that refuses the value it gives
+    warnings.filterwarnings("ignore", category=UserWarning, module=r"omegaconf\.grammar_visitor")
     # MLflow's own log lines ("Creating initial MLflow database tables...", an SQL error's
     # traceback) are not for a user: auvctl reports what fails in one line of its own
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "CRITICAL")
@@ -322,14 +342,14 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             settings = launcher_settings(checked[0], command, jobs[0]) if launcher != "basic" else None
             check_launcher(launcher, configs[0], settings)
             if launcher == "joblib":  # as many worker processes as jobs at most, and within the machine's ceiling
-                overrides = with_joblib_workers(overrides, joblib_workers(settings, len(jobs)))
+                settings["n_jobs"] = joblib_workers(settings, len(jobs))
             with _figure_server(draws_figures(command, jobs)) as figures:
                 session = Session(command, tracker, debug, figures=figures)
                 if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
                     results, parent_id, summary = _launch_batched(session, overrides, jobs, configs, objective)
                 else:
                     results, parent_id, summary = _launch(session, overrides, flags, multirun, checked, jobs,
-                                                          objective, lifetime, launcher)
+                                                          objective, lifetime, launcher, settings)
             _say_orphans_ended(tracker, uri)
         if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
             raise BadInput(results[0]["store_error"])
@@ -452,8 +472,8 @@ def _stdout_kept_for(as_json: bool) -> Iterator[None]:
 
 
 def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, checked: list[CheckedJob],
-            jobs: list[list[str]], objective: Objective, lifetime: Lifetime, launcher: str = "basic"
-            ) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
+            jobs: list[list[str]], objective: Objective, lifetime: Lifetime, launcher: str = "basic",
+            settings: dict[str, Any] | None = None) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
     """Prepare the store, run the job (a run of its own: the composition the checks passed) or
     open the multirun's parent run and run Hydra's multirun, gather the jobs' results (and for a
     multirun its summary, the jobs ranked by ``objective``)."""
@@ -486,10 +506,11 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
         job_env = _job_mlflow_env(cfg, remote=launcher in REMOTE_LAUNCHERS)
         mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in job_env.items()]
         try:
-            if launcher == "basic" and not flags:  # the jobs here, one after the other, as checked
+            if launcher in ("basic", "joblib") and not flags:  # the jobs on this machine, as checked
                 env = {PARENT_ENV: parent.run_id, **({SWEPT_ENV: swept} if swept else {}), **job_env}
-                _run_checked_sweep(session, checked, jobs, sweep_dir, overrides, env)
-            else:  # a launcher's workers (joblib, Ray, SLURM) compose each job where it runs
+                _run_checked_sweep(session, checked, jobs, sweep_dir, overrides, env,
+                                   settings if launcher == "joblib" else None)
+            else:  # a launcher's workers (Ray, SLURM, submitit's local jobs) compose each job where it runs
                 with _ray_for(checked[0]) if launcher == "ray_cluster" else contextlib.nullcontext():
                     _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
         except Exception as exc:
@@ -541,7 +562,8 @@ def _end_abandoned_jobs(tracker: Tracker, uri: str, parent_run_id: str) -> None:
     try:
         ended = tracker.end_unfinished_children(uri, parent_run_id)
     except Exception as exc:  # noqa: BLE001 - see the docstring
-        typer.echo(f"auvctl: could not end the sweep's unfinished job runs: {_first_line(exc)}", err=True)
+        if not getattr(exc, "fault", False):  # (a dead tracking process: the command's own line says it)
+            typer.echo(f"auvctl: could not end the sweep's unfinished job runs: {_first_line(exc)}", err=True)
         return
     if ended:
         typer.echo(f"auvctl: ended {len(ended)} job run(s) a dead or abandoned job process left RUNNING, "
@@ -554,7 +576,8 @@ def _job_runs(tracker: Tracker, uri: str, parent_run_id: str) -> list[tuple[str,
     try:
         return tracker.job_runs(uri, parent_run_id)
     except Exception as exc:  # noqa: BLE001 - see _end_abandoned_jobs
-        typer.echo(f"auvctl: could not read the sweep's job runs: {_first_line(exc)}", err=True)
+        if not getattr(exc, "fault", False):
+            typer.echo(f"auvctl: could not read the sweep's job runs: {_first_line(exc)}", err=True)
         return []
 
 
@@ -654,12 +677,6 @@ def _launch_batched(session: Session, overrides: list[str], jobs: list[list[str]
         summary = log_sweep_summary(parent, results, objective,
                                     figures=configs[0].figures if configs[0].mlflow.log_figures else None)
     return results, parent.run_id, summary
-
-
-def with_joblib_workers(overrides: list[str], n_jobs: int) -> list[str]:
-    """The overrides with ``hydra.launcher.n_jobs`` set to ``n_jobs`` (replacing the user's)."""
-    kept = [o for o in overrides if o.lstrip("+~").partition("=")[0] != "hydra.launcher.n_jobs"]
-    return [*kept, f"hydra.launcher.n_jobs={n_jobs}"]
 
 
 def redact_file(path: Path) -> None:

@@ -65,8 +65,8 @@ class InertiaConfig:
                 found.append((name, getattr(self, name), "must be finite"))
         yield from found
         if not found and not np.all(np.linalg.eigvalsh(self.matrix()) > 0):
-            products = {k: getattr(self, k) for k in ("ixy", "iyz", "ixz")}
-            yield "ixy", products, "the inertia matrix I_g must be positive definite"
+            entries = {k: getattr(self, k) for k in ("ixx", "iyy", "izz", "ixy", "iyz", "ixz")}
+            yield "", entries, "the inertia matrix I_g must be positive definite"
 
 
 @dataclass
@@ -403,7 +403,8 @@ class SimConfig:
         if not 0.0 < self.dt <= 0.1:
             yield "dt", self.dt, "must be in (0, 0.1] s"
         elif not (math.isfinite(self.duration) and self.duration > 0):
-            yield "duration", self.duration, "must be > 0"
+            infinite = self.duration > 0 or math.isnan(self.duration)
+            yield "duration", self.duration, "must be finite (> 0)" if infinite else "must be > 0"
         elif not math.isfinite(self.duration / self.dt):  # (n_steps would raise OverflowError)
             yield ("duration" if self.duration > 20 else "dt", self.duration if self.duration > 20 else self.dt,
                    "duration / dt steps overflow a float: a recorded episode would not fit any machine")

@@ -97,8 +97,8 @@ def violations(obj: Any, prefix: str = "") -> Iterator[Violation]:
     for name in missing:
         yield f"{prefix}{name}", MISSING, MISSING_RULE
     if hasattr(obj, "check") and not missing:
-        for name, value, rule in obj.check():
-            yield f"{prefix}{name}", value, rule
+        for name, value, rule in obj.check():  # (name "": a rule on the object as a whole)
+            yield f"{prefix}{name}" if name else prefix.rstrip("."), value, rule
     for f in dataclasses.fields(obj):
         child = getattr(obj, f.name)
         if dataclasses.is_dataclass(child):

@@ -185,10 +185,14 @@ class GainPolicy:
             if present and (arrays["residual"].shape != () or arrays["residual"].dtype.kind != "f"):
                 raise TypeError("residual must be one number")
             residual = float(arrays["residual"]) if present else 0.0
+            numbers = ("w0", "b0", "w1", "b1", "w2", "b2", "obs_scale", "action_low", "action_high", *present[1:])
+            for key in numbers:  # (a string array failed later as a bare ValueError; a complex one was cast)
+                if arrays[key].dtype.kind not in "iuf":
+                    raise TypeError(f"{key} must hold real numbers, not {arrays[key].dtype}")
         except RecursionError:  # (JSON nested thousands deep: json's parser recurses once per level)
             raise PolicyError(f"{path} has an unreadable meta (JSON nested too deep)") from None
         except (ValueError, TypeError) as exc:
-            raise PolicyError(f"{path} has an unreadable policy_period, dt, residual or meta ({exc})") from None
+            raise PolicyError(f"{path} has an unreadable member ({exc})") from None
         return cls([arrays[k] for k in ("w0", "b0", "w1", "b1", "w2", "b2")], arrays["obs_scale"],
                    arrays["action_low"], arrays["action_high"], period, dt, meta, residual,
                    arrays.get("base_gains"), arrays.get("base_starts"))

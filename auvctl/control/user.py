@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import importlib
 import inspect
-from collections.abc import Mapping
+import sys
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from auvctl.config.library import TARGET_KEY, build_vehicle
@@ -58,6 +59,36 @@ def locate(path: str) -> Any:
         return found
     assert missing is not None
     raise missing
+
+
+def _python_owns(target: Any) -> str | None:
+    """The standard-library module ``target`` comes from (``builtins`` included), or None. Nothing
+    there builds an auvctl Controller, and calling it may act (``builtins.open`` truncates a file,
+    ``shutil.copyfile`` copies one): such a target is refused before it is called."""
+    module = str(getattr(target, "__module__", None) or "")
+    root = module.partition(".")[0]
+    return module if root == "builtins" or root in sys.stdlib_module_names else None
+
+
+def _check_targets(where: str, value: Any) -> None:
+    """Each nested ``_target_`` of a controller's parameters (instantiate calls them first): one of
+    the standard library's is refused before anything is called."""
+    if isinstance(value, Mapping):
+        if TARGET_KEY in value:
+            path = str(value[TARGET_KEY])
+            try:
+                target = locate(path)
+            except Exception as exc:  # noqa: BLE001 - instantiate would fail on it: say so here, in one line
+                raise ConfigError(f"{where}.{TARGET_KEY}", path, f"does not import ({exc})") from exc
+            if (module := _python_owns(target)) is not None:
+                raise ConfigError(f"{where}.{TARGET_KEY}", path, f"is {module}'s, Python's own: auvctl calls no "
+                                                               "standard-library function from a config")
+        for name, item in value.items():
+            if name != TARGET_KEY:
+                _check_targets(f"{where}.{name}", item)
+    elif isinstance(value, Sequence) and not isinstance(value, (str, bytes)):
+        for i, item in enumerate(value):
+            _check_targets(f"{where}[{i}]", item)
 
 
 def _signature(target: Any) -> inspect.Signature | None:
@@ -119,9 +150,18 @@ def build_user_controller(node: Mapping[str, Any], scenario: Any, key: str = "co
     if not callable(target):
         raise ConfigError(where, path, f"must name a Controller subclass or a function returning one, "
                                        f"not a {type(target).__name__}")
+    if not isinstance(target, type) and (module := _python_owns(target)) is not None:
+        raise ConfigError(where, path, f"is a function of {module}, Python's own, which returns no Controller: "
+                                       "it is not called (name a Controller subclass or a function of yours)")
+    signature = _signature(target)
+    returns = signature.return_annotation if signature is not None else inspect.Signature.empty
+    if (returns is not inspect.Signature.empty and isinstance(returns, type) and not isinstance(target, type)
+            and not issubclass(returns, Controller)):
+        raise ConfigError(where, path, f"is annotated to return a {returns.__name__}, not an "
+                                       "auvctl.control.Controller: it is not called")
     vehicle = scenario.plant if node.get("model") is None else build_vehicle(node["model"], key=f"{key}.model")
     params = {k: v for k, v in node.items() if k not in OWN_KEYS}
-    signature = _signature(target)
+    _check_targets(key, params)
     provided = _engine_arguments(target, signature, vehicle, scenario.dt, scenario.disturbance)
     _check_parameters(key, path, signature, params, provided)
     # The config's own keys through instantiate (nested _target_s built, lists and dicts plain

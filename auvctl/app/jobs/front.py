@@ -477,7 +477,9 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
     fetch = session.fetcher(cfg.mlflow.tracking_uri)
     space, seeds = search_space(cfg), cfg.eval.seed_list()
     objectives, name, n_trials = list(cfg.front.objectives), study_name(cfg), cfg.trials_to_add()
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # our own line per trial instead; and a trial that an interrupt or a dead tracking process
+    # stopped is Optuna's WARNING with a traceback: the command's one line says it (--debug shows it)
+    optuna.logging.set_verbosity(optuna.logging.WARNING if session.debug else optuna.logging.ERROR)
     check_front(cfg, scenario, fetch)  # (again: the CLI checked before any run; the library may call this directly)
     stored = optuna.create_study(study_name=name, storage=open_storage(cfg.front.storage), load_if_exists=True,
                                  directions=["minimize", "minimize"])

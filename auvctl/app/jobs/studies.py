@@ -59,7 +59,7 @@ def load_stored_study(key: str, url: str, name: str) -> Any | None:
         if (why := unwritable(local.parent)) is not None:
             raise ConfigError(key, url, f"cannot be created: {why}")
         return None
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    optuna.logging.set_verbosity(max(optuna.logging.get_verbosity(), optuna.logging.WARNING))  # (tune's ERROR kept)
     try:
         return optuna.load_study(study_name=name, storage=open_storage(url))
     except KeyError:

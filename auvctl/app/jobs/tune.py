@@ -152,7 +152,9 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
     seeds = cfg.eval.seed_list()
     objective, direction = cfg.tune.objective, cfg.tune.direction.value
     name = study_name(cfg)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)  # our own line per trial instead
+    # our own line per trial instead; and a trial that an interrupt or a dead tracking process
+    # stopped is Optuna's WARNING with a traceback: the command's one line says it (--debug shows it)
+    optuna.logging.set_verbosity(optuna.logging.WARNING if session.debug else optuna.logging.ERROR)
     storage = open_storage(cfg.tune.storage)
     study = optuna.create_study(study_name=name, storage=storage, load_if_exists=True, direction=direction)
     from auvctl.app.report import stderr_console
