@@ -116,6 +116,8 @@ BAD = [
     (["simulate", "hydra.run.dir=/tmp/x"], "is set by auvctl"),
     (["simulate", "-m", "controller=glob(*)"], "only choice"),
     (["simulate", "controller=pid", "--cfg", "job"], "available: diismc, iismc, smc"),
+    (["simulate", "--resolve"], "--resolve: goes with --cfg"),  # (a run of its own ignored it)
+    (["simulate", "-m", "controller.lam=1,2", "-p", "controller"], "-p: goes with --cfg"),
     (["eval", "eval.seeds=true"], "eval.seeds=True"),
     (["config", "show", "--bogus"], "--bogus: no such option"),
     (["eval", "--controller", "diismc", "policy=/no/such/policy.npz"], "controller.policy='/no/such/policy.npz'"),
@@ -457,6 +459,29 @@ def test_a_multirun_on_hydras_basic_launcher_runs_the_checked_compositions(cli, 
     assert {c.data.tags["mlflow.parentRunId"] for c in children} == {report["parent_run_id"]}
     assert [c.data.tags["job"] for c in children] == ["0", "1"]
     assert "AUVCTL_PARENT_RUN_ID" not in os.environ  # (set for each job only)
+
+
+@pytest.mark.parametrize("args", [(), ("-m", "controller.lam=2,3")])
+def test_a_presets_env_set_is_set_for_the_job_and_written_as_typed(cli_in, tmp_path, monkeypatch, args):
+    """A review: auvctl's own launching wrote hydra.job.env_set resolved (an ${oc.env:TOKEN} as the
+    token, in hydra.yaml and multirun.yaml) and re-rooted multirun.yaml's hydra node (an env_set
+    that reads ${mlflow.experiment} failed every multirun). Written as typed; set for the job."""
+    from auvctl.app.jobs import evaluate
+
+    monkeypatch.setenv("AUVCTL_TEST_TOKEN", "tok123")
+    (tmp_path / "runs" / "conf" / "experiment").mkdir(parents=True)
+    (tmp_path / "runs" / "conf" / "experiment" / "with_env.yaml").write_text(
+        "# @package _global_\nhydra:\n  job:\n    env_set:\n      MY_TOKEN: ${oc.env:AUVCTL_TEST_TOKEN}\n"
+        "      MY_EXPERIMENT: ${mlflow.experiment}\n")
+    seen = []
+    real = evaluate.single_controller_job
+    monkeypatch.setattr(evaluate, "single_controller_job", lambda session, node, overrides: seen.append(
+        (os.environ.get("MY_TOKEN"), os.environ.get("MY_EXPERIMENT"))) or real(session, node, overrides))
+    done = cli_in(tmp_path, "simulate", "experiment=with_env", *args, *QUICK, "--json")
+    assert done.exit_code == 0, done.output[-2000:]
+    assert set(seen) == {("tok123", "auvctl")} and os.environ.get("MY_TOKEN") is None
+    written = [p for p in (tmp_path / "runs").rglob("*.yaml") if "MY_TOKEN" in p.read_text()]
+    assert written and not [p for p in written if "tok123" in p.read_text()]
 
 
 def test_no_module_patches_hydras_private_parts():

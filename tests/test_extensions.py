@@ -263,7 +263,13 @@ HOSTILE = {  # a controller YAML someone handed over: each would act if called, 
     "makes_a_folder": ("_target_: pathlib.Path.mkdir\nself: {out}\n", "is a function of pathlib, Python's own"),
     "makes_a_temp": ("_target_: tempfile.mkdtemp\ndir: {out}\n", "is a function of tempfile, Python's own"),
     "nested": ("_target_: user_controllers.make_pid\nstiffness: {{_target_: builtins.open, file: {out}, mode: w}}\n",
-               "controller.stiffness._target_='builtins.open': is io's, Python's own"),
+               "controller.stiffness._target_='builtins.open': is a function of io, Python's own"),
+    # a review: a dunder, or a method bound to a standard-library object, has no module of its own
+    "through_call": ("_target_: auvctl.control.base.Controller\n_args_: [{{_target_: builtins.open.__call__, "
+                     "_args_: [{out}, w]}}]\n", "controller._args_[0]._target_='builtins.open.__call__': is reached "
+                     "through a dunder attribute"),
+    "bound_method": ("_target_: user_controllers.make_pid\nstiffness: {{_target_: sys.path.append, _args_: [{out}]}}\n",
+                     "controller.stiffness._target_='sys.path.append': is a function of builtins, Python's own"),
 }
 
 

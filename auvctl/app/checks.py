@@ -98,19 +98,33 @@ def _siblings(err: Any, command: str | None, job: Sequence[str], key: str) -> li
     return found
 
 
+# A job's composition kept for its run (two DictConfigs) is ~360 KB (measured 2026-12-25): past
+# this many jobs only job 0's is kept, and each other job is composed again when it runs.
+KEPT_COMPOSITIONS = 256
+
+
 @dataclass(frozen=True)
 class CheckedJob:
-    """A job composed once and validated: ``node`` is the DictConfig the job runs (the jobs auvctl
-    runs itself run it as it is), ``whole`` the same composition with Hydra's own node (the
-    launcher, the job's folders), ``config`` its schema objects (the values the checks passed)."""
+    """A job composed once and validated: ``config`` its schema objects (the values the checks
+    passed), ``node`` the DictConfig the job runs (the jobs auvctl runs itself run it as it is),
+    ``whole`` the same composition with Hydra's own node (the launcher, the job's folders); both
+    None past KEPT_COMPOSITIONS jobs (:meth:`composed` makes them again)."""
 
-    node: Any
-    whole: Any
     config: Any
+    command: str
+    overrides: tuple[str, ...]
+    node: Any = None
+    whole: Any = None
 
     @property
     def hydra(self) -> Any:
         return self.whole.hydra
+
+    def composed(self) -> CheckedJob:
+        from auvctl.compose import compose_job
+
+        node, whole, cfg = compose_job(self.command, self.overrides)
+        return CheckedJob(cfg, self.command, self.overrides, node, whole)
 
 
 def check_jobs(command: str, jobs: list[list[str]], tracker: Tracker | None = None) -> list[CheckedJob]:
@@ -118,8 +132,8 @@ def check_jobs(command: str, jobs: list[list[str]], tracker: Tracker | None = No
     ``tracker`` fetches the ``runs:/`` policies the jobs name (in-process when None)."""
     configs = []
     with _checking_bar(len(jobs)) as advance:
-        for job in jobs:
-            configs.append(_check_job(command, job, jobs, tracker))
+        for k, job in enumerate(jobs):
+            configs.append(_check_job(command, job, jobs, tracker, keep=k == 0 or len(jobs) <= KEPT_COMPOSITIONS))
             advance()
     return configs
 
@@ -140,8 +154,9 @@ def _checking_bar(total: int) -> Iterator[Callable[[], None]]:
         yield lambda: bar.update(task, advance=1, refresh=True)
 
 
-def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tracker | None) -> CheckedJob:
-    """One job composed and validated; BadInput naming the job if it is bad."""
+def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tracker | None,
+               keep: bool = True) -> CheckedJob:
+    """One job composed and validated (its composition ``keep``-t); BadInput naming the job if it is bad."""
     from auvctl.compose import compose_job
     from auvctl.control import build_controller
     from auvctl.sim import Scenario
@@ -161,7 +176,7 @@ def _check_job(command: str, job: list[str], jobs: list[list[str]], tracker: Tra
             raise
         where = f" (job {' '.join(job)})" if len(jobs) > 1 else ""
         raise BadInput(message + where) from exc
-    return CheckedJob(node, whole, cfg)
+    return CheckedJob(cfg, command, tuple(job), node if keep else None, whole if keep else None)
 
 
 def _null_parent_message(command: str, job: list[str], exc: BaseException) -> str | None:

@@ -58,7 +58,7 @@ def _names_first(group: TyperGroup, ctx: typer.Context, args: list[str]) -> None
     try:
         check_names(config, with_local_configs(overrides))
     except BadInput as exc:
-        fail(str(exc), bool(opts.get("debug")), exc, as_json=bool(opts.get("as_json")), command=config)
+        fail(str(exc), bool(opts.get("debug")), exc, as_json=bool(opts.get("as_json")), command=command.name)
 
 
 app = typer.Typer(

@@ -5,6 +5,7 @@ ended, the report printed."""
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 import json
 import os
@@ -106,12 +107,10 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
     from omegaconf import OmegaConf
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    hydra = OmegaConf.create(OmegaConf.to_container(checked[0].hydra, enum_to_str=True))
-    hydra.sweep.dir, hydra.mode = str(sweep_dir), "MULTIRUN"
-    hydra.overrides.task = [o for o in overrides if not _is_hydras(o)]
-    hydra.job.env_set = {**hydra.job.env_set, **env}
-    whole = OmegaConf.create({"hydra": OmegaConf.to_container(hydra), **OmegaConf.to_container(checked[0].node,
-                                                                                             enum_to_str=True)})
+    whole = copy.deepcopy(checked[0].whole)  # (job 0's composition; Hydra's holds the sweep's overrides)
+    whole.hydra.sweep.dir, whole.hydra.mode = str(sweep_dir), "MULTIRUN"
+    whole.hydra.overrides.task = [o for o in overrides if not _is_hydras(o)]
+    _add_env(whole.hydra, env)
     (sweep_dir / "multirun.yaml").write_text(redact_text(OmegaConf.to_yaml(whole)))
     calls = [(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env)
              for num, (job, job_overrides) in enumerate(zip(checked, jobs, strict=True))]
@@ -135,6 +134,8 @@ def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: P
     ``env`` set for the job, its result in ``out``. ``job_num``: its number in a multirun."""
     from omegaconf import OmegaConf
 
+    if job.whole is None:  # (a sweep too large to keep every composition: see auvctl.app.checks.KEPT_COMPOSITIONS)
+        job = job.composed()
     hydra = job.hydra
     if job_num is None:
         hydra.run.dir = str(out)
@@ -142,7 +143,7 @@ def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: P
         hydra.sweep.dir, hydra.sweep.subdir, hydra.job.num = str(out.parent), str(job_num), job_num
         hydra.mode = "MULTIRUN"
     hydra.runtime.output_dir = str(out)
-    hydra.job.env_set = {**hydra.job.env_set, **(env or {})}
+    _add_env(hydra, env or {})
     out.mkdir(parents=True, exist_ok=True)
     if hydra.output_subdir:  # (best effort, as the record they are: the run's own is in MLflow)
         folder = out / hydra.output_subdir
@@ -164,6 +165,16 @@ def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: P
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+def _add_env(hydra: Any, env: dict[str, str]) -> None:
+    """``env`` into ``hydra.job.env_set``, key by key: its other values stay as written (an
+    ``${oc.env:TOKEN}`` is written to the job's files as that, not as the token)."""
+    from omegaconf import open_dict
+
+    with open_dict(hydra):
+        for key, value in env.items():
+            hydra.job.env_set[key] = value
 
 
 def _run_job_in(session: Session, cfg: Any, overrides: list[str], out: Path, job_num: int | None) -> None:
@@ -316,6 +327,8 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
 
         check_names(command, overrides)  # a typo answered before Hydra, MLflow or matplotlib loads
         jobs = expand_sweeps(overrides, multirun)
+        if flags and not any(f in INSPECTION_FLAGS for f in flags):  # (Hydra refused them so, after composing)
+            raise BadInput(f"{flags[0]}: goes with --cfg (Hydra's inspection of the config); it starts no run")
         if any(f in INSPECTION_FLAGS for f in flags):
             session = Session(command, Tracker(interrupt=interrupt), debug)
             check_jobs(command, jobs, session.tracker)
@@ -407,7 +420,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
 def _say_interrupted(tracker: Any, command: str, as_json: bool) -> None:
     """The interrupt's one line (and with --json its object): what it ended, that the runs had
     ended before it came (they keep FINISHED), or that nothing had started."""
-    if tracker is None or not tracker.runs:
+    if tracker is None or not tracker.runs_opened:
         said = "interrupted before any run was created"
     elif tracker.runs_killed:
         said = "interrupted: runs ended as KILLED"

@@ -61,13 +61,45 @@ def locate(path: str) -> Any:
     raise missing
 
 
-def _python_owns(target: Any) -> str | None:
-    """The standard-library module ``target`` comes from (``builtins`` included), or None. Nothing
-    there builds an auvctl Controller, and calling it may act (``builtins.open`` truncates a file,
-    ``shutil.copyfile`` copies one): such a target is refused before it is called."""
-    module = str(getattr(target, "__module__", None) or "")
+def _stdlib(module: str) -> bool:
     root = module.partition(".")[0]
-    return module if root == "builtins" or root in sys.stdlib_module_names else None
+    return root == "builtins" or root in sys.stdlib_module_names
+
+
+def _python_owns(target: Any, path: str) -> str | None:
+    """What makes ``target`` (at ``path``) Python's own, or None: "a function of <module>" of the
+    standard library, or a path through a dunder attribute. Nothing there
+    builds an auvctl Controller, and calling it may act (``builtins.open`` truncates a file,
+    ``shutil.copyfile`` copies one): such a target is refused before it is called. Asked of the
+    module ``path`` is found in, of where the object was defined, and of what a bound method is
+    bound to (``sys.path.append``, ``builtins.open.__call__`` have no module of their own)."""
+    if any(part.startswith("__") for part in path.split(".")):  # (__call__, __init__, __class__: a way around)
+        return "reached through a dunder attribute"
+    seen = target
+    for _ in range(8):  # (a method-wrapper's __self__ is the function it wraps, and so on)
+        module = getattr(seen, "__module__", None)
+        if isinstance(module, str) and _stdlib(module):
+            return f"a function of {module}, Python's own"
+        owner = getattr(seen, "__self__", None)
+        if owner is None or owner is seen:
+            break
+        if not hasattr(owner, "__module__") or isinstance(owner, type(sys)):
+            name = str(getattr(owner, "__name__", type(owner).__module__))
+            return f"a function of {name}, Python's own" if _stdlib(name) else None
+        if _stdlib(type(owner).__module__) and not callable(owner):  # a method of a list, a file, ...
+            return f"a method of a {type(owner).__name__}, Python's own"
+        seen = owner
+    where = _module_of(path)
+    return f"a function of {where}, Python's own" if where is not None and _stdlib(where) else None
+
+
+def _module_of(path: str) -> str | None:
+    """The longest prefix of ``path`` that is an imported module (what :func:`locate` imported)."""
+    parts = path.split(".")
+    for i in range(len(parts) - 1, 0, -1):
+        if ".".join(parts[:i]) in sys.modules:
+            return ".".join(parts[:i])
+    return None
 
 
 def _check_targets(where: str, value: Any) -> None:
@@ -80,9 +112,9 @@ def _check_targets(where: str, value: Any) -> None:
                 target = locate(path)
             except Exception as exc:  # noqa: BLE001 - instantiate would fail on it: say so here, in one line
                 raise ConfigError(f"{where}.{TARGET_KEY}", path, f"does not import ({exc})") from exc
-            if (module := _python_owns(target)) is not None:
-                raise ConfigError(f"{where}.{TARGET_KEY}", path, f"is {module}'s, Python's own: auvctl calls no "
-                                                               "standard-library function from a config")
+            if (why := _python_owns(target, path)) is not None:
+                raise ConfigError(f"{where}.{TARGET_KEY}", path, f"is {why}: auvctl calls no standard-library "
+                                                               "function from a config")
         for name, item in value.items():
             if name != TARGET_KEY:
                 _check_targets(f"{where}.{name}", item)
@@ -150,8 +182,8 @@ def build_user_controller(node: Mapping[str, Any], scenario: Any, key: str = "co
     if not callable(target):
         raise ConfigError(where, path, f"must name a Controller subclass or a function returning one, "
                                        f"not a {type(target).__name__}")
-    if not isinstance(target, type) and (module := _python_owns(target)) is not None:
-        raise ConfigError(where, path, f"is a function of {module}, Python's own, which returns no Controller: "
+    if not isinstance(target, type) and (why := _python_owns(target, path)) is not None:
+        raise ConfigError(where, path, f"is {why}, which returns no Controller: "
                                        "it is not called (name a Controller subclass or a function of yours)")
     signature = _signature(target)
     returns = signature.return_annotation if signature is not None else inspect.Signature.empty

@@ -54,6 +54,7 @@ class Tracker:
     def __init__(self, process: Any = None, interrupt: Interrupt | None = None) -> None:
         self.process = process  # a TrackingProcess (auvctl.tracking.process) or None
         self.runs: list[Any] = []  # opened by this process: what an interrupt's message can say it ended
+        self.runs_opened = 0  # asked to open (one interrupted while it opened is in no list)
         self.interrupt = interrupt if interrupt is not None else (
             process.interrupt if process is not None else Interrupt())
 
@@ -146,6 +147,7 @@ class Tracker:
     def open_run(self, experiment_id: str, name: str, tags: Mapping[str, str], parent_run_id: str | None = None,
                  resume_run_id: str | None = None, staged: bool = False) -> Any:
         """A :class:`Run`, or its :class:`~auvctl.tracking.process.RemoteRun` twin in the tracking process."""
+        self.runs_opened += 1
         if self.process is not None:
             from auvctl.tracking.process import RemoteRun
 
@@ -157,8 +159,10 @@ class Tracker:
 
     @property
     def runs_killed(self) -> int:
-        """This process's runs that ended KILLED (an interrupt met them open)."""
-        return sum(1 for run in self.runs if run.status == "KILLED")
+        """This process's runs that an interrupt met open: ended KILLED, not ended (the tracking
+        process ends them so), or interrupted while they opened."""
+        return (sum(1 for run in self.runs if run.status == "KILLED" or not run.ended)
+                + self.runs_opened - len(self.runs))
 
     def download_artifacts(self, uri: str, store: str | None) -> Path:
         """A ``runs:/<run_id>/<path>`` artifact as a local path, from ``store`` (a config's

@@ -373,13 +373,14 @@ class RemoteRun:
         self.run_id, experiment = worker.call("open", experiment_id, name, dict(tags), parent_run_id, resume_run_id,
                                               staged)
         self.info = _Info(self.run_id, experiment)
-        self.status = "FINISHED"
+        self.status, self.ended = "FINISHED", False
 
     def __enter__(self) -> RemoteRun:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         self.status = self._worker.call("end", self.run_id, *outcome(exc_type, exc, self._worker.interrupt))
+        self.ended = True
         return False
 
     def _forward(self, method: str, *args: Any) -> Any:

@@ -103,13 +103,14 @@ class Run:
                 all_tags["mlflow.parentRunId"] = parent_run_id
             self.info = self._client.create_run(experiment_id, run_name=redact_text(name), tags=all_tags).info
             self.run_id = self.info.run_id
-        self.status = "FINISHED"
+        self.status, self.ended = "FINISHED", False
 
     def __enter__(self) -> Run:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
         self.end(*outcome(exc_type, exc, self._interrupt))
+        self.ended = True
         return False
 
     def end(self, ended: str | None, reason: str = "") -> None:
