@@ -484,6 +484,22 @@ def test_a_presets_env_set_is_set_for_the_job_and_written_as_typed(cli_in, tmp_p
     assert written and not [p for p in written if "tok123" in p.read_text()]
 
 
+def test_a_sweep_past_the_kept_compositions_composes_its_jobs_again_when_they_run(cli, workdir, monkeypatch):
+    """Past KEPT_COMPOSITIONS jobs only job 0's composition is kept (memory); the others are
+    composed again as they run, to the same results."""
+    from auvctl.app import checks
+
+    monkeypatch.setattr(checks, "KEPT_COMPOSITIONS", 1)
+    kept = parse(cli("eval", "-m", "controller=smc,iismc", "eval.seeds=1", *QUICK, "--json"))
+    assert [r["status"] for r in kept["runs"]] == ["completed", "completed"]
+    monkeypatch.setattr(checks, "KEPT_COMPOSITIONS", 256)
+    again = parse(cli("eval", "-m", "controller=smc,iismc", "eval.seeds=1", *QUICK, "--json"))
+    def numbers(report):
+        return [{law: c["channels"] for law, c in r["controllers"].items()} for r in report["runs"]]
+
+    assert numbers(kept) == numbers(again)
+
+
 def test_no_module_patches_hydras_private_parts():
     """The app layer uses Hydra's public seams only (hydra.main, the Compose API, HydraConfig)."""
     import auvctl
