@@ -1048,3 +1048,12 @@ def test_a_usage_error_of_the_console_command_is_one_line(tmp_path, args, said):
     """Item 13: click's usage errors were three lines (the usage, a hint, the error), naming no value."""
     line = _one_line(_run(tmp_path, *args))
     assert line.startswith("error: ") and said in line and "--help" in line, line
+
+
+def test_a_ray_sweep_is_checked_without_submitit_installed(monkeypatch):
+    """A review: the submitit launchers' check imported submitit first, so hydra/launcher=ray_cluster
+    without the slurm extra ended in ModuleNotFoundError (exit 1)."""
+    from auvctl.app.checks import check_submitit_launcher
+
+    monkeypatch.setitem(sys.modules, "submitit", None)  # (an import of it now raises ImportError)
+    assert check_submitit_launcher("ray_cluster", {"ray": {"init": {}}}) is None

@@ -335,12 +335,12 @@ def check_submitit_launcher(name: str, settings: dict[str, Any]) -> str | None:
     once the jobs are submitted, or None: the parameters as hydra-submitit-launcher hands them to
     submitit (its own names plain, the rest prefixed by the executor), which submitit refuses
     by name (a NameError after the sweep began), and a time limit that is no positive count."""
+    if name not in ("local_submitit", "slurm"):  # (before submitit's import: a Ray sweep needs no submitit)
+        return None
     import tempfile
 
     import submitit
 
-    if name not in ("local_submitit", "slurm"):
-        return None
     timeout = settings.get("timeout_min")
     if isinstance(timeout, bool) or not isinstance(timeout, int) or timeout < 1:
         return f"hydra.launcher.timeout_min={timeout}: must be a whole number of minutes >= 1"
