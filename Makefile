@@ -27,7 +27,7 @@ demo: install
 	$(BIN)/auvctl compare experiment=paper_table4
 	$(BIN)/auvctl report
 	@echo "Results: MLflow store runs/mlflow.db, artifacts in runs/artifacts, Hydra outputs in runs/outputs."
-	@echo "Open the UI with: $(BIN)/auvctl ui   (then http://127.0.0.1:5000)"
+	@echo "Open the UI with: $(BIN)/auvctl ui   (it prints the URL of the runs page, results in view)"
 
 # Everything but the live tier (11-12 min here, 2 cores): physics, configs, every command through the
 # CLI in process, its runs in MLflow, figures, reports, bad input.
