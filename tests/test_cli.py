@@ -305,13 +305,18 @@ def test_ui_on_a_busy_port_or_a_foreign_host_is_one_line_before_any_server(cli, 
 
 def test_the_ui_servers_log_is_relayed_less_the_assistants_records():
     """Record by record: a traceback belongs to the record it follows; a record that names the
-    MLflow Assistant, or auvctl ui's own /health polling, is left out; the rest in order."""
+    MLflow Assistant, auvctl ui's own /health polling, or MLflow's start-up notes is left out;
+    the rest in order."""
     import io
     import threading
 
     from auvctl.app.browse import relay_server_log
 
-    log = (b"2026/12/22 08:00:00 INFO:     Started server process [1]\n"
+    log = (b"Registry store URI not provided. Using backend store URI.\n"
+           b"[MLflow] Security middleware enabled with default settings (localhost-only). To allow ...\n"
+           b"/x/mlflow/server/fastapi_app.py:24: StarletteDeprecationWarning: starlette.middleware.wsgi is deprecated\n"
+           b"  from starlette.middleware.wsgi import WSGIResponder, build_environ\n"
+           b"2026/12/22 08:00:00 INFO:     Started server process [1]\n"
            b"2026/12/22 08:00:01 INFO:     127.0.0.1:1 - \"GET /health HTTP/1.1\" 200 OK\n"
            b"2026/12/22 08:00:02 ERROR mlflow.server: Exception in the request\n"
            b"Traceback (most recent call last):\n"

@@ -141,12 +141,17 @@ def _group_alive(group: int) -> bool:
 # Python's "WARNING:name:..."; what follows until the next one (a traceback's lines) is its record.
 _RECORD_START = re.compile(rb"^(?:[A-Z]+:|\d{4}/\d\d/\d\d |\[\d{4}-\d\d-\d\d)")
 _ASSISTANT = re.compile(rb"assistant", re.IGNORECASE)
+# MLflow's start-up notes, which ask nothing of a researcher and name settings auvctl makes: "Registry
+# store URI not provided", "[MLflow] Security middleware enabled ..." (auvctl ui listens on loopback
+# unless --host says otherwise), and a StarletteDeprecationWarning of its FastAPI app
+_START_UP = re.compile(rb"Registry store URI not provided|Security middleware enabled|StarletteDeprecationWarning")
 _OWN_POLL = re.compile(rb'"GET /health HTTP')  # this process asking whether the server answers yet
 
 
 def relay_server_log(fd: int, out: Any) -> None:
     """The server's stderr to ``out`` record by record, less the records that name the MLflow
-    Assistant (its endpoint's tracebacks: noise to a researcher, nothing auvctl can act on). A
+    Assistant (its endpoint's tracebacks: noise to a researcher, nothing auvctl can act on) and
+    MLflow's start-up notes (``_START_UP``). A
     record is written once the next one starts, or after 0.3 s of quiet."""
     pending: list[bytes] = []
     buffered = b""
@@ -154,7 +159,7 @@ def relay_server_log(fd: int, out: Any) -> None:
     def flush() -> None:
         record = b"".join(pending)
         pending.clear()
-        if record and not _ASSISTANT.search(record) and not _OWN_POLL.search(record):
+        if record and not _ASSISTANT.search(record) and not _OWN_POLL.search(record) and not _START_UP.search(record):
             try:
                 out.write(record)
                 out.flush()
