@@ -138,7 +138,7 @@ def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: P
         job = job.composed()
     hydra = job.hydra
     if job_num is None:
-        hydra.run.dir = str(out)
+        hydra.run.dir, hydra.mode = str(out), "RUN"
     else:
         hydra.sweep.dir, hydra.sweep.subdir, hydra.job.num = str(out.parent), str(job_num), job_num
         hydra.mode = "MULTIRUN"
