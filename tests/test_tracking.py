@@ -467,3 +467,26 @@ def test_a_logged_table_keeps_every_digit_of_tiny_and_huge_numbers():
     loaded = json_.loads(_split_json(frame))
     assert loaded["columns"] == ["channel", "std", "flag", "n", "nan"]
     assert loaded["data"] == [["x", 1.2345678901234567e-9, True, 3, None], ["y", 12345678.901234567, False, 4, 1.5]]
+
+
+def test_a_signal_another_thread_takes_mid_message_is_raised_after_the_message():
+    """A CI hang (train, SIGTERM to its group): the pipe's messages are sent with the signals
+    blocked in the main thread, but a signal taken by another thread (torch's, numba's) still runs
+    the CLI's handler in the main thread, mid-message: KeyboardInterrupt between a message's
+    header and its body, the pipe desynchronised, both ends waiting for ever. The handler now
+    defers it to the message's end. (The handler is called here as the main thread runs it then.)"""
+    from auvctl.app.launch import _interrupt
+    from auvctl.tracking.process import _signals_held
+    from auvctl.tracking.run import Interrupt
+
+    interrupt = Interrupt()
+    through = False
+    with pytest.raises(KeyboardInterrupt):
+        with _signals_held(interrupt):
+            with _signals_held(interrupt):  # (nested: raised at the outer end)
+                _interrupt(interrupt, 15, None)
+            _interrupt(interrupt, 15, None)  # (the same stop again)
+            through = True
+    assert through and interrupt.requested and not interrupt.deferred and interrupt.critical == 0
+    with pytest.raises(KeyboardInterrupt):  # outside a message: at once, as before
+        _interrupt(Interrupt(), 15, None)

@@ -453,6 +453,11 @@ def _interrupt(interrupt: Interrupt, signum: int, frame: Any) -> None:
     second Ctrl-C) would land in the cleanup the first started and print its traceback; later
     ones interrupt again (a cleanup that hangs)."""
     now = time.monotonic()
+    if interrupt.critical:  # mid-message to the tracking process: raised when the message is through
+        if not interrupt.requested:
+            interrupt.requested, interrupt.at = True, now
+        interrupt.deferred = True
+        return
     if interrupt.requested and now - interrupt.at < REPEAT_QUIET_S:
         return
     interrupt.requested, interrupt.at = True, now

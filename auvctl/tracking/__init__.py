@@ -88,7 +88,7 @@ class Tracker:
 
             from auvctl.tracking.process import TrackingProcess
 
-            process = TrackingProcess(holder="the job's process (a launcher's worker)")
+            process = TrackingProcess(_handlers_interrupt(), holder="the job's process (a launcher's worker)")
             # Closed when the worker exits (a submitit job's process does, after its job): before
             # multiprocessing's own exit handler (registered earlier, so run later), which would
             # wait for ever on this child that ignores SIGTERM and ends only when its pipe closes.
@@ -178,6 +178,17 @@ class Tracker:
 
 
 _worker_tracker: tuple[int, Tracker] | None = None  # (pid, tracker) of Tracker.for_worker
+
+
+def _handlers_interrupt() -> Interrupt | None:
+    """The interrupt flag this process's SIGTERM handler sets, where it inherited the command's
+    (a tune worker, forked): its tracking process must share it, so that a signal mid-message is
+    deferred to the message's end (see :class:`~auvctl.tracking.run.Interrupt`)."""
+    import signal
+
+    handler = signal.getsignal(signal.SIGTERM)
+    bound = getattr(handler, "args", ())
+    return bound[0] if isinstance(handler, functools.partial) and bound and isinstance(bound[0], Interrupt) else None
 
 
 def artifact_fetcher(store: str | None) -> Callable[[str], Path]:

@@ -183,7 +183,7 @@ class TrackingProcess:
         if op == "prepare_store":
             self._store = args[0]
         where = args[_STORE_ARG[op]] if op in _STORE_ARG else self._store  # (a run's: the store prepared)
-        with _signals_held():  # a message cut in half by Ctrl-C would desynchronise the pipe
+        with _signals_held(self.interrupt):  # a message cut in half by Ctrl-C would desynchronise the pipe
             self._conn.send((op, args))
             self._outstanding.append(key)
             self._where.append(where or tracking_uri(None))
@@ -215,7 +215,7 @@ class TrackingProcess:
     def _drain(self) -> None:
         """Read the answers of posted calls that have arrived, keeping the first error."""
         while self._outstanding and self._outstanding[0] is _POSTED and self._conn.poll(0):
-            with _signals_held():
+            with _signals_held(self.interrupt):
                 ok, value = self._conn.recv()
                 self._outstanding.popleft()
                 self._where.popleft()
@@ -310,7 +310,7 @@ class TrackingProcess:
         while True:
             key = self._outstanding[0]
             self._await_answer()  # Ctrl-C may strike here: nothing read yet
-            with _signals_held():  # but not between reading an answer and marking it read
+            with _signals_held(self.interrupt):  # but not between reading an answer and marking it read
                 received = self._conn.recv()
                 self._outstanding.popleft()
                 self._where.popleft()
@@ -347,14 +347,23 @@ class TrackingProcess:
 
 
 @contextmanager
-def _signals_held():
-    """SIGINT, SIGTERM and SIGHUP wait (they are delivered at the end of the block)."""
+def _signals_held(interrupt: Interrupt | None = None):
+    """SIGINT, SIGTERM and SIGHUP wait (they are delivered at the end of the block): blocked in
+    this thread, and, taken by another thread, deferred by the command's handler (``interrupt``;
+    see :class:`~auvctl.tracking.run.Interrupt`), then raised here once the block is done."""
     held = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    if interrupt is not None:
+        interrupt.critical += 1
     try:
         yield
     finally:
+        if interrupt is not None:
+            interrupt.critical -= 1
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    if interrupt is not None and interrupt.deferred and not interrupt.critical:
+        interrupt.deferred = False
+        raise KeyboardInterrupt("a signal held while a message crossed the pipe")
 
 
 class _Info:

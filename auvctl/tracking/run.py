@@ -50,6 +50,13 @@ class Interrupt:
     def __init__(self) -> None:
         self.requested = False
         self.at = 0.0  # time.monotonic() of the first signal
+        # Inside a message to the tracking process (``critical`` > 0) the handler only notes the
+        # signal (``deferred``) and the message's end raises it: the signal mask that holds it
+        # there is the main thread's, and a signal that another thread (torch's, numba's, rich's)
+        # took still runs the handler in the main thread, mid-message (the pipe desynchronised,
+        # both ends waiting: a CI hang of `train` on SIGTERM to its group)
+        self.critical = 0
+        self.deferred = False
 
 
 def outcome(exc_type: type[BaseException] | None, exc: BaseException | None,
