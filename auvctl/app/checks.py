@@ -266,7 +266,7 @@ def launcher_of(job: CheckedJob) -> str:
     return str(job.hydra.runtime.choices.get("hydra/launcher") or "basic")
 
 
-def launcher_settings(job: CheckedJob, command: str, overrides: list[str]) -> dict[str, Any]:
+def launcher_settings(job: CheckedJob) -> dict[str, Any]:
     """``hydra.launcher`` of the job's composition (its ``n_jobs``, a submitit launcher's job
     parameters), resolved; BadInput naming what does not resolve."""
     from omegaconf import OmegaConf
@@ -274,7 +274,7 @@ def launcher_settings(job: CheckedJob, command: str, overrides: list[str]) -> di
     try:
         return OmegaConf.to_container(job.hydra.launcher, resolve=True)
     except Exception as exc:  # noqa: BLE001 - composed cleanly just before: only the hydra part can fail
-        message = config_error_message(exc, command, overrides)
+        message = config_error_message(exc, job.command, list(job.overrides))
         if message is None:
             raise
         raise BadInput(message) from exc

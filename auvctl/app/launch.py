@@ -352,7 +352,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             objective = objective or Objective()
             check_objective(command, objective, configs)
             launcher = launcher_of(checked[0]) if multirun else "basic"
-            settings = launcher_settings(checked[0], command, jobs[0]) if launcher != "basic" else None
+            settings = launcher_settings(checked[0]) if launcher != "basic" else None
             check_launcher(launcher, configs[0], settings)
             if launcher == "joblib":  # as many worker processes as jobs at most, and within the machine's ceiling
                 settings["n_jobs"] = joblib_workers(settings, len(jobs))
