@@ -3,7 +3,7 @@ chunked Monte-Carlo evaluation in local processes and on Ray, against one proces
 
 1. `auvctl sweep controller=iismc controller.lam=1,...,16 sim.duration=20 eval.seeds=2 --json`, the
    whole command in a fresh working folder each: (a) the default launcher with `--no-batch` (16 Hydra
-   jobs one after another: the serial baseline), (b) `--jobs 2` (joblib), (c) `hydra/launcher=ray_cluster`
+   jobs one after another: the serial baseline), (b) `--jobs 2` (joblib's workers), (c) `executor=ray`
    on a local Ray head (2 CPUs, 127.0.0.1) this script starts; and, for reference, the default batched
    sweep (one batched evaluation). Every variant tracks to the same live `mlflow server` (sqlite backend)
    this script starts, so each pays the same store. One Ray sweep runs first, untimed: Ray's first
@@ -56,7 +56,7 @@ def sweep(root: Path, name: str, env: dict[str, str], args: list[str]) -> float:
 def sweeps(root: Path, tracking: str, address: str, env: dict[str, str], duration: float, seeds: int) -> dict:
     common = ["controller=iismc", "controller.lam=" + ",".join(str(k) for k in range(1, JOBS + 1)),
               f"sim.duration={duration}", f"eval.seeds={seeds}", f"mlflow.tracking_uri={tracking}"]
-    ray = ["hydra/launcher=ray_cluster", f"hydra.launcher.ray.init.address={address}"]
+    ray = ["executor=ray", f"executor.ray.address={address}"]
     warmup_s = sweep(root, "ray_warmup", env, [*common, *ray])
     walls = {"serial_no_batch": sweep(root, "serial", env, [*common, "--no-batch"]),
              "joblib_2": sweep(root, "joblib", env, [*common, "--jobs", "2"]),
@@ -72,7 +72,7 @@ def sweeps(root: Path, tracking: str, address: str, env: dict[str, str], duratio
 def monte_carlo(n: int, duration: float, chunks: int) -> dict:
     import numpy as np
 
-    from auvctl.app.chunks import local_map, ray_map
+    from auvctl.app.executors import local_map, ray_map, ray_session
     from auvctl.compose import compose_config
     from auvctl.control import build_controller
     from auvctl.evaluation import evaluate, evaluate_chunked
@@ -83,6 +83,8 @@ def monte_carlo(n: int, duration: float, chunks: int) -> dict:
     controller = build_controller(cfg.controller, scenario)
     seeds = cfg.eval.seed_list()
     evaluate(scenario, controller, seeds[:10], "iismc")  # kernels compiled / loaded from the cache, untimed
+    ray = ray_session()  # (joined for the measurements: RAY_ADDRESS's head)
+    ray.__enter__()
     evaluate_chunked(scenario, controller, seeds[:10], "iismc", 2, ray_map)  # Ray's workers up, untimed
 
     def timed(run):
@@ -93,6 +95,8 @@ def monte_carlo(n: int, duration: float, chunks: int) -> dict:
     single_s, single = timed(lambda: evaluate(scenario, controller, seeds, "iismc"))
     local_s, local = timed(lambda: evaluate_chunked(scenario, controller, seeds, "iismc", chunks, local_map))
     ray_s, on_ray = timed(lambda: evaluate_chunked(scenario, controller, seeds, "iismc", chunks, ray_map))
+    ray.__exit__(None, None, None)
+
     def same(ev) -> bool:
         return bool(np.array_equal(ev.batch.error_stats, single.batch.error_stats))
 

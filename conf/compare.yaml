@@ -13,6 +13,7 @@ defaults:
   - sim: eval
   - eval: paper
   - mlflow: local
+  - executor: local
   - experiment: null
 
 seed: 0

@@ -15,6 +15,7 @@ defaults:
   - sim: eval
   - eval: paper
   - mlflow: local
+  - executor: local
   - experiment: null
 
 seed: 0

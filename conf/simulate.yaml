@@ -9,6 +9,7 @@ defaults:
   - controller: iismc
   - sim: eval
   - mlflow: local
+  - executor: local
   - experiment: null   # a preset from experiment/, applied last
 
 seed: 0                     # noise seed

@@ -15,6 +15,7 @@ defaults:
   - env: schedule
   - trainer: ddpg
   - mlflow: local
+  - executor: local
   - experiment: null
 
 seed: 0

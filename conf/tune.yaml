@@ -12,6 +12,7 @@ defaults:
   - sim: eval
   - eval: paper
   - mlflow: local
+  - executor: local
   - experiment: null
 
 seed: 0
@@ -32,5 +33,5 @@ tune:
     beta: [0.01, 0.1]
     a: [0.01, 0.5]
   output_dir: runs/conf/controller   # the best gains, ready as controller=tuned_<study>
-  workers: 1              # trial processes on the study at once; > 1: storage journal:///... or a database URL
-  executor: local         # where workers > 1 run: local (processes forked here) | ray (tasks on RAY_ADDRESS's cluster)
+  workers: 1              # trial processes on the study at once, where `executor` runs them (local, ray);
+                          # > 1: storage journal:///... or a database URL

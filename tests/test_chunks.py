@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvctl.app.chunks import local_map
+from auvctl.app.executors import local_map
 from auvctl.compose import compose_config
 from auvctl.control import build_controller
 from auvctl.evaluation import evaluate, evaluate_chunked, split_seeds
@@ -64,16 +64,17 @@ def test_eval_with_chunks_reports_what_eval_without_reports(cli):
 
 @pytest.mark.live
 def test_chunks_as_submitit_jobs_equal_one_batched_call(tmp_path):
-    """eval.executor=local_submitit: the chunks as submitit jobs (the SLURM path, on this machine:
+    """executor=local_submitit: the chunks as submitit jobs (the SLURM path, on this machine:
     pickled calls, a job process each, result pickles read back), merged seed for seed."""
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
-    from auvctl.app.chunks import chunk_map
+    from auvctl.app.executors import chunk_map
 
     cfg = compose_config("eval", ["controller=iismc", "sim.duration=1", "eval.seeds=5"])
     scenario = Scenario.from_config(cfg)
     controller = build_controller(cfg.controller, scenario)
     whole = evaluate(scenario, controller, cfg.eval.seed_list(), "iismc")
-    with chunk_map("local_submitit", {"timeout_min": 5}, tmp_path, 2) as map_chunks:
+    executor = compose_config("eval", ["executor=local_submitit", "executor.submitit.timeout_min=5"]).executor
+    with chunk_map(executor, tmp_path, 2) as map_chunks:
         chunked = evaluate_chunked(scenario, controller, cfg.eval.seed_list(), "iismc", 2, map_chunks)
     np.testing.assert_array_equal(chunked.batch.error_stats, whole.batch.error_stats)
     np.testing.assert_array_equal(chunked.batch.control_stats, whole.batch.control_stats)
@@ -86,7 +87,7 @@ def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     args = ("eval", "--controller", "smc", "--seeds", "4", "sim.duration=1", "mlflow.log_figures=false", "--json")
     plain = json.loads(cli(*args).stdout)["runs"][0]["controllers"]["smc"]
-    result = cli(*args, "eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.timeout_min=5")
+    result = cli(*args, "eval.chunks=2", "executor=local_submitit", "executor.submitit.timeout_min=5")
     chunked = json.loads(result.stdout)["runs"][0]["controllers"]["smc"]
     assert chunked["summary"]["mean_std_12"] == plain["summary"]["mean_std_12"]
     assert len(list((workdir / "runs" / "submitit").glob("*/*_log.out"))) == 2
@@ -94,16 +95,18 @@ def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
 
 @pytest.mark.parametrize(("override", "message"), [
     (("eval.chunks=0",), "eval.chunks=0: must be a count >= 1"),
-    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.timeout_min=ten"),
-     "eval.submitit.timeout_min='ten': must be a whole number of minutes >= 1"),
-    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.mem_gb=lots"),
-     "eval.submitit={'mem_gb': 'lots'}: submitit refuses it"),
-    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.name=mine"),
-     "eval.submitit.name='mine': is auvctl's"),
-    (("eval.executor=dask",), "eval.executor='dask': must be one of local, ray, slurm, local_submitit"),
-    (("eval.chunks=2", "eval.executor=slurm"), "eval.executor='slurm': needs a SLURM cluster: srun is not on PATH"),
-    (("eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.queue=x"),
-     "eval.submitit={'queue': 'x'}: submitit refuses it: Parameter 'queue' need to be prefixed by an executor name"),
+    (("eval.chunks=2", "executor=local_submitit", "executor.submitit.timeout_min=ten"),
+     "executor.submitit.timeout_min='ten': must be a whole number of minutes >= 1"),
+    (("eval.chunks=2", "executor=local_submitit", "+executor.submitit.mem_gb=lots"),
+     "executor.submitit={'timeout_min': 1440, 'mem_gb': 'lots'}: submitit refuses it"),
+    (("eval.chunks=2", "executor=local_submitit", "+executor.submitit.name=mine"),
+     "executor.submitit.name='mine': is auvctl's"),
+    (("executor.name=dask",), "executor.name='dask': must be one of local, ray, slurm, local_submitit"),
+    (("executor=dask",), "executor=dask: no such option"),
+    (("eval.chunks=2", "executor=slurm"), "executor.name='slurm': needs a SLURM cluster: srun is not on PATH"),
+    (("eval.chunks=2", "executor=local_submitit", "+executor.submitit.queue=x"),
+     "submitit refuses it: Parameter 'queue' need to be prefixed by an executor name"),
+    (("eval.executor=ray",), "eval.executor=ray: where work runs is the executor group now: executor=ray"),
 ])
 def test_bad_chunking_is_refused_in_one_line(cli, workdir, monkeypatch, override, message):
     if "submitit" in " ".join(override) or "slurm" in " ".join(override):
@@ -129,7 +132,7 @@ def test_killing_auvctl_ends_its_submitit_chunk_jobs(tmp_path, signum):
 
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "eval", "eval.seeds=40000", "sim.duration=20",
-                               "eval.chunks=2", "eval.executor=local_submitit"], cwd=tmp_path,
+                               "eval.chunks=2", "executor=local_submitit"], cwd=tmp_path,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline, jobs = time.monotonic() + 120, []
@@ -198,7 +201,7 @@ def _cmdline(pid: int) -> bytes:
 @pytest.mark.live
 @pytest.mark.parametrize("signum", [9, 15])
 def test_killing_auvctl_ends_its_local_chunk_processes(tmp_path, signum):
-    """kill -9 or SIGTERM of auvctl mid-evaluation on eval.executor=local: the chunk processes
+    """kill -9 or SIGTERM of auvctl mid-evaluation on executor=local: the chunk processes
     (each minutes into the kernel) end within seconds, and so does auvctl on SIGTERM."""
     import os
     import signal
@@ -246,14 +249,14 @@ def test_killing_auvctl_ends_its_local_chunk_processes(tmp_path, signum):
 def test_a_fronts_generations_split_over_workers_equal_one_batched_call(tmp_path):
     """front with eval.chunks=2: each generation's gain sets in two shares on the local workers
     (one pool for the whole search): the same statistics, trial for trial."""
-    from auvctl.app.chunks import chunk_map
+    from auvctl.app.executors import chunk_map
     from auvctl.app.jobs.front import evaluate_gain_batch
 
     cfg = compose_config("front", ["controller=iismc", "sim.duration=1", "eval.seeds=2", "eval.chunks=2"])
     scenario = Scenario.from_config(cfg)
     params = [{"lam1": 1.0 + k, "lam": 2.0 + k} for k in range(5)]
     whole = evaluate_gain_batch(cfg, scenario, params, [0, 1])
-    with chunk_map("local", {}, tmp_path, 2) as map_chunks:
+    with chunk_map(cfg.executor, tmp_path, 2) as map_chunks:
         split = evaluate_gain_batch(cfg, scenario, params, [0, 1], map_chunks)
         again = evaluate_gain_batch(cfg, scenario, params[:3], [0, 1], map_chunks)  # the same pool, reused
     assert len(split) == 5 and len(again) == 3
@@ -287,8 +290,8 @@ def test_a_front_on_submitit_chunks_is_checked_before_any_run(cli, workdir, monk
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     monkeypatch.setenv("PATH", str(Path(sys.executable).parent))
     before = sorted((workdir / "runs").rglob("*"))
-    result = cli("front", "n_trials=4", "eval.chunks=2", "eval.executor=slurm")
-    assert result.exit_code == 2 and "eval.executor='slurm': needs a SLURM cluster" in result.output, result.output
+    result = cli("front", "n_trials=4", "eval.chunks=2", "executor=slurm")
+    assert result.exit_code == 2 and "executor.name='slurm': needs a SLURM cluster" in result.output, result.output
     assert sorted((workdir / "runs").rglob("*")) == before
 
 
@@ -314,7 +317,7 @@ def test_a_ray_chunk_runs_the_kernels_compiled_for_writable_arrays():
     """Issue 29.3: Ray hands a task read-only arrays, and numba compiled new variants of the
     kernels for them (7 min 15 s for a first Ray eval; last bits apart from the serial run).
     A chunk's arguments are made writable first: no new variant, the same numbers bit for bit."""
-    from auvctl.app.chunks import _ray_chunk
+    from auvctl.app.executors import _ray_chunk
     from auvctl.evaluation import batch_of
 
     cfg = compose_config("eval", ["controller=iismc", "sim.duration=0.5", "eval.seeds=2"])
@@ -347,7 +350,7 @@ def test_kept_chunks_run_only_the_chunks_not_kept_and_keep_them_whole(tmp_path):
     """Issue 29.2: each chunk's statistics kept as it finishes (npz: nothing that unpickles); a
     second map over the folder runs only what is missing or unusable: a file of other seeds, a
     torn one, a pickle."""
-    from auvctl.app.chunks import KeptChunks, load_batch
+    from auvctl.app.executors import KeptChunks, load_batch
 
     ran: list[list[int]] = []
 
@@ -383,7 +386,7 @@ def test_kept_chunks_run_only_the_chunks_not_kept_and_keep_them_whole(tmp_path):
 def test_a_malformed_kept_chunk_is_run_again(tmp_path, spoil):
     """A kept chunk of the right seeds and key but malformed arrays (hand-edited, another
     version's) is not merged: it is run again."""
-    from auvctl.app.chunks import load_batch
+    from auvctl.app.executors import load_batch
 
     batch = _batch([0, 1])
     fields = dict(seeds=np.array([0, 1]), status=np.array(batch.status), reason=np.array(batch.reason),
@@ -491,10 +494,10 @@ def test_a_killed_chunked_eval_resumes_to_the_uninterrupted_statistics(tmp_path)
 
 
 def test_chunk_jobs_ask_for_their_measured_memory_unless_told_otherwise():
-    """mem_gb 1 by default (a chunk's peak, measured, is 0.25-0.55 GB); a value of eval.submitit
+    """mem_gb 1 by default (a chunk's peak, measured, is 0.25-0.55 GB); a value of executor.submitit
     replaces it, and a null drops it (no --mem: for a node that declares no memory), which
     submitit itself would refuse (it converts None to a size)."""
-    from auvctl.app.chunks import job_settings
+    from auvctl.app.executors import job_settings
 
     assert job_settings({}) == {"timeout_min": 60, "cpus_per_task": 1, "mem_gb": 1}
     assert job_settings({"mem_gb": 4, "slurm_partition": "cpu"})["mem_gb"] == 4

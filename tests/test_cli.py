@@ -342,9 +342,8 @@ def test_the_ui_servers_log_is_relayed_less_the_assistants_records():
 
 
 @pytest.mark.live
-def test_joblib_launcher_runs_jobs_in_parallel_processes(cli, workdir):
-    report = parse(cli("simulate", "-m", "controller=smc,iismc", *QUICK, "hydra/launcher=joblib",
-                       "hydra.launcher.n_jobs=2", "--json"))
+def test_local_jobs_run_in_parallel_processes(cli, workdir):
+    report = parse(cli("simulate", "-m", "controller=smc,iismc", *QUICK, "executor.jobs=2", "--json"))
     assert [r["status"] for r in report["runs"]] == ["completed", "completed"]
     for r in report["runs"]:
         assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == report["parent_run_id"]
@@ -352,12 +351,12 @@ def test_joblib_launcher_runs_jobs_in_parallel_processes(cli, workdir):
 
 @pytest.mark.live
 def test_four_parallel_jobs_on_a_brand_new_store_and_the_pipe_closes_with_auvctl(tmp_path):
-    """hydra/launcher=joblib, 4 jobs, no store yet: 4 of 4 child runs. auvctl's stdout is a
+    """executor.jobs=2 (joblib's workers), 4 jobs, no store yet: 4 of 4 child runs. auvctl's stdout is a
     pipe here: it must reach EOF when auvctl exits, not when joblib's idle workers (which
     inherit it) time out 300 s later."""
     t0 = time.monotonic()
-    done = run_cli("simulate", "-m", "controller.lam=2,4,6,8", *QUICK, "hydra/launcher=joblib",
-                   "hydra.launcher.n_jobs=2", "--json", cwd=tmp_path, timeout=280)
+    done = run_cli("simulate", "-m", "controller.lam=2,4,6,8", *QUICK, "executor.jobs=2", "--json", cwd=tmp_path,
+                   timeout=280)
     assert done.returncode == 0, done.stderr
     assert time.monotonic() - t0 < 150
     assert "leaked" not in done.stderr  # joblib's shared-memory folders removed at exit
@@ -505,12 +504,43 @@ def test_a_sweep_past_the_kept_compositions_composes_its_jobs_again_when_they_ru
     assert numbers(kept) == numbers(again)
 
 
-def test_no_module_patches_hydras_private_parts():
-    """The app layer uses Hydra's public seams only (hydra.main, the Compose API, HydraConfig)."""
+def test_no_module_patches_hydras_private_parts_or_swaps_sys_argv():
+    """The app layer uses Hydra's public seams only (the Compose API, its config store and
+    override parser): no private part patched, no hydra.main (which reads sys.argv), no
+    sys.argv swapped for it, no launcher plugin (each executor runs the checked compositions)."""
+    import re
+
     import auvctl
 
-    sources = [p.read_text() for p in Path(auvctl.__file__).parent.rglob("*.py")]
-    assert not [s for s in sources if "hydra._internal" in s or "get_mode" in s]
+    sources = {p.name: p.read_text() for p in Path(auvctl.__file__).parent.rglob("*.py")}
+    assert not [n for n, s in sources.items() if "hydra._internal" in s or "get_mode" in s]
+    assert not [n for n, s in sources.items() if re.search(r"sys\.argv\s*=|hydra\.main\(|hydra_plugins\.", s)]
+
+
+@pytest.mark.parametrize(("flags", "shown"), [
+    (["--cfg", "job"], "executor:\n  name: local\n  jobs: 1"),
+    (["-c", "job", "-p", "controller.name"], "iismc"),
+    (["--cfg", "job", "--package", "eval"], "# @package eval\nseeds: 10"),
+    (["--cfg", "hydra"], "hydra:\n  run:"),
+    (["--cfg", "all", "-p", "hydra.runtime.choices.executor"], "local"),
+    (["--info", "defaults"], "  executor: local"),
+    (["--info"], "Config search path"),
+])
+def test_hydras_inspection_flags_show_the_checked_composition(cli, workdir, flags, shown):
+    """--cfg (job, hydra, all; --package, --resolve) and --info, answered by auvctl from the
+    composition its checks made: the same YAML as Hydra's, no run, no folder."""
+    before = sorted((workdir / "runs").rglob("*"))
+    result = cli("eval", "controller=iismc", *flags)
+    assert result.exit_code == 0 and shown in result.stdout, result.output
+    assert sorted((workdir / "runs").rglob("*")) == before
+
+
+def test_inspection_redacts_a_password_and_resolves_on_request(cli):
+    shown = cli("eval", "mlflow.tracking_uri=http://user:secret@127.0.0.1:1", "--cfg", "job", "-p", "mlflow").stdout
+    assert "secret" not in shown and "user:***@" in shown
+    typed = ("eval", "eval.transient_s=${sim.duration}", "--cfg", "job", "-p", "eval")
+    assert "transient_s: ${sim.duration}" in cli(*typed).stdout
+    assert "transient_s: 20.0" in cli(*typed, "--resolve").stdout
 
 
 # --- sweep -------------------------------------------------------------------------------
@@ -542,18 +572,19 @@ def test_sweep_ranks_the_jobs_and_names_the_best(cli, workdir):
 def test_a_failed_jobs_row_names_the_run_it_left_and_a_retried_job_its_dead_attempts(tmp_path):
     """A job that wrote no result (scancel, its node lost) is reported with the KILLED run it left
     (it was run_id null); a job Ray ran again lists the dead attempt's run; the failed job's
-    overrides are its own, as Hydra shows them (not hydra/launcher=slurm)."""
+    overrides are its own, as Hydra shows them (not hydra.run.dir=a)."""
     from auvctl.app.launch import _collect_results
 
     (tmp_path / "0").mkdir()
     (tmp_path / "0" / "result.json").write_text(json.dumps({"job": 0, "overrides": ["controller.lam=3"],
                                                             "status": "completed", "run_id": "r2"}))
-    jobs = [["controller.lam=3", "hydra/launcher=slurm"],
-            ["controller.lam=4", "hydra/launcher=slurm", "+hydra.launcher.x=1", "~hydra.y", "hydra.run.dir=a"]]
+    jobs = [["controller.lam=3", "executor=slurm"],
+            ["controller.lam=4", "executor=slurm", "+hydra.job.x=1", "~hydra.y", "hydra.run.dir=a"]]
     runs = [("r3", "1", "KILLED"), ("r2", "0", "FINISHED"), ("r9", None, "KILLED"), ("r1", "0", "KILLED")]
     done, failed = _collect_results(tmp_path, jobs, runs)
     assert (done["run_id"], done["killed_attempts"]) == ("r2", ["r1"])
-    assert (failed["status"], failed["run_id"], failed["overrides"]) == ("failed", "r3", ["controller.lam=4"])
+    assert (failed["status"], failed["run_id"], failed["overrides"]) == ("failed", "r3",
+                                                                         ["controller.lam=4", "executor=slurm"])
     assert "killed_attempts" not in failed
     done, failed = _collect_results(tmp_path, jobs)  # the store could not be read: no run named
     assert failed["run_id"] is None and "killed_attempts" not in done
@@ -572,7 +603,7 @@ def test_sweep_jobs_option_runs_in_parallel_workers(cli, workdir):
     report = parse(cli("sweep", "--command", "simulate", "--jobs", "2", "controller.lam=3,6", *QUICK, "--json"))
     assert [r["status"] for r in report["runs"]] == ["completed", "completed"]
     launched = client(workdir).get_run(report["parent_run_id"]).data.tags["overrides"].split()
-    assert {"hydra/launcher=joblib", "hydra.launcher.n_jobs=2"} <= set(launched)
+    assert {"executor.jobs=2"} <= set(launched)
     for r in report["runs"]:
         assert client(workdir).get_run(r["run_id"]).data.tags["mlflow.parentRunId"] == report["parent_run_id"]
 
@@ -613,18 +644,27 @@ def test_sweep_bad_input_exits_2_and_leaves_no_run(cli, workdir, args, message):
     assert {r.info.run_id for r in all_runs(workdir)} == before
 
 
-def test_a_cluster_launcher_needs_its_plugin_and_a_tracking_server(cli, workdir, monkeypatch):
-    import auvctl.app.checks
+def test_a_cluster_executor_needs_its_library_slurm_and_a_tracking_server(cli, workdir, monkeypatch, tmp_path):
+    """executor=slurm for a sweep: submitit installed, srun on PATH, a tracking server; one line
+    each, no run. (executor=ray: Ray installed, a tracking server.)"""
+    import importlib.util
 
+    real_find_spec = importlib.util.find_spec
     before = {r.info.run_id for r in all_runs(workdir)}
-    monkeypatch.setitem(auvctl.app.checks.REMOTE_LAUNCHERS, "slurm", ("no_such_plugin_module", "slurm"))
-    result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
-    assert result.exit_code == 2 and 'pip install "auvctl[slurm]"' in result.stderr
-    # as if installed (the plugin brings submitit, which the launcher's checks read: without the
-    # extra, this half cannot stand in for it)
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name in ("submitit", "ray") else real_find_spec(name, *a))
+    result = cli("sweep", "executor=slurm", "controller.lam=1,2", SHORT)
+    assert result.exit_code == 2 and 'pip install "auvctl[slurm]"' in result.stderr, result.output
+    result = cli("sweep", "executor=ray", "controller.lam=1,2", SHORT)
+    assert result.exit_code == 2 and 'pip install "auvctl[ray]"' in result.stderr, result.output
+    monkeypatch.setattr(importlib.util, "find_spec", real_find_spec)
     pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
-    monkeypatch.setitem(auvctl.app.checks.REMOTE_LAUNCHERS, "slurm", ("json", "slurm"))
-    result = cli("sweep", "hydra/launcher=slurm", "controller.lam=1,2", SHORT)
+    monkeypatch.setenv("PATH", str(tmp_path))  # no srun
+    result = cli("sweep", "executor=slurm", "controller.lam=1,2", SHORT)
+    assert result.exit_code == 2 and "srun is not on PATH" in result.stderr, result.output
+    (tmp_path / "srun").write_text("#!/bin/sh\n")
+    (tmp_path / "srun").chmod(0o755)
+    result = cli("sweep", "executor=slurm", "controller.lam=1,2", SHORT)
     assert result.exit_code == 2 and "need a tracking server" in result.stderr and "sqlite" in result.stderr
     assert {r.info.run_id for r in all_runs(workdir)} == before
 
@@ -663,13 +703,14 @@ def test_the_stores_uri_travels_to_remote_jobs_only(monkeypatch):
     assert "MLFLOW_TRACKING_URI" not in _job_mlflow_env(named, remote=True)  # the config's store wins
 
 
-def test_a_launchers_own_options_may_be_added():
-    """+hydra.launcher.KEY=VALUE: a Ray or submitit option auvctl's preset does not list."""
+def test_an_executors_own_options_may_be_added():
+    """+executor.submitit.KEY=VALUE, +executor.ray.KEY=VALUE: a submitit parameter or ray.init
+    keyword the preset does not list."""
     from auvctl.app.errors import BadInput
     from auvctl.app.overrides import expand_sweeps
 
-    assert expand_sweeps(["+hydra.launcher.ray.remote.max_retries=0"], True) == [
-        ["+hydra.launcher.ray.remote.max_retries=0"]]
+    assert expand_sweeps(["+executor.ray.namespace=x", "+executor.submitit.slurm_qos=high"], True) == [
+        ["+executor.ray.namespace=x", "+executor.submitit.slurm_qos=high"]]
     with pytest.raises(BadInput, match="not a key of the config"):
         expand_sweeps(["+hydra.job.name=x"], True)
 

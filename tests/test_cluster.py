@@ -118,7 +118,7 @@ def test_a_sweep_on_an_mlflow_server_backed_by_postgres_equals_the_local_store(p
     import mlflow
 
     sweep = ("sweep", "controller=iismc", "controller.lam=2,4,6,8", "sim.duration=2", "eval.seeds=2",
-             "mlflow.log_figures=false", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2")
+             "mlflow.log_figures=false", "executor.jobs=2")
     served = _auvctl(tmp_path / "served", *sweep, f"mlflow.tracking_uri={pg_server}")
     local = _auvctl(tmp_path / "local", *sweep)
 
@@ -189,7 +189,7 @@ def _chunk_processes(ancestor: int) -> list[int]:
 
 
 def test_an_eval_over_two_ray_nodes_survives_one_killed_and_equals_the_serial_run(two_nodes, tmp_path):
-    """eval.executor=ray, 2 chunks over two nodes; the worker node killed (its process group, as
+    """executor=ray, 2 chunks over two nodes; the worker node killed (its process group, as
     a machine lost) while it runs its chunk: Ray runs that chunk again on the head, and the
     statistics are the serial run's, seed for seed; the run FINISHED."""
     address, env, node = two_nodes
@@ -197,7 +197,7 @@ def test_an_eval_over_two_ray_nodes_survives_one_killed_and_equals_the_serial_ru
     serial = _auvctl(tmp_path / "serial", *args)["runs"][0]["controllers"]["iismc"]
     workdir = tmp_path / "ray"
     workdir.mkdir()
-    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", *args, "eval.chunks=2", "eval.executor=ray", "--json"],
+    auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", *args, "eval.chunks=2", "executor=ray", "--json"],
                               cwd=workdir, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 300
@@ -249,11 +249,11 @@ EVAL = ("eval", "--controller", "iismc", "mlflow.log_figures=false")
 
 
 def test_chunks_as_slurm_jobs_equal_the_serial_run(slurm, tmp_path):
-    """eval.executor=slurm: a job array through sbatch, polled with sacct; the statistics of the
+    """executor=slurm: a job array through sbatch, polled with sacct; the statistics of the
     serial run, seed for seed; the jobs COMPLETED in the accounting."""
     serial = _auvctl(tmp_path / "serial", *EVAL, "--seeds", "20", "sim.duration=5")["runs"][0]
     chunked = _auvctl(tmp_path / "slurm", *EVAL, "--seeds", "20", "sim.duration=5", "eval.chunks=2",
-                      "eval.executor=slurm", env=slurm)["runs"][0]
+                      "executor=slurm", env=slurm)["runs"][0]
     a, b = serial["controllers"]["iismc"], chunked["controllers"]["iismc"]
     assert a["seeds"] == b["seeds"] and a["channels"] == b["channels"] and a["summary"]["pose_rms"] == \
         b["summary"]["pose_rms"]
@@ -267,20 +267,20 @@ def test_a_front_on_slurm_chunks_equals_the_front_here(slurm, tmp_path):
     front = ("front", "controller=iismc", "sim.duration=1", "eval.seeds=2", "front.population=4", "n_trials=8",
              "mlflow.log_figures=false")
     here = _auvctl(tmp_path / "here", *front)["runs"][0]["front"]
-    there = _auvctl(tmp_path / "there", *front, "eval.chunks=2", "eval.executor=slurm", env=slurm)["runs"][0]["front"]
+    there = _auvctl(tmp_path / "there", *front, "eval.chunks=2", "executor=slurm", env=slurm)["runs"][0]["front"]
     assert there["trials"] == here["trials"] and there["front"] == here["front"]
 
 
 def test_a_sweep_of_slurm_jobs_lands_on_the_server_as_the_local_sweep(slurm, tmp_path):
-    """hydra/launcher=slurm: a SLURM job per sweep job, its run on an mlflow server; the numbers of
+    """executor=slurm: a SLURM job per sweep job, its run on an mlflow server; the numbers of
     the same sweep run here."""
-    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="pip install -e '.[slurm]'")
+    pytest.importorskip("submitit", reason="pip install -e '.[slurm]'")
     started: list[subprocess.Popen] = []
     try:
         server = start_mlflow(tmp_path, started)
         sweep = ("sweep", "controller=iismc", "controller.lam=2,4,6", "sim.duration=2", "eval.seeds=2",
                  "mlflow.log_figures=false")
-        there = _auvctl(tmp_path / "there", *sweep, "hydra/launcher=slurm", f"mlflow.tracking_uri={server}",
+        there = _auvctl(tmp_path / "there", *sweep, "executor=slurm", f"mlflow.tracking_uri={server}",
                         env=slurm)
         here = _auvctl(tmp_path / "here", *sweep)
 
@@ -322,7 +322,7 @@ def _status(db: Path, run_id: str) -> str:
         return con.execute("SELECT status FROM runs WHERE run_uuid = ?", (run_id,)).fetchone()[0]
 
 
-LONG = ("--seeds", "400", "sim.duration=10", "eval.chunks=2", "eval.executor=slurm")  # (~10 s a chunk here)
+LONG = ("--seeds", "400", "sim.duration=10", "eval.chunks=2", "executor=slurm")  # (~10 s a chunk here)
 
 
 def test_kill_9_mid_slurm_eval_leaves_a_killed_run_whose_resume_equals_the_eval_whole(slurm, tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 from importlib import resources
 
 import pytest
@@ -165,53 +166,66 @@ def test_several_bad_fields_are_all_reported_without_crashing():
     assert keys == ["ixx"]
 
 
-LAUNCHER_TARGETS = {
-    "joblib": "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher",
-    "slurm": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher",
-    "ray_cluster": "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher",
-    "local_submitit": "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher",
-}
+EXECUTOR_OPTIONS = ("local", "ray", "slurm", "local_submitit")
 
 
-@pytest.mark.parametrize("launcher", sorted(LAUNCHER_TARGETS))
-def test_launcher_presets_compose(launcher):
-    """hydra/launcher=joblib (the plugin's own), slurm and ray_cluster (auvctl's presets, whose
-    plugins are optional extras: composing needs none of them)."""
-    from auvctl.app.checks import check_jobs, launcher_of
-
-    (job,) = check_jobs("eval", [[f"hydra/launcher={launcher}"]])
-    cfg = job.whole
-    assert launcher_of(job) == launcher
-    assert cfg.hydra.launcher._target_ == LAUNCHER_TARGETS[launcher]
-    if launcher == "slurm":
-        assert cfg.hydra.launcher.timeout_min > 0 and "submitit_folder" in cfg.hydra.launcher
-    if launcher == "ray_cluster":
-        assert cfg.hydra.launcher.ray.remote.num_cpus == 1
-        # present and null: else the plugin sets one, which ray.init refuses when joining a cluster
-        assert "object_store_memory" in cfg.hydra.launcher.ray.init
-        assert cfg.hydra.launcher.ray.init.object_store_memory is None
+@pytest.mark.parametrize("option", EXECUTOR_OPTIONS)
+@pytest.mark.parametrize("command", ["simulate", "eval", "compare", "train", "tune", "front", "robustness"])
+def test_the_executor_group_is_every_commands(command, option):
+    """One group says where work runs, for every command: each option composes, names itself,
+    and the default is this machine's processes, one job at a time."""
+    cfg = compose_config(command, [f"executor={option}"])
+    assert cfg.executor.name == option
+    assert compose_config(command, []).executor.name == "local" and compose_config(command, []).executor.jobs == 1
 
 
-def test_the_slurm_preset_has_the_plugins_fields():
-    """With the plugin installed, the preset sets exactly the fields of its SlurmQueueConf."""
-    import dataclasses
+def test_the_executor_group_lists_the_executors_the_code_runs():
+    from auvctl.app.executors import SUBMITIT_CLUSTERS
+    from auvctl.config.app import EXECUTORS
 
-    from omegaconf import OmegaConf
-
-    plugin = pytest.importorskip("hydra_plugins.hydra_submitit_launcher.config")
-    preset = OmegaConf.load(resources.files("auvctl.conf").joinpath("hydra/launcher/slurm.yaml"))
-    assert set(preset) == {f.name for f in dataclasses.fields(plugin.SlurmQueueConf)}
+    options = {p.name.removesuffix(".yaml") for p in resources.files("auvctl.conf").joinpath("executor").iterdir()
+               if p.name.endswith(".yaml")}
+    assert options == set(EXECUTORS) == set(EXECUTOR_OPTIONS) == {"local", "ray", *SUBMITIT_CLUSTERS}
 
 
-def test_the_local_submitit_preset_has_the_plugins_fields():
-    """With the plugin installed, the preset sets exactly the fields of its LocalQueueConf."""
-    import dataclasses
+def test_the_slurm_presets_parameters_are_submitits():
+    """executor=slurm's and local_submitit's job parameters are taken by submitit as they stand."""
+    pytest.importorskip("submitit")
+    from auvctl.app.executors import check_executor
 
-    from omegaconf import OmegaConf
+    for option in ("slurm", "local_submitit"):
+        executor = compose_config("eval", [f"executor={option}"]).executor
+        assert executor.submitit["timeout_min"] >= 60
+        refused = check_executor(executor)
+        assert refused is None or (option == "slurm" and "srun" in refused[2])
 
-    plugin = pytest.importorskip("hydra_plugins.hydra_submitit_launcher.config")
-    preset = OmegaConf.load(resources.files("auvctl.conf").joinpath("hydra/launcher/local_submitit.yaml"))
-    assert set(preset) == {f.name for f in dataclasses.fields(plugin.LocalQueueConf)}
+
+@pytest.mark.parametrize(("overrides", "key", "rule"), [
+    (["executor.name=pbs"], "executor.name", "must be one of local, ray, slurm, local_submitit"),
+    (["executor.jobs=0"], "executor.jobs", "must be a count >= 1"),
+    (["executor=ray", "executor.jobs=2"], "executor.jobs", "is executor=local's"),
+    (["executor.jobs=100000"], "executor.jobs", "on this machine"),
+])
+def test_bad_executor_values_name_the_key(overrides, key, rule):
+    with pytest.raises(ConfigError) as info:
+        compose_config("eval", overrides)
+    assert info.value.key == key and rule in info.value.rule
+
+
+def test_the_executors_settings_are_checked_before_any_job():
+    """A submitit parameter submitit refuses, a ray.init keyword Ray lacks: one line each."""
+    from auvctl.app.executors import check_executor
+
+    pytest.importorskip("submitit")
+    bad = compose_config("eval", ["executor=local_submitit", "+executor.submitit.slurm_partiton=cpu"]).executor
+    key, _, rule = check_executor(bad)
+    assert key == "executor.submitit" and "submitit refuses" in rule
+    named = compose_config("eval", ["executor=local_submitit", "+executor.submitit.name=x"]).executor
+    assert check_executor(named)[0] == "executor.submitit.name"
+    if importlib.util.find_spec("ray") is not None:
+        ray = compose_config("eval", ["executor=ray", "+executor.ray.adress=auto"]).executor
+        assert check_executor(ray)[:2] == ("executor.ray.adress", "auto")
+        assert check_executor(compose_config("eval", ["executor=ray", "+executor.ray.namespace=x"]).executor) is None
 
 
 def test_train_refuses_a_law_whose_gains_a_policy_already_sets():

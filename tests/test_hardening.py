@@ -157,7 +157,7 @@ TRAIN = ("train", "trainer.episodes=500", "trainer.eval_every=100000", "trainer.
          "mlflow.log_figures=false")
 # a multirun in joblib's worker processes whose jobs' runs stay open while they work (an eval
 # job's run opens only once its simulations are done)
-SWEEP = (*TRAIN, "--seeds", "2", "hydra.launcher.n_jobs=2")
+SWEEP = (*TRAIN, "--seeds", "2", "executor.jobs=2")
 
 
 def _pairs(db: Path, query: str) -> dict:
@@ -471,7 +471,7 @@ def test_stopping_submitit_chunks_prints_no_traceback(tmp_path, to_group):
     auvctl's stderr; Ctrl-C to the group reaches it too). Its stderr is now the chunk folder's
     controllers.log; the terminal gets auvctl's one line, and no job outlives the command."""
     pytest.importorskip("submitit", reason="pip install -e '.[slurm]'")
-    with _session(tmp_path, "eval", "eval.chunks=2", "eval.executor=local_submitit", "eval.seeds=4000",
+    with _session(tmp_path, "eval", "eval.chunks=2", "executor=local_submitit", "eval.seeds=4000",
                   "mlflow.log_figures=false") as proc:
         _wait(lambda: list((tmp_path / "runs" / "submitit").glob("*/*_0_log.out")), 240, "the chunk jobs")
         time.sleep(2.0)
@@ -714,12 +714,12 @@ LONG = "c" * 300
     (("train", "trainer.actor_hidden=[100000,100000]"), "must be layer sizes of at most 4,096"),
     (("train", "trainer.updates_per_step=-1"), "trainer.updates_per_step=-1: must be a count"),
     (("eval", "eval.seeds=[1,1]"), "eval.seeds=[1, 1]: must list each seed once"),
-    (("sweep", "controller.lam=2,3", "hydra/launcher=local_submitit", "hydra.launcher.timeout_min=-1"),
-     "hydra.launcher.timeout_min=-1: must be a whole number of minutes"),
-    (("sweep", "controller.lam=2,3", "hydra/launcher=local_submitit", "+hydra.launcher.bogus=1"),
-     "submitit refuses its parameters: Unknown argument 'bogus'"),
-    (("eval", "eval.chunks=2", "eval.executor=local_submitit", "+eval.submitit.timeout_min=-1"),
-     "eval.submitit.timeout_min=-1: must be a whole number of minutes"),
+    (("sweep", "controller.lam=2,3", "executor=local_submitit", "executor.submitit.timeout_min=-1"),
+     "executor.submitit.timeout_min=-1: must be a whole number of minutes"),
+    (("sweep", "controller.lam=2,3", "executor=local_submitit", "+executor.submitit.bogus=1"),
+     "submitit refuses it: Parameter 'bogus' need to be prefixed"),
+    (("eval", "eval.chunks=2", "executor=local_submitit", "executor.submitit.timeout_min=-1"),
+     "executor.submitit.timeout_min=-1: must be a whole number of minutes"),
     # item 13: a yaw of 1e308 rad failed the run in the figures' tick layout (ValueError: arange)
     (("simulate", "sim.eta0=[0,0,0,0,0,1e308]"), "its angles (phi, theta, psi) in [-2 pi, 2 pi] rad"),
     (("simulate", "sim.eta0_spread=[0,0,0,0,0,1e308]"), "its angles' <= 2 pi rad"),
@@ -743,7 +743,7 @@ def test_what_failed_only_after_the_work_is_refused_before_any_run(cli_in, tmp_p
     """Item 10: each of these was exit 1 and a FAILED (or RUNNING) run, sometimes after minutes
     of work. Now one line naming the key, exit 2, no store, nothing left in the folders."""
     if "submitit" in " ".join(args):
-        pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="pip install -e '.[slurm]'")
+        pytest.importorskip("submitit", reason="pip install -e '.[slurm]'")
     line = _one_line(cli_in(tmp_path, *args, "sim.duration=0.2"))
     assert said in line and len(line) < 600, line
     assert not (tmp_path / "runs" / "mlflow.db").exists() and not list(Path("/proc").glob("nope*"))
@@ -812,12 +812,10 @@ def test_an_interrupt_says_what_it_ended(cli_in, tmp_path, monkeypatch, when, sa
 @pytest.mark.parametrize("args, said", [
     (("tune", "tune.workers=100000", "tune.storage=journal:///runs/optuna.journal"),
      "tune.workers=100000: must be at most"),
-    (("eval", "eval.chunks=100000", "eval.executor=local_submitit"), "eval.chunks=100000: must be at most"),
+    (("eval", "eval.chunks=100000", "executor=local_submitit"), "eval.chunks=100000: must be at most"),
     (("eval", "eval.chunks=100000"), "eval.chunks=100000: must be at most"),
-    (("sweep", "--command", "simulate", "controller.lam=2,3", "hydra/launcher=joblib", "hydra.launcher.n_jobs=0"),
-     "hydra.launcher.n_jobs=0: must be a count >= 1"),
     (("sweep", "--command", "simulate", "controller.lam=2,3", "--jobs", "100000"),
-     "hydra.launcher.n_jobs=100000: must be at most"),
+     "executor.jobs=100000: must be at most"),
 ])
 def test_parallelism_past_the_machines_ceiling_is_refused_before_any_run(cli_in, tmp_path, args, said):
     """tune.workers=100000 and eval.chunks=100000 passed the checks (item 4): each worker is a
@@ -832,11 +830,7 @@ def test_workers_beyond_the_work_are_not_started(cli_in, tmp_path, monkeypatch):
     a joblib multirun gets no more workers than jobs, tune no more than trials, eval no more
     chunks than seeds."""
     import auvctl.evaluation
-    from auvctl.app.checks import joblib_workers
     from auvctl.app.jobs import tune
-
-    assert joblib_workers({"n_jobs": 8}, 2) == 2
-    assert joblib_workers({"n_jobs": -1}, 50) == min(os.cpu_count(), 50)  # joblib's -1
     started = []
     monkeypatch.setattr(tune, "run_workers", lambda *args, **kwargs: started.append(args[3]))
     done = cli_in(tmp_path, "tune", "--workers", "3", "--trials", "1", "tune.storage=journal:///runs/optuna.journal",
@@ -909,8 +903,8 @@ def test_read_only_folders_below_runs_are_refused_before_any_run(tmp_path):
             subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(folder)], check=True)
             mounted.append(folder)
             subprocess.run(["mount", "-o", "remount,ro", str(folder)], check=True)
-            line = _one_line(_run(other, "eval", "--seeds", "2", "eval.chunks=2", "eval.executor=local_submitit"))
-            assert "eval.executor='local_submitit'" in line and "runs/submitit/" in line, line
+            line = _one_line(_run(other, "eval", "--seeds", "2", "eval.chunks=2", "executor=local_submitit"))
+            assert "executor.name='local_submitit'" in line and "runs/submitit/" in line, line
             assert not (other / "runs" / "mlflow.db").exists()
         assert _runs(db) == before
         sweep = _run(tmp_path, "sweep", "controller=iismc", "controller.lam=2,3", "sim.duration=0.2",
@@ -1051,9 +1045,11 @@ def test_a_usage_error_of_the_console_command_is_one_line(tmp_path, args, said):
 
 
 def test_a_ray_sweep_is_checked_without_submitit_installed(monkeypatch):
-    """A review: the submitit launchers' check imported submitit first, so hydra/launcher=ray_cluster
-    without the slurm extra ended in ModuleNotFoundError (exit 1)."""
-    from auvctl.app.checks import check_submitit_launcher
+    """A review: the submitit launchers' check imported submitit first, so a Ray sweep without the
+    slurm extra ended in ModuleNotFoundError (exit 1)."""
+    from auvctl.app.executors import check_executor
+    from auvctl.compose import compose_config
 
     monkeypatch.setitem(sys.modules, "submitit", None)  # (an import of it now raises ImportError)
-    assert check_submitit_launcher("ray_cluster", {"ray": {"init": {}}}) is None
+    refused = check_executor(compose_config("eval", ["executor=ray"]).executor)
+    assert refused is None or refused[0] == "executor.name" and "auvctl[ray]" in refused[2]

@@ -54,7 +54,7 @@ def _statuses(db: Path) -> list[str]:
 def test_a_loaded_machine_fails_nothing(load, tmp_path):
     t0 = time.monotonic()
     sweep = _start(tmp_path / "sweep", "sweep", "controller=iismc", "controller.lam=2,4,6,8", "sim.duration=2",
-                   "eval.seeds=2", "hydra/launcher=joblib", "hydra.launcher.n_jobs=4", "mlflow.log_figures=false",
+                   "eval.seeds=2", "executor.jobs=4", "mlflow.log_figures=false",
                    TIMEOUT, "--json")
     at_once = [_start(tmp_path / "at-once", "simulate", "sim.duration=1", "mlflow.log_figures=false", TIMEOUT)
                for _ in range(4)]

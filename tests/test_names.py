@@ -121,10 +121,20 @@ GOOD = [
     ["controller=smc", "controller.lam=3"], ["controller=diismc", "policy=shipped", "controller.policy=x"],
     ["sim.duration=2", "mlflow.log_figures=false", "controller=iismc"], ["experiment=heldout", "controller.mu=1"],
     ["+vehicle@controller.model=paper", "controller.model.mass=11"], ["~controller.phases"],
-    ["controller.phases=[{at: 5, lam: 3}]"], ["hydra.job.name=x"], ["hydra/launcher=joblib"],
+    ["controller.phases=[{at: 5, lam: 3}]"], ["hydra.job.name=x"], ["executor=ray", "executor.ray.address=auto"],
     ["controller=smc,iismc", "controller.lam=2"], ["seed=3", "compensation=observer"], ["experiment=null"],
     ["++controller.new=1"], ["controller='smc'"], ["vehicle.thrusters.max_thrust=30"], ["eval.seeds=3"],
+    ["executor=slurm", "+executor.submitit.slurm_partition=cpu"], ["executor.jobs=2"],
 ]
+
+
+@pytest.mark.parametrize("override", ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "+hydra.launcher.x=1",
+                                      "eval.executor=ray", "+eval.submitit.mem_gb=4", "tune.executor=ray"])
+def test_where_work_ran_before_the_executor_group_is_refused_with_its_new_name(override):
+    """The three ways a user said where work runs (Hydra's launchers, eval.executor, tune.executor)
+    are one group now: an old key is answered at once, with the new one."""
+    with pytest.raises(BadInput, match=r"where work runs is the executor group now: executor"):
+        names.check_names("tune", [override])
 
 
 @pytest.mark.parametrize("overrides", GOOD)

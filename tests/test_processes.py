@@ -92,3 +92,15 @@ def test_process_liveness_and_watching_live_in_one_module(needle):
     where = sorted(str(p.relative_to(package)) for p in package.rglob("*.py")
                    if needle in p.read_text() and p.name != "processes.py")
     assert where == [], where
+
+
+@pytest.mark.parametrize("needle", ["Parallel(", "AutoExecutor(", "ProcessPoolExecutor(", "map_array(",
+                                    "ray.remote(num_cpus", 'get_context("spawn")'])
+def test_where_work_runs_lives_in_one_module(needle):
+    """Issue 27.4: a sweep's jobs (Hydra's launchers), an eval's chunks and tune's workers each
+    had process code of their own; now auvctl.app.executors alone starts work elsewhere (the
+    tracking process and figure renderers, which serve a run, are auvctl.forked's)."""
+    package = Path(auvctl.__file__).parent
+    where = sorted(str(p.relative_to(package)) for p in package.rglob("*.py")
+                   if needle in p.read_text() and p.name != "executors.py")
+    assert where == [], where

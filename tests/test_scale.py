@@ -1,6 +1,6 @@
 """Beyond one process, for real: a live `mlflow server` as the shared store, sweeps through a
-live local Ray head (hydra/launcher=ray_cluster) and through submitit's local executor
-(hydra/launcher=local_submitit), a job forced to raise. Skipped where Ray or submitit is not
+live local Ray head (executor=ray) and through submitit's local executor
+(executor=local_submitit), a job forced to raise. Skipped where Ray or submitit is not
 installed (`pip install -e ".[ray,slurm]"`; .ci/run installs them). Every fixture stops what it
 started by its process group."""
 
@@ -41,7 +41,6 @@ def ray_head(tmp_path_factory):
     """A local Ray head (2 CPUs, 127.0.0.1) started in a folder of its own: its workers start
     there, not in the folder auvctl runs in; they import tests/extensions."""
     pytest.importorskip("ray", reason="no Ray (pip install -e '.[ray]')")
-    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="no hydra-ray-launcher (pip install -e '.[ray]')")
     folder = tmp_path_factory.mktemp("ray")
     extra = {"PYTHONPATH": str(HERE / "extensions")}
     started: list[subprocess.Popen] = []
@@ -92,8 +91,8 @@ def _lams(n: int) -> str:
 def test_a_sweep_through_a_live_ray_head_lands_on_the_server(server, ray_head, tmp_path):
     address, env = ray_head
     code, report, err = _sweep(tmp_path / "elsewhere", env, "controller=iismc", f"controller.lam={_lams(JOBS)}",
-                               "sim.duration=1", "eval.seeds=1", "hydra/launcher=ray_cluster",
-                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}")
+                               "sim.duration=1", "eval.seeds=1", "executor=ray",
+                               f"executor.ray.address={address}", f"mlflow.tracking_uri={server}")
     assert code == 0, err[-3000:]
     assert len(report["runs"]) == JOBS and all(r["status"] == "completed" for r in report["runs"])
     _check_sweep_on_server(server, report, JOBS)
@@ -111,8 +110,8 @@ def test_a_job_that_raises_on_ray_fails_its_child_alone(server, ray_head, tmp_pa
     workdir = tmp_path / "raising"
     _raising_law(workdir)
     code, report, err = _sweep(workdir, env, "controller=raising", "controller.fail_at=-1,0.3,-2", "sim.duration=1",
-                               "eval.seeds=1", "hydra/launcher=ray_cluster",
-                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}")
+                               "eval.seeds=1", "executor=ray",
+                               f"executor.ray.address={address}", f"mlflow.tracking_uri={server}")
     assert code == 1, err[-3000:]
     by_job = {r["job"]: r for r in report["runs"]}
     assert [by_job[j]["status"] for j in range(3)] == ["completed", "failed", "completed"]
@@ -129,21 +128,52 @@ def test_a_job_that_raises_on_ray_fails_its_child_alone(server, ray_head, tmp_pa
 
 
 def test_a_sweep_through_submitits_local_executor_lands_on_the_server(server, tmp_path):
-    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="no hydra-submitit-launcher "
-                        "(pip install -e '.[slurm]')")
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     env = {**os.environ, "PYTHONPATH": str(HERE / "extensions")}
     jobs = 4
     code, report, err = _sweep(tmp_path / "submitit", env, "controller=iismc", f"controller.lam={_lams(jobs)}",
-                               "sim.duration=1", "eval.seeds=1", "hydra/launcher=local_submitit",
+                               "sim.duration=1", "eval.seeds=1", "executor=local_submitit",
                                f"mlflow.tracking_uri={server}")
     assert code == 0, err[-3000:]
     _check_sweep_on_server(server, report, jobs)
-    sweep_dir = Path(report["runs"][0]["output_dir"]).parent
-    assert list(sweep_dir.glob(".submitit/*/*_result.pkl"))  # submitit's own pickled results, as on SLURM
+    folder = tmp_path / "submitit" / "runs" / "submitit"  # one job array: its logs stay, its pickles go
+    assert len(list(folder.glob("*/*_log.out"))) == jobs and not list(folder.glob("*/*.pkl"))
+
+
+def test_a_submitit_job_runs_the_composition_auvctl_checked(tmp_path, monkeypatch):
+    """Issue 27.3 on submitit's jobs: a job is pickled with the composition auvctl's checks made
+    and runs that (it used to be composed again in the job, by Hydra's launcher plugin): a value
+    set on the checked node alone (no override says it) reaches the job's run."""
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
+    import mlflow
+    from typer.testing import CliRunner
+
+    from auvctl.app import launch
+    from auvctl.app.cli import app
+
+    real = launch.check_jobs
+
+    def marked(*args, **kwargs):
+        checked = real(*args, **kwargs)
+        for job in checked:
+            job.node.mlflow.log_timeseries = False  # (the default, and every override, say true)
+        return checked
+
+    monkeypatch.setattr(launch, "check_jobs", marked)
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(app, ["sweep", "controller=iismc", "controller.lam=3,4", "sim.duration=0.5",
+                                      "eval.seeds=1", "executor=local_submitit", "--json"])
+    assert result.exit_code == 0, result.output[-3000:]
+    report = json.loads(result.stdout)
+    client = mlflow.MlflowClient(f"sqlite:///{tmp_path / 'runs' / 'mlflow.db'}")
+    for run_id in report["run_ids"]:
+        run = client.get_run(run_id)
+        assert run.data.params["mlflow.log_timeseries"] == "False"
+        assert run.data.params["executor.name"] == "local"  # (its own chunks would run where it runs)
 
 
 def _ray_job_pids() -> set[int]:
-    out = subprocess.run(["pgrep", "-f", "ray::_run_job"], capture_output=True, text=True).stdout
+    out = subprocess.run(["pgrep", "-f", "ray::_ray_chunk"], capture_output=True, text=True).stdout
     return {int(p) for p in out.split()}
 
 
@@ -174,8 +204,8 @@ def test_a_ray_worker_killed_mid_sweep_ends_its_run_killed(server, ray_head, tmp
     killer = threading.Thread(target=kill_one_running_job, daemon=True)
     killer.start()
     code, report, err = _sweep(tmp_path / "killed", env, "controller=iismc", "controller.lam=3,4", "sim.duration=20",
-                               "eval.seeds=30", "hydra/launcher=ray_cluster",
-                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}")
+                               "eval.seeds=30", "executor=ray",
+                               f"executor.ray.address={address}", f"mlflow.tracking_uri={server}")
     killer.join(timeout=10)
     assert killed, "no job was seen running to kill"
     assert code == 0, err[-3000:]
@@ -196,14 +226,13 @@ def test_a_ray_worker_killed_mid_sweep_ends_its_run_killed(server, ray_head, tmp
 def test_killing_auvctl_mid_submitit_sweep_ends_its_jobs_and_their_runs(tmp_path):
     """kill -9 of auvctl while submitit's local jobs run: the jobs (grandchildren of auvctl,
     through submitit's controller) see it gone, end their runs KILLED and exit; nothing RUNNING."""
-    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="no hydra-submitit-launcher "
-                        "(pip install -e '.[slurm]')")
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     import mlflow
 
     workdir = tmp_path / "killed"
     workdir.mkdir()
     auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4",
-                               "sim.duration=20", "eval.seeds=200", "hydra/launcher=local_submitit"], cwd=workdir,
+                               "sim.duration=20", "eval.seeds=200", "executor=local_submitit"], cwd=workdir,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         store = workdir / "runs" / "mlflow.db"
@@ -237,18 +266,17 @@ def test_killing_auvctl_mid_submitit_sweep_ends_its_jobs_and_their_runs(tmp_path
 
 
 def test_a_submitit_job_killed_by_pid_fails_alone_and_the_sweep_waits_for_the_others(tmp_path):
-    """kill -9 of one local submitit job mid-sweep: hydra-submitit-launcher gives up at the first
-    job without a result (its traceback, exit 1, the other jobs' results unread, before); auvctl
-    waits for the others, and reports: that child KILLED with why, the rest FINISHED, the parent's
-    jobs table naming the failed job, exit 1, stdout one JSON object."""
-    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="no hydra-submitit-launcher "
-                        "(pip install -e '.[slurm]')")
+    """kill -9 of one local submitit job mid-sweep (hydra-submitit-launcher, which auvctl used
+    before its executors, gave up at the first job without a result): auvctl waits for the
+    others, and reports: that child KILLED with why, the rest FINISHED, the parent's jobs table
+    naming the failed job, exit 1, stdout one JSON object."""
+    pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     import mlflow
 
     workdir = tmp_path / "job-killed"
     workdir.mkdir()
     auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4,5",
-                               "sim.duration=20", "eval.seeds=1000", "hydra/launcher=local_submitit", "--json"],
+                               "sim.duration=20", "eval.seeds=1000", "executor=local_submitit", "--json"],
                               cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               start_new_session=True)
     try:
@@ -300,7 +328,7 @@ def _running_children(store: Path) -> list[str]:
 
 
 def test_tune_workers_as_ray_tasks_share_one_study(tmp_path, ray_head, server):
-    """tune --workers 2 tune.executor=ray: two Ray tasks on one journal study, exactly n_trials
+    """tune --workers 2 executor=ray: two Ray tasks on one journal study, exactly n_trials
     trials (numbers 0..n-1, none twice), every trial a FINISHED child run on the server."""
     import optuna
 
@@ -309,7 +337,7 @@ def test_tune_workers_as_ray_tasks_share_one_study(tmp_path, ray_head, server):
     workdir.mkdir()
     journal = tmp_path / "optuna.journal"  # (one machine: a shared file system's file on a cluster)
     done = subprocess.run([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "4", "--study", "ray",
-                           "tune.executor=ray", f"tune.storage=journal:///{journal}", "sim.duration=2",
+                           "executor=ray", f"tune.storage=journal:///{journal}", "sim.duration=2",
                            "eval.seeds=2", "mlflow.log_figures=false", f"mlflow.tracking_uri={server}", "--json"],
                           cwd=workdir, env={**env, "RAY_ADDRESS": address}, capture_output=True, text=True,
                           timeout=600)
@@ -335,9 +363,9 @@ def test_tune_workers_on_ray_need_a_tracking_server(tmp_path):
     pytest.importorskip("ray", reason="no Ray (pip install -e '.[ray]')")
     env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
     done = subprocess.run([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "2",
-                           "tune.executor=ray", "tune.storage=journal:///runs/optuna.journal"], cwd=tmp_path,
+                           "executor=ray", "tune.storage=journal:///runs/optuna.journal"], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and "tune.executor='ray': Ray workers log their trials to a tracking server" in \
+    assert done.returncode == 2 and "executor.name='ray': Ray workers log their trials to a tracking server" in \
         done.stderr, done.stderr
     assert not (tmp_path / "runs" / "mlflow.db").exists()
 
@@ -365,8 +393,8 @@ def test_sigterm_to_auvctl_mid_ray_sweep_ends_the_runs_killed(tmp_path, ray_head
     workdir = tmp_path / "sigterm"
     workdir.mkdir()
     auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "sweep", "controller=iismc", "controller.lam=3,4,5",
-                               "sim.duration=20", "eval.seeds=3000", "hydra/launcher=ray_cluster",
-                               f"hydra.launcher.ray.init.address={address}", f"mlflow.tracking_uri={server}"],
+                               "sim.duration=20", "eval.seeds=3000", "executor=ray",
+                               f"executor.ray.address={address}", f"mlflow.tracking_uri={server}"],
                               cwd=workdir, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     err = _sigterm_once(auvctl, lambda: bool(_ray_job_pids()), "no job started on the cluster")
     assert auvctl.returncode == 130, err[-3000:]
@@ -378,7 +406,7 @@ def test_sigterm_to_auvctl_mid_ray_sweep_ends_the_runs_killed(tmp_path, ray_head
 
 
 def test_eval_and_front_chunks_as_ray_tasks_equal_one_batched_call(tmp_path, ray_head):
-    """eval.executor=ray: an evaluation's seeds, and a front's generations, split into Ray tasks
+    """executor=ray: an evaluation's seeds, and a front's generations, split into Ray tasks
     on the head RAY_ADDRESS names: the same statistics as one batched call in this process."""
     address, env = ray_head
     workdir = tmp_path / "chunks-ray"
@@ -393,13 +421,13 @@ def test_eval_and_front_chunks_as_ray_tasks_equal_one_batched_call(tmp_path, ray
 
     evaluation = ("eval", "--controller", "iismc", "--seeds", "9", "sim.duration=2")
     plain = run(*evaluation)["controllers"]["iismc"]
-    on_ray = run(*evaluation, "eval.chunks=3", "eval.executor=ray")["controllers"]["iismc"]
+    on_ray = run(*evaluation, "eval.chunks=3", "executor=ray")["controllers"]["iismc"]
     assert on_ray["channels"] == plain["channels"] and on_ray["seeds"] == plain["seeds"]
     for key in ("pose_rms", "mean_std_12", "effort", "chattering"):
         assert on_ray["summary"][key] == plain["summary"][key]
     front = ("front", "controller=iismc", "sim.duration=1", "eval.seeds=2", "front.population=4", "n_trials=8")
     alone = run(*front, "front.study=alone")["front"]
-    split = run(*front, "front.study=split", "eval.chunks=2", "eval.executor=ray")["front"]
+    split = run(*front, "front.study=split", "eval.chunks=2", "executor=ray")["front"]
     assert split["trials"] == alone["trials"] and split["front"] == alone["front"]
 
 
@@ -415,7 +443,7 @@ def test_sigterm_mid_tune_on_ray_fails_the_trials_in_flight(tmp_path, ray_head, 
     workdir.mkdir()
     journal = tmp_path / "sigterm.journal"
     auvctl = subprocess.Popen([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "20",
-                               "--study", "sigterm", "tune.executor=ray", f"tune.storage=journal:///{journal}",
+                               "--study", "sigterm", "executor=ray", f"tune.storage=journal:///{journal}",
                                "sim.duration=20", "eval.seeds=400", "mlflow.log_figures=false",
                                f"mlflow.tracking_uri={server}"], cwd=workdir, env={**env, "RAY_ADDRESS": address},
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

@@ -261,101 +261,32 @@ def check_local_folders(cfg: Any) -> None:
             raise ConfigError(key, value, f"must be a folder auvctl can write: {why}")
 
 
-def launcher_of(job: CheckedJob) -> str:
-    """The launcher a multirun's jobs get (an override or an experiment preset may pick it)."""
-    return str(job.hydra.runtime.choices.get("hydra/launcher") or "basic")
+REMOTE_EXECUTORS = ("slurm", "ray")  # a multirun's jobs on other machines: their runs go to a tracking server
 
 
-def launcher_settings(job: CheckedJob) -> dict[str, Any]:
-    """``hydra.launcher`` of the job's composition (its ``n_jobs``, a submitit launcher's job
-    parameters), resolved; BadInput naming what does not resolve."""
-    from omegaconf import OmegaConf
-
-    try:
-        return OmegaConf.to_container(job.hydra.launcher, resolve=True)
-    except Exception as exc:  # noqa: BLE001 - composed cleanly just before: only the hydra part can fail
-        message = config_error_message(exc, job.command, list(job.overrides))
-        if message is None:
-            raise
-        raise BadInput(message) from exc
-
-
-REMOTE_LAUNCHERS = {"slurm": ("hydra_plugins.hydra_submitit_launcher", "slurm"),
-                    "ray_cluster": ("hydra_plugins.hydra_ray_launcher", "ray")}
-LOCAL_LAUNCHERS = {"local_submitit": ("hydra_plugins.hydra_submitit_launcher", "slurm")}  # this machine: any store
-
-
-def check_launcher(name: str, cfg: Any, settings: dict[str, Any] | None = None) -> None:
-    """A launcher of a plugin needs that plugin; a cluster launcher, a tracking server every node
-    reaches; a submitit launcher, parameters submitit takes (those of the jobs' composition)."""
-    import importlib.util
-
+def check_sweep_executor(cfg: Any, runs_dir: Any) -> None:
+    """Where a multirun's jobs run (``executor``, job 0's: the sweep's) can run them: Ray or
+    submitit installed, SLURM here for slurm, parameters submitit takes, a folder for its files;
+    on other machines (slurm, ray), a tracking server every node reaches."""
+    from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
     from auvctl.tracking import tracking_uri
 
-    plugin = REMOTE_LAUNCHERS.get(name) or LOCAL_LAUNCHERS.get(name)
-    if plugin is None:
-        return
-    module, extra = plugin
-    if importlib.util.find_spec(module) is None:
-        raise BadInput(f"hydra/launcher={name}: its Hydra plugin is not installed: pip install \"auvctl[{extra}]\"")
-    if settings is not None:
-        refused = check_submitit_launcher(name, settings)
-        if refused is not None:
-            raise BadInput(refused)
-    if name not in REMOTE_LAUNCHERS:
-        return
+    def refuse(key: str, value: Any, rule: str) -> None:
+        from auvctl.errors import ConfigError
+
+        raise BadInput(str(ConfigError(key, value, rule)))
+
+    executor = cfg.executor
+    if (refused := check_executor(executor)) is not None:
+        refuse(*refused)
+    if executor.name in SUBMITIT_CLUSTERS and (why := unwritable(runs_dir / "submitit")) is not None:
+        refuse("executor.name", executor.name, f"writes its jobs' pickles and logs in {runs_dir / 'submitit'}/: {why}")
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    if not uri.startswith(("http://", "https://")):
-        raise BadInput(f"hydra/launcher={name}: jobs on other machines need a tracking server they all reach, "
-                       f"not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000 "
-                       "(sqlite on a shared file system is unsafe)")
-
-
-def joblib_workers(settings: dict[str, Any], jobs: int) -> int:
-    """The worker processes a joblib multirun of ``jobs`` gets: its ``hydra.launcher.n_jobs``
-    (``settings``; joblib's -1 ... -k: every core but k-1), no more than the jobs; BadInput past
-    the machine's ceiling."""
-    import os
-
-    from auvctl.config.app import check_local_processes
-
-    n_jobs = settings.get("n_jobs")
-    cores = os.cpu_count() or 1
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -cores:
-        raise BadInput(f"hydra.launcher.n_jobs={n_jobs}: must be a count >= 1 (or -1: one per core, "
-                       f"-2: all but one, down to -{cores})")
-    workers = n_jobs if n_jobs > 0 else cores + 1 + n_jobs
-    if rule := check_local_processes(workers):
-        raise BadInput(f"hydra.launcher.n_jobs={n_jobs}: {rule}: each job runs in a process of it")
-    return min(workers, jobs)
-
-
-def check_submitit_launcher(name: str, settings: dict[str, Any]) -> str | None:
-    """Why hydra/launcher=local_submitit|slurm with ``settings`` (its hydra.launcher) would fail
-    once the jobs are submitted, or None: the parameters as hydra-submitit-launcher hands them to
-    submitit (its own names plain, the rest prefixed by the executor), which submitit refuses
-    by name (a NameError after the sweep began), and a time limit that is no positive count."""
-    if name not in ("local_submitit", "slurm"):  # (before submitit's import: a Ray sweep needs no submitit)
-        return None
-    import tempfile
-
-    import submitit
-
-    timeout = settings.get("timeout_min")
-    if isinstance(timeout, bool) or not isinstance(timeout, int) or timeout < 1:
-        return f"hydra.launcher.timeout_min={timeout}: must be a whole number of minutes >= 1"
-    executor = "slurm" if name == "slurm" else "local"
-    plain = {"submitit_folder", "timeout_min", "cpus_per_task", "gpus_per_node", "tasks_per_node", "mem_gb",
-             "nodes", "name", "stderr_to_stdout"}  # (hydra-submitit-launcher's BaseQueueConf)
-    params = {key if key in plain else f"{executor}_{key}": value for key, value in settings.items()
-              if key not in ("_target_", "submitit_folder", "max_num_timeout")}
-    with tempfile.TemporaryDirectory() as folder:
-        try:
-            submitit.AutoExecutor(folder=folder, cluster="local").update_parameters(**params)
-        except (NameError, ValueError, TypeError, AssertionError) as exc:
-            why = (str(exc).splitlines() or [""])[0] or f"a value of the wrong type ({type(exc).__name__})"
-            return f"hydra.launcher: submitit refuses its parameters: {why}"
-    return None
+    if executor.name in REMOTE_EXECUTORS and not uri.startswith(("http://", "https://")):
+        refuse("executor.name", executor.name,
+               f"runs a multirun's jobs on other machines, which need a tracking server they all reach, not "
+               f"{uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000 (sqlite on a shared "
+               "file system is unsafe)")
 
 
 def check_objective(command: str, objective: Objective, configs: list[Any]) -> None:

@@ -145,7 +145,7 @@ def sweep(
     maximize: bool = typer.Option(False, "--maximize", help="the best job has the largest objective"),
     of: str = typer.Option(None, "--of", help="compare: whose statistic ranks the jobs (default: the last listed)"),
     jobs: int = typer.Option(None, "--jobs", min=1,
-                             help="N jobs at once in worker processes: hydra/launcher=joblib hydra.launcher.n_jobs=N"),
+                             help="N jobs at once in worker processes of this machine: executor.jobs=N"),
     batch: bool = typer.Option(True, "--batch/--no-batch",
                                help="eval jobs differing only in gains: one batched evaluation (default) "
                                     "or a Hydra job each"),
@@ -165,7 +165,7 @@ def sweep(
     if resumed is not None:  # (each job would reopen the one run: a chunked eval resumes alone)
         fail(f"{resumed}: resume is eval's (auvctl eval --resume RUN_ID); a sweep's jobs do not resume", debug,
              BadInput(resumed), as_json=as_json, command="sweep")
-    options = {"hydra/launcher": "joblib", "hydra.launcher.n_jobs": jobs} if jobs else {}
+    options = {"executor.jobs": jobs} if jobs else {}
     execute(command, ctx.args, options, True, as_json, debug, ranking, batch, lifetime=ctx.obj)
 
 
@@ -269,9 +269,9 @@ def train(
             fail(f"--seeds={seeds}: trains seeds 0..{seeds - 1}; it does not go with --resume, --seed or seed=",
                   debug, BadInput("--seeds"), as_json=as_json, command="train")
         options["seed"] = ",".join(str(s) for s in range(seeds))
-        if seeds > 1 and not any(a.startswith("hydra/launcher=") for a in ctx.args):
+        if seeds > 1 and not any(a.lstrip("+").startswith(("executor=", "executor.")) for a in ctx.args):
             # one process per seed, torch on one thread each: the cores are the parallelism
-            options.update({"hydra/launcher": "joblib", "hydra.launcher.n_jobs": min(seeds, os.cpu_count() or 1)})
+            options["executor.jobs"] = min(seeds, os.cpu_count() or 1)
         multirun = True
     execute("train", ctx.args, options, multirun, as_json, debug,
             lifetime=ctx.obj)

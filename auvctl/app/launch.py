@@ -24,15 +24,12 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from auvctl.app.checks import (
-    REMOTE_LAUNCHERS,
+    REMOTE_EXECUTORS,
     CheckedJob,
     check_jobs,
-    check_launcher,
     check_objective,
+    check_sweep_executor,
     check_workspace,
-    joblib_workers,
-    launcher_of,
-    launcher_settings,
 )
 from auvctl.app.errors import EXIT_INTERRUPTED, BadInput, answer_in_json, fail
 from auvctl.app.jobs.sweep import (
@@ -46,64 +43,23 @@ from auvctl.app.jobs.sweep import (
 )
 from auvctl.app.overrides import INSPECTION_FLAGS, expand_sweeps, merge_options, with_local_configs
 from auvctl.app.registry import COMMANDS
-from auvctl.app.session import MAIN_PID_ENV, Lifetime, Session, is_local_worker, main_is_alive
+from auvctl.app.session import MAIN_PID_ENV, RUNS_DIR, Lifetime, Session, is_local_worker, main_is_alive
 from auvctl.options import redact_text
-from auvctl.processes import alive, watch_in_thread
+from auvctl.processes import watch_in_thread
 
 if TYPE_CHECKING:
     from auvctl.figures.render import FigureServer
     from auvctl.tracking import Interrupt, Tracker
 
 
-def _hydra_run(session: Session, argv: list[str]) -> None:
-    """Hand ``argv`` to the command's ``hydra.main``; each job writes result.json in its output
-    folder. The task takes ``session`` along (to a worker process as that worker's session)."""
-    command = session.command
-    import hydra
-    from hydra.core.hydra_config import HydraConfig
-
-    from auvctl.config.app import register_configs
-
-    register_configs()
-
-    @hydra.main(version_base=None, config_path="pkg://auvctl.conf", config_name=command)
-    def task(cfg) -> None:
-        hc = HydraConfig.get()
-        out = Path(hc.runtime.output_dir)
-        if hc.output_subdir:  # Hydra wrote the job's config, overrides and its own config there as typed
-            for name in ("config.yaml", "overrides.yaml", "hydra.yaml"):
-                redact_file(out / hc.output_subdir / name)
-        _run_job_in(session, cfg, list(hc.overrides.task), out, hc.job.num if hc.mode.name == "MULTIRUN" else None)
-
-    from hydra.core.global_hydra import GlobalHydra
-
-    GlobalHydra.instance().clear()  # a Compose-API session (the checks above) may have left it set
-    # hydra.main reads its command line from sys.argv alone: Hydra's one entry to its launchers
-    saved = sys.argv
-    sys.argv = [f"auvctl {command}", *argv]
-    # A launcher's error reaches auvctl as itself (Hydra would print its traceback and exit 1):
-    # auvctl reports it in one line, or goes on (see _launch: a submitit job that died)
-    full_error = os.environ.get("HYDRA_FULL_ERROR")
-    os.environ["HYDRA_FULL_ERROR"] = "1"
-    try:
-        task()
-    finally:
-        sys.argv = saved
-        GlobalHydra.instance().clear()
-        if full_error is None:
-            os.environ.pop("HYDRA_FULL_ERROR", None)
-        else:
-            os.environ["HYDRA_FULL_ERROR"] = full_error
-
-
 def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[list[str]], sweep_dir: Path,
-                       overrides: list[str], env: dict[str, str], parallel: dict[str, Any] | None = None) -> None:
-    """A multirun on this machine, run as Hydra's launcher runs it (each job in
-    ``sweep_dir/<job>``, ``multirun.yaml`` beside them) but on the compositions the checks passed:
-    no hydra.main, no composition more. The jobs in this process one after the other (Hydra's
-    basic launcher), or in ``joblib.Parallel(**parallel)``'s worker processes (hydra/launcher=joblib:
-    its settings, as hydra-joblib-launcher hands them over). ``env``: each job's environment (its
-    parent run, the swept keys, the MLflow settings)."""
+                       overrides: list[str], env: dict[str, str], executor: Any) -> None:
+    """A multirun, laid out as Hydra's launchers lay it out (each job in ``sweep_dir/<job>``,
+    ``multirun.yaml`` beside them), run on the compositions the checks passed, where ``executor``
+    (job 0's ``executor``) says: one after the other in this process (local, jobs 1, as Hydra's
+    basic launcher), in ``executor.jobs`` worker processes (joblib's), as Ray tasks or as a
+    submitit job array (each job's composition shipped to it: none is composed again there).
+    ``env``: each job's environment (its parent run, the swept keys, the MLflow settings)."""
     from omegaconf import OmegaConf
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
@@ -112,30 +68,53 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
     whole.hydra.overrides.task = [o for o in overrides if not _is_hydras(o)]
     _add_env(whole.hydra, env)
     (sweep_dir / "multirun.yaml").write_text(redact_text(OmegaConf.to_yaml(whole)))
-    calls = [(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env)
+    elsewhere = executor.name != "local"  # (a job there runs its own chunks and workers where it runs)
+    calls = [(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env, elsewhere)
              for num, (job, job_overrides) in enumerate(zip(checked, jobs, strict=True))]
-    if parallel is None:
+    if executor.name == "local" and min(executor.jobs, len(calls)) == 1:
         for call in calls:
             _run_checked(*call)
         return
-    from joblib import Parallel, delayed
+    from auvctl.app.executors import (
+        SUBMITIT_CLUSTERS,
+        joblib_map,
+        ray_init,
+        ray_map,
+        ray_session,
+        submitit_folder,
+        submitit_map,
+    )
 
-    settings = {key: value for key, value in parallel.items() if key != "_target_"}
-    for key in ("pre_dispatch", "batch_size", "max_nbytes"):  # (numbers the plugin's schema keeps as text)
-        with contextlib.suppress(TypeError, ValueError):
-            settings[key] = int(settings[key]) if settings.get(key) else settings.get(key)
-    Parallel(**{**settings, "backend": "loky"})(delayed(_run_checked)(*call) for call in calls)
+    if executor.name == "local":
+        joblib_map(_run_checked, calls, min(executor.jobs, len(calls)))
+        return
+
+    if executor.name == "ray":
+        with ray_session(ray_init(executor)):
+            ended = ray_map(_run_checked, calls, settle=True)
+    else:
+        ended = submitit_map(_run_checked, calls, cluster=SUBMITIT_CLUSTERS[executor.name],
+                             parameters=dict(executor.submitit), folder=submitit_folder(session.runs_dir),
+                             settle=True, name=f"auvctl-{session.command}")
+    for num, outcome in enumerate(ended):  # (its result.json is missing: the report says the job wrote none)
+        if isinstance(outcome, BaseException):
+            typer.echo(redact_text(f"auvctl: job {num} ended without a result on executor={executor.name}: "
+                                   f"{_first_line(outcome)}"), err=True)
 
 
 def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: Path, job_num: int | None = None,
-                 env: dict[str, str] | None = None) -> None:
+                 env: dict[str, str] | None = None, elsewhere: bool = False) -> None:
     """A job on the composition its checks passed (no second composition, no hydra.main): Hydra's
     files of the job written as Hydra writes them (redacted), its ``hydra.job.env_set`` and
-    ``env`` set for the job, its result in ``out``. ``job_num``: its number in a multirun."""
+    ``env`` set for the job, its result in ``out``. ``job_num``: its number in a multirun;
+    ``elsewhere``: a multirun's job on another executor (Ray, submitit), whose own chunks and
+    workers run in processes of where it runs (executor=local)."""
     from omegaconf import OmegaConf
 
     if job.whole is None:  # (a sweep too large to keep every composition: see auvctl.app.checks.KEPT_COMPOSITIONS)
         job = job.composed()
+    if elsewhere:
+        job.node.executor.name = "local"
     hydra = job.hydra
     if job_num is None:
         hydra.run.dir, hydra.mode = str(out), "RUN"
@@ -228,7 +207,7 @@ _watching, _parent_gone = threading.Event(), threading.Event()
 
 
 def _watch_parent(session: Session) -> None:
-    """In a job's worker process whose parent is the auvctl process (hydra/launcher=joblib,
+    """In a job's worker process whose parent is the auvctl process (executor=local with jobs > 1,
     local_submitit): signals end the job's run as KILLED, as they do in the auvctl process, and
     when that parent dies (kill -9) the worker interrupts its job and exits (``_parent_gone``)
     instead of running the rest of the sweep for nobody."""
@@ -330,11 +309,12 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
         if flags and not any(f in INSPECTION_FLAGS for f in flags):  # (Hydra refused them so, after composing)
             raise BadInput(f"{flags[0]}: goes with --cfg (Hydra's inspection of the config); it starts no run")
         if any(f in INSPECTION_FLAGS for f in flags):
-            session = Session(command, Tracker(interrupt=interrupt), debug)
-            check_jobs(command, jobs, session.tracker)
+            from auvctl.app.inspection import show
+
+            checked = check_jobs(command, jobs, Tracker(interrupt=interrupt))
             if len(jobs) > 1:  # Hydra inspects one composition: the first job's (the others differ in the values)
                 typer.echo(f"(job 0 of {len(jobs)}: {' '.join(jobs[0])})", err=True)
-            _hydra_run(session, [*jobs[0], *flags])  # Hydra's own inspection: no run
+            show(checked[0], flags)  # no run
             return
         # The tracking process loads MLflow while this one checks the jobs, composes and simulates
         # (pandas, and numpy, first: both processes need it; imported once, shared). Bad names
@@ -351,18 +331,16 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             tracker.expect_orphans(uri)  # runs that killed processes left RUNNING, found meanwhile
             objective = objective or Objective()
             check_objective(command, objective, configs)
-            launcher = launcher_of(checked[0]) if multirun else "basic"
-            settings = launcher_settings(checked[0]) if launcher != "basic" else None
-            check_launcher(launcher, configs[0], settings)
-            if launcher == "joblib":  # as many worker processes as jobs at most, and within the machine's ceiling
-                settings["n_jobs"] = joblib_workers(settings, len(jobs))
+            if multirun:
+                check_sweep_executor(configs[0], RUNS_DIR)
+            here = not multirun or (configs[0].executor.name == "local" and configs[0].executor.jobs == 1)
             with _figure_server(draws_figures(command, jobs)) as figures:
                 session = Session(command, tracker, debug, figures=figures)
-                if multirun and batch and not flags and launcher == "basic" and _batchable(command, configs):
+                if multirun and batch and not flags and here and _batchable(command, configs):
                     results, parent_id, summary = _launch_batched(session, overrides, jobs, configs, objective)
                 else:
-                    results, parent_id, summary = _launch(session, overrides, flags, multirun, checked, jobs,
-                                                          objective, lifetime, launcher, settings)
+                    results, parent_id, summary = _launch(session, overrides, multirun, checked, jobs,
+                                                          objective, lifetime)
             _say_orphans_ended(tracker, uri)
         if not multirun and results[0].get("store_error"):  # the store failed the command, not the job
             raise BadInput(results[0]["store_error"])
@@ -483,17 +461,16 @@ def _stdout_kept_for(as_json: bool) -> Iterator[None]:
     if not as_json:
         yield
         return
-    import contextlib
 
     with contextlib.redirect_stdout(sys.stderr):
         yield
 
 
-def _launch(session: Session, overrides: list[str], flags: list[str], multirun: bool, checked: list[CheckedJob],
-            jobs: list[list[str]], objective: Objective, lifetime: Lifetime, launcher: str = "basic",
-            settings: dict[str, Any] | None = None) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
+def _launch(session: Session, overrides: list[str], multirun: bool, checked: list[CheckedJob],
+            jobs: list[list[str]], objective: Objective,
+            lifetime: Lifetime) -> tuple[list[dict[str, Any]], str | None, dict[str, Any] | None]:
     """Prepare the store, run the job (a run of its own: the composition the checks passed) or
-    open the multirun's parent run and run Hydra's multirun, gather the jobs' results (and for a
+    open the multirun's parent run and run its jobs where ``executor`` says, gather the jobs' results (and for a
     multirun its summary, the jobs ranked by ``objective``)."""
     from auvctl.tracking import PARENT_ENV, tracking_uri
 
@@ -505,8 +482,6 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
     # its result.json where this process reads it
     run_dir = session.runs_dir.absolute() / "outputs" / command / stamp
     sweep_dir = session.runs_dir.absolute() / "multirun" / command / stamp
-    argv = [*overrides, f"hydra.run.dir={_quoted(str(run_dir))}", f"hydra.sweep.dir={_quoted(str(sweep_dir))}",
-            "hydra.job.chdir=False", "hydra/job_logging=disabled", "hydra/hydra_logging=disabled", *flags]
     if not multirun:
         _run_checked(session, checked[0], [o for o in jobs[0] if not _is_hydras(o)], run_dir)
         return _collect_results(run_dir, None, single=True), None, None
@@ -515,28 +490,13 @@ def _launch(session: Session, overrides: list[str], flags: list[str], multirun: 
     name = f"{command} sweep {sweep_label(jobs)}".rstrip()  # (what it swept: its jobs are named by their values)
     with tracker.open_run(experiment_id, name, {"command": command, "overrides": " ".join(overrides),
                                                 "multirun": "true"}) as parent:
-        # Hydra sets it in each job's process, wherever the launcher runs it (a joblib worker,
-        # a SLURM node, a Ray worker), for that job only: the jobs' runs become its children.
-        # (quoted: an id of digits only would otherwise become a number)
-        parent_env = f"+hydra.job.env_set.{PARENT_ENV}='{parent.run_id}'"
+        # set in each job's process for that job only, wherever the executor runs it (this
+        # process, a joblib worker, a SLURM node, a Ray worker): the jobs' runs become its children
         swept = " ".join(swept_keys(jobs))  # each job's run is named by its values of these
-        swept_env = [f"+hydra.job.env_set.{SWEPT_ENV}='{swept}'"] if swept and "'" not in swept else []
-        job_env = _job_mlflow_env(cfg, remote=launcher in REMOTE_LAUNCHERS)
-        mlflow_env = [f"+hydra.job.env_set.{key}={_quoted(value)}" for key, value in job_env.items()]
+        env = {PARENT_ENV: parent.run_id, **({SWEPT_ENV: swept} if swept else {}),
+               **_job_mlflow_env(cfg, remote=cfg.executor.name in REMOTE_EXECUTORS)}
         try:
-            if launcher in ("basic", "joblib") and not flags:  # the jobs on this machine, as checked
-                env = {PARENT_ENV: parent.run_id, **({SWEPT_ENV: swept} if swept else {}), **job_env}
-                _run_checked_sweep(session, checked, jobs, sweep_dir, overrides, env,
-                                   settings if launcher == "joblib" else None)
-            else:  # a launcher's workers (Ray, SLURM, submitit's local jobs) compose each job where it runs
-                with _ray_for(checked[0]) if launcher == "ray_cluster" else contextlib.nullcontext():
-                    _hydra_run(session, [*argv, parent_env, *swept_env, *mlflow_env, "--multirun"])
-        except Exception as exc:
-            if launcher not in SUBMITIT_LAUNCHERS or not _died_without_result(exc):
-                raise
-            typer.echo(f"auvctl: a submitit job ended without a result ({_first_line(exc)}); waiting for "
-                       "the others", err=True)
-            _wait_for_submitit_jobs(sweep_dir, launcher)
+            _run_checked_sweep(session, checked, jobs, sweep_dir, overrides, env, cfg.executor)
         finally:
             lifetime.used_workers |= _stop_parallel_workers()
             _end_abandoned_jobs(tracker, uri, parent.run_id)
@@ -568,11 +528,6 @@ def job_mlflow_env() -> dict[str, str]:
     return {key: os.environ[key] for key in JOB_MLFLOW_ENV if os.environ.get(key) and key != "MLFLOW_TRACKING_URI"}
 
 
-def _quoted(value: str) -> str:
-    """``value`` as a quoted string of Hydra's override grammar (a path, a URI: any characters)."""
-    return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
-
-
 def _end_abandoned_jobs(tracker: Tracker, uri: str, parent_run_id: str) -> None:
     """End KILLED the job runs a dead job process (killed, its node lost), or an interrupt on a
     cluster, left RUNNING. Best effort: a store that fails here must not hide what failed the sweep
@@ -599,66 +554,18 @@ def _job_runs(tracker: Tracker, uri: str, parent_run_id: str) -> list[tuple[str,
         return []
 
 
-def _ray_for(job: CheckedJob) -> Any:
-    """Ray started here as hydra-ray-launcher would (its init settings, ``hydra.launcher.ray.init``),
-    before it: the plugin then joins it, and auvctl keeps its SIGTERM handler (see
-    auvctl.app.chunks.ray_session)."""
-    from omegaconf import OmegaConf
-
-    from auvctl.app.chunks import ray_session
-
-    return ray_session(OmegaConf.to_container(job.hydra.launcher.ray.init, resolve=True))
-
-
-SUBMITIT_LAUNCHERS = ("local_submitit", "slurm")
-SLURM_POLL_S, UNKNOWN_POLLS = 10.0, 6  # a SLURM job unknown to sacct for a minute has ended
-
-
-def _died_without_result(exc: BaseException) -> bool:
-    """submitit's UncompletedJobError: a job that ended without a result (killed by its PID, its
-    node lost, its time limit), at which hydra-submitit-launcher stops waiting for the rest."""
-    seen = exc
-    while seen is not None:
-        if type(seen).__name__ == "UncompletedJobError":
-            return True
-        seen = seen.__cause__ or seen.__context__
-    return False
-
-
 def _first_line(exc: BaseException) -> str:
     return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
 
 
-def _wait_for_submitit_jobs(sweep_dir: Path, launcher: str) -> None:
-    """Wait for every job of a submitit sweep (its folders .submitit/<job id>/): the launcher gave
-    up at the first job without a result while the later ones run on. Their results are read and
-    their runs ended only once they have. A local job's id is its controller's PID."""
-    folders = sorted(p for p in (sweep_dir / ".submitit").glob("*") if p.is_dir())
-    if launcher == "slurm":
-        import submitit
-
-        jobs = [submitit.SlurmJob(folder.parent / "%j", folder.name) for folder in folders]
-        unknown = dict.fromkeys(range(len(jobs)), 0)
-        while jobs_left := [k for k, job in enumerate(jobs) if unknown[k] < UNKNOWN_POLLS and not job.done()]:
-            for k in jobs_left:  # a job sacct has forgotten stays UNKNOWN (submitit counts it not done)
-                unknown[k] = unknown[k] + 1 if jobs[k].state == "UNKNOWN" else 0
-            time.sleep(SLURM_POLL_S)
-        return
-    while any(alive(int(f.name)) for f in folders if f.name.isdigit()):
-        time.sleep(0.5)
-
-
 def _stop_parallel_workers() -> bool:
-    """End joblib's reusable worker processes (hydra/launcher=joblib) with the multirun.
+    """End joblib's reusable worker processes (executor=local, jobs > 1) with the multirun.
 
     Left alone they idle for 300 s after auvctl has exited (its os._exit skips joblib's atexit
     shutdown), holding auvctl's stdout open: `auvctl ... -m --json | jq` would wait for them.
     True when there were some: their exit handlers then remove their shared-memory folders, so
     main() lets the interpreter end normally.
     """
-    ray = sys.modules.get("ray")  # hydra/launcher=ray_cluster: the Ray this process started (address null) ends
-    if ray is not None and ray.is_initialized():  # now, not a minute after os._exit (its agents linger)
-        ray.shutdown()
     module = sys.modules.get("joblib.externals.loky.reusable_executor")
     executor = getattr(module, "_executor", None)  # the one joblib keeps; None when none runs
     if executor is not None:
@@ -741,6 +648,6 @@ def _collect_results(folder: Path, jobs: list[list[str]] | None, job_runs: list[
 
 
 def _is_hydras(override: str) -> bool:
-    """An override of Hydra's own config (``hydra.run.dir=...``, ``hydra/launcher=slurm``), which
+    """An override of Hydra's own config (``hydra.run.dir=...``, ``hydra/job_logging=...``), which
     Hydra leaves out of a job's task overrides."""
     return override.lstrip("+~").startswith(("hydra.", "hydra/"))

@@ -363,10 +363,23 @@ def _names(command: str, overrides: list[str]) -> _Names | None:
 
 # --- the check ---------------------------------------------------------------------------------
 
+# Where work runs was said three ways before the executor group: each old key is refused with its new one
+MOVED = {"hydra/launcher": "executor=local|ray|slurm|local_submitit (N jobs at once here: --jobs N, executor.jobs=N)",
+         "hydra.launcher": "executor.* (executor.jobs, executor.submitit.*, executor.ray.*)",
+         "eval.executor": "executor=ray|slurm|local_submitit (the executor group)",
+         "eval.submitit": "executor.submitit.* (with executor=slurm or local_submitit)",
+         "tune.executor": "executor=ray (the executor group)"}
+
+
 def check_names(command: str, overrides: list[str]) -> None:
     """Refuse, as BadInput, the first override that names a key or a group option the command's
     config does not have, with the nearest valid name. Whatever cannot be decided without
     composing is let through (composing decides it)."""
+    for override in overrides:
+        key = override.lstrip("+~").partition("=")[0]
+        moved = next((new for old, new in MOVED.items() if key == old or key.startswith(f"{old}.")), None)
+        if moved:
+            raise BadInput(f"{_shortened(override)}: where work runs is the executor group now: {moved}")
     names = _names(command, overrides)
     if names is None:
         return

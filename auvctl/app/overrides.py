@@ -72,8 +72,8 @@ def with_local_configs(overrides: list[str]) -> list[str]:
     return [*overrides, f"hydra.searchpath=['file://{path}']"]
 
 
-# What '+' may add besides a config group option: a launcher's own options, submitit's job parameters.
-OPEN_KEYS = ("hydra.launcher.", "eval.submitit.")
+# What '+' may add besides a config group option: submitit's job parameters, ray.init's keywords.
+OPEN_KEYS = ("executor.submitit.", "executor.ray.")
 
 
 def expand_sweeps(overrides: list[str], multirun: bool) -> list[list[str]]:

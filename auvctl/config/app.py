@@ -117,12 +117,6 @@ class EvalSettings:
     # eval: the seeds split into this many chunks, each evaluated where `executor` runs it (the
     # same statistics, seed for seed, as one batched call); 1: all in this process
     chunks: int = 1
-    # local (this machine's processes) | ray (RAY_ADDRESS's cluster) | slurm (a SLURM job array, by
-    # submitit) | local_submitit (those jobs on this machine): see auvctl.app.chunks
-    executor: str = "local"
-    # slurm, local_submitit: submitit's job parameters (timeout_min, cpus_per_task, mem_gb,
-    # slurm_partition, slurm_account, ...: submitit's AutoExecutor names)
-    submitit: dict[str, Any] = field(default_factory=dict)
 
     def seed_list(self) -> list[int]:
         return list(range(int(self.seeds))) if np.isscalar(self.seeds) else [int(x) for x in self.seeds]
@@ -145,11 +139,35 @@ class EvalSettings:
             yield "transient_s", self.transient_s, f"must be >= 0 s (or null: {DEFAULT_TRANSIENT_S:g} s)"
         if isinstance(self.chunks, bool) or not isinstance(self.chunks, int) or self.chunks < 1:
             yield "chunks", self.chunks, "must be a count >= 1"
-        elif self.executor in ("local", "local_submitit") and (rule := check_local_processes(self.chunks)):
-            yield "chunks", self.chunks, f"{rule}: each chunk is a process of it"
-        if self.executor not in CHUNK_EXECUTORS:
-            yield "executor", self.executor, f"must be one of {', '.join(CHUNK_EXECUTORS)}"
-CHUNK_EXECUTORS = ("local", "ray", "slurm", "local_submitit")  # eval.executor: auvctl.app.chunks.chunk_map
+
+
+EXECUTORS = ("local", "ray", "slurm", "local_submitit")  # conf/executor/: auvctl.app.executors
+
+
+@dataclass
+class ExecutorSettings:
+    """Where a command's parallel work runs (the ``executor`` group): a multirun's jobs, and in a
+    job its evaluation's chunks (``eval.chunks``), its front's generations (split ``eval.chunks``
+    ways) and tune's workers (``tune.workers``). A multirun's job that runs elsewhere (Ray, SLURM,
+    submitit's local jobs) runs its own chunks and workers in processes of where it runs."""
+
+    name: str = "local"  # local | ray | slurm | local_submitit
+    jobs: int = 1  # local: a multirun's jobs at once, each in a worker process (1: one after another, here)
+    # slurm, local_submitit: submitit's job parameters (timeout_min, cpus_per_task, mem_gb,
+    # slurm_partition, slurm_account, slurm_setup, ...: the names of submitit's AutoExecutor)
+    submitit: dict[str, Any] = field(default_factory=dict)
+    # ray: ray.init's keywords; address null: the cluster RAY_ADDRESS names, else a Ray of this machine
+    ray: dict[str, Any] = field(default_factory=dict)
+
+    def check(self) -> Iterator[Violation]:
+        if self.name not in EXECUTORS:
+            yield "name", self.name, f"must be one of {', '.join(EXECUTORS)}"
+        if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
+            yield "jobs", self.jobs, "must be a count >= 1"
+        elif self.jobs > 1 and self.name != "local":
+            yield "jobs", self.jobs, f"is executor=local's (executor={self.name} runs a multirun's jobs at once)"
+        elif rule := check_local_processes(self.jobs):
+            yield "jobs", self.jobs, f"{rule}: each job runs in a process of it"
 
 
 def _check_transient(cfg: Any) -> Iterator[Violation]:
@@ -194,6 +212,7 @@ class ScenarioConfig:
     seed: int = 0
     mlflow: MLflowConfig = field(default_factory=MLflowConfig)
     figures: FigureSettings = field(default_factory=FigureSettings)
+    executor: ExecutorSettings = field(default_factory=ExecutorSettings)
 
     def check(self) -> Iterator[Violation]:
         if not 0 <= self.seed <= MAX_SEED:
@@ -229,11 +248,14 @@ class EvalConfig(SimulateConfig):
         if self.eval.chunks > 1 and is_user_controller(self.controller):
             yield ("eval.chunks", self.eval.chunks, "> 1 needs a compiled law (smc, iismc, diismc): a controller of "
                    "your own runs one Python episode per seed")
-        if self.eval.chunks > 1 and self.eval.executor == "ray":
+        if self.eval.chunks > 1 and self.executor.name in ("local", "local_submitit") and (
+                rule := check_local_processes(self.eval.chunks)):
+            yield "eval.chunks", self.eval.chunks, f"{rule}: each chunk is a process of it"
+        if self.eval.chunks > 1 and self.executor.name == "ray":
             import importlib.util
 
             if importlib.util.find_spec("ray") is None:
-                yield "eval.executor", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
+                yield "executor.name", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
 
 
 @dataclass
@@ -297,24 +319,16 @@ class TuneSettings:
     sampler_seed: int = 0  # TPE's seed: the same study, seed and trials give the same search
     search: dict[str, list[float]] = MISSING  # tune.yaml: Table 3's DIISMC ranges
     output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
-    workers: int = 1  # processes running trials at once on the study (needs a storage safe for them)
-    executor: str = "local"  # where workers > 1 run: local (forked processes) | ray (tasks on RAY_ADDRESS's cluster)
+    # processes running trials at once on the study (needs a storage safe for them), where
+    # `executor` runs them: local (forked here) or ray (tasks on its cluster)
+    workers: int = 1
 
     def check(self) -> Iterator[Violation]:
         if self.workers < 1:
             yield "workers", self.workers, "must be >= 1"
-        elif self.executor == "local" and (rule := check_local_processes(self.workers)):
-            yield "workers", self.workers, f"{rule}: each worker is a process of it"
         elif self.workers > 1 and self.storage.startswith("sqlite:"):
             yield ("workers", self.workers, "> 1 needs a storage safe for concurrent writers, not sqlite: "
                    "tune.storage=journal:///runs/optuna.journal (one machine) or a database server URL")
-        if self.executor not in ("local", "ray"):
-            yield "executor", self.executor, "must be one of local, ray"
-        elif self.executor == "ray" and self.workers > 1:
-            import importlib.util
-
-            if importlib.util.find_spec("ray") is None:
-                yield "executor", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
         if self.objective not in OBJECTIVES:
             yield "objective", self.objective, f"must be one of {', '.join(OBJECTIVES)}"
         yield from _search_rules(self.sampler_seed, self.search, "tunable", in_domain=False)
@@ -343,6 +357,20 @@ class TuneConfig(EvalConfig):
             yield "controller", name, "diismc's gains come from its policy: tune smc or iismc"
         elif not any(hasattr(self.controller, k) for k in self.tune.search):
             yield "tune.search", list(self.tune.search), f"names none of {name}'s gains"
+        if self.tune.workers > 1 and self.executor.name == "local" and (
+                rule := check_local_processes(self.tune.workers)):
+            yield "tune.workers", self.tune.workers, f"{rule}: each worker is a process of it"
+        elif self.tune.workers > 1 and self.executor.name not in TUNE_EXECUTORS:
+            yield ("tune.workers", self.tune.workers, f"> 1 runs on executor={' or '.join(TUNE_EXECUTORS)} "
+                   f"(each worker asks the study for trials: not a batch of jobs for executor={self.executor.name})")
+        if self.tune.workers > 1 and self.executor.name == "ray":
+            import importlib.util
+
+            if importlib.util.find_spec("ray") is None:
+                yield "executor.name", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
+
+
+TUNE_EXECUTORS = ("local", "ray")  # where tune.workers > 1 run (auvctl.app.jobs.tune)
 
 
 # The statistics a constant-gain front (`auvctl front`) trades off: two of them, both minimized.
@@ -544,6 +572,7 @@ def register_configs() -> None:
     cs.store(group="schema", name="compare", node=CompareConfig)
     cs.store(group="schema/mlflow", name="mlflow", node=MLflowConfig)
     cs.store(group="schema/eval", name="eval", node=EvalSettings)
+    cs.store(group="schema/executor", name="executor", node=ExecutorSettings)
     cs.store(group="schema", name="train", node=TrainConfig)
     cs.store(group="schema", name="tune", node=TuneConfig)
     cs.store(group="schema", name="front", node=FrontConfig)

@@ -309,17 +309,17 @@ RUNNING_RULE = "is running: another auvctl holds its chunks (the eval itself, or
 
 
 def check_chunks(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
-    """eval.executor=slurm|local_submitit: submitit is installed, SLURM is here for slurm, and
-    submitit takes eval.submitit's parameters; --resume names a chunked eval that kept its chunks
-    here (ConfigError otherwise). Creates nothing."""
-    from auvctl.app.chunks import SUBMITIT_CLUSTERS, check_submitit
+    """eval.chunks > 1 on an executor that can run here (Ray or submitit installed, SLURM here for
+    slurm, parameters submitit takes, a folder for submitit's files); --resume names a chunked
+    eval that kept its chunks here (ConfigError otherwise). Creates nothing."""
+    from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
     from auvctl.app.session import RUNS_DIR
     from auvctl.errors import ConfigError
 
     if getattr(cfg, "resume", None) is not None:
         from omegaconf import OmegaConf
 
-        from auvctl.app.chunks import held
+        from auvctl.app.executors import held
 
         resumed, _ = resumed_eval_config(cfg, RUNS_DIR)
         with held(chunks_folder(RUNS_DIR, cfg.resume)) as mine:
@@ -327,14 +327,13 @@ def check_chunks(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
                 raise ConfigError("--resume", cfg.resume, RUNNING_RULE)
         cfg = OmegaConf.to_object(resumed)
         validate(cfg)
-    if cfg.eval.chunks > 1 and cfg.eval.executor in SUBMITIT_CLUSTERS:
-        refused = check_submitit(SUBMITIT_CLUSTERS[cfg.eval.executor], dict(cfg.eval.submitit))
-        if refused is not None:
-            raise ConfigError(*refused)
+    if cfg.eval.chunks > 1 and (refused := check_executor(cfg.executor)) is not None:
+        raise ConfigError(*refused)
+    if cfg.eval.chunks > 1 and cfg.executor.name in SUBMITIT_CLUSTERS:
         from auvctl.app.checks import unwritable
 
         if (why := unwritable(RUNS_DIR / "submitit")) is not None:  # (else submitit's OSError, the run FAILED)
-            raise ConfigError("eval.executor", cfg.eval.executor,
+            raise ConfigError("executor.name", cfg.executor.name,
                               f"writes its jobs' pickles and logs in {RUNS_DIR / 'submitit'}/: {why}")
 
 
@@ -356,11 +355,11 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
     opened = functools.partial(open_job_run, session, cfg, session.run_name(command, name, overrides=overrides),
                                overrides, {"controller": name}, session.parent_run_id, resume=resume)
     record = None
-    if chunks > 1:  # a Monte-Carlo split over processes or a cluster (auvctl.app.chunks)
+    if chunks > 1:  # a Monte-Carlo split over processes or a cluster (auvctl.app.executors)
         import shutil
         from contextlib import ExitStack
 
-        from auvctl.app.chunks import KeptChunks, chunk_map, held
+        from auvctl.app.executors import KeptChunks, chunk_map, held
         from auvctl.errors import ConfigError
         from auvctl.evaluation import evaluate_chunked, split_seeds
 
@@ -368,7 +367,7 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
         kept: list[KeptChunks] = []
 
         def chunked() -> Any:  # (an executor that cannot start, e.g. Ray unreachable, fails the run too)
-            with chunk_map(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir, chunks) as map_chunks:
+            with chunk_map(cfg.executor, session.runs_dir, chunks) as map_chunks:
                 kept.append(KeptChunks(map_chunks, folder, key))
                 ev = evaluate_chunked(scenario, controller, seeds, name, chunks, kept[0])
             if kept[0].kept:  # (its rate is of the chunks run now, not of those a run before it ran)

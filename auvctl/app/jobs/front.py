@@ -204,7 +204,7 @@ def check_front(cfg: Any, scenario: Scenario | None = None, fetch: Fetch | None 
 
     from auvctl.app.jobs.evaluate import check_chunks
 
-    check_chunks(cfg)  # (its generations go where eval.executor runs chunks)
+    check_chunks(cfg)  # (its generations go where the executor runs chunks)
     scenario = scenario or Scenario.from_config(cfg)
     for ref_name, ctrl in reference_configs(cfg).items():
         try:
@@ -267,7 +267,7 @@ def trial_outcome(ev: Evaluation, objectives: list[str]) -> tuple[list[float] | 
 def evaluate_gain_batch(cfg: Any, scenario: Scenario, params: list[dict[str, float]],
                         seeds: list[int], map_chunks: Any = None) -> list[Evaluation]:
     """Each gain set on ``controller`` over ``seeds``, all in one batched engine call; with
-    ``map_chunks`` (eval.chunks > 1: the eval executor's map), the gain sets split into
+    ``map_chunks`` (eval.chunks > 1: the executor's map), the gain sets split into
     ``eval.chunks`` consecutive shares, a batched call each where the executor runs them."""
     controllers = [build_controller(dataclasses.replace(cfg.controller, **controller_fields(p)), scenario)
                    for p in params]  # fixed gains or an open-loop schedule
@@ -513,11 +513,10 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
                 else:
                     search(cfg, scenario, stored, n_trials, seeds, progress, map_chunks)
 
-            if cfg.eval.chunks > 1:  # each generation split over the eval executor's workers
-                from auvctl.app.chunks import chunk_map
+            if cfg.eval.chunks > 1:  # each generation split over the executor's workers
+                from auvctl.app.executors import chunk_map
 
-                with chunk_map(cfg.eval.executor, dict(cfg.eval.submitit), session.runs_dir,
-                               cfg.eval.chunks) as map_chunks:
+                with chunk_map(cfg.executor, session.runs_dir, cfg.eval.chunks) as map_chunks:
                     run_search(map_chunks)
             else:
                 run_search()

@@ -223,5 +223,3 @@ def _log_sweep_figure(parent: Any, jobs: list[dict[str, Any]], swept: list[str],
         fig = sweep_objective(jobs, swept, objective.statistic, objective.direction)
         parent.log_files(save_figure(fig, Path(folder) / "sweep_objective.png", FigureStyle.of(figures)), "figures")
 
-
-# Launcher presets in conf/hydra/launcher that run jobs on other machines: (plugin, extra).

@@ -19,7 +19,6 @@ import contextlib
 import dataclasses
 import math
 import os
-import signal
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -72,10 +71,14 @@ def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
     from auvctl.errors import ConfigError
 
     url, name = cfg.tune.storage, study_name(cfg)
-    if cfg.tune.workers > 1 and cfg.tune.executor == "ray":
+    if cfg.tune.workers > 1 and cfg.executor.name == "ray":
+        from auvctl.app.executors import check_executor
+
+        if (refused := check_executor(cfg.executor)) is not None:
+            raise ConfigError(*refused)
         uri = tracking_uri(cfg.mlflow.tracking_uri)
         if not uri.startswith(("http://", "https://")):
-            raise ConfigError("tune.executor", "ray", f"Ray workers log their trials to a tracking server every node "
+            raise ConfigError("executor.name", "ray", f"Ray workers log their trials to a tracking server every node "
                               f"reaches, not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000")
     study = load_stored_study("tune.storage", url, name)
     if study is None:
@@ -228,11 +231,13 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             def open_store(tracker: Any) -> None:  # (each worker's tracking process opens it under its lock)
                 tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
 
-            if cfg.tune.executor == "ray":
+            if cfg.executor.name == "ray":
+                from auvctl.app.executors import ray_init
+
                 report_new = _new_trials_reporter(study, before, cfg.n_trials, objective, console)
                 try:
                     worker_error = run_ray_workers(worker_study, open_store, trial_value, workers,
-                                                   cfg.n_trials, report_new)
+                                                   cfg.n_trials, report_new, ray_init(cfg.executor))
                 finally:  # a task Ray killed mid-trial (a dead worker, or cancelled on an interrupt) left it open
                     lost = fail_abandoned_trials(study, parent_id)  # (a later tune cannot: its owner is elsewhere)
                     ended = session.tracker.end_unfinished_children(uri, parent_id)
@@ -285,37 +290,22 @@ def run_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], No
     exactly ``n_trials`` are asked for), each logging its trials' runs through a tracker of its
     own. A worker's error fails its trial and ends that worker; the others go on. Returns what
     went wrong (None: nothing). On Ctrl-C every worker fails the trial in hand and leaves."""
-    import multiprocessing
+    from auvctl.app.executors import fork_context, run_forked
 
-    ctx = multiprocessing.get_context("fork")
+    ctx = fork_context()
     # (not Optuna's MaxTrialsCallback: it caps the study's trials, all commands' together, and
     # checks after each trial, so workers checking at once each ask one more; `left`, taken
     # under its lock before each ask, counts this command's trials only, exactly)
     left, finished, errors = ctx.Value("i", n_trials), ctx.Value("i", 0), ctx.SimpleQueue()
     # (this pid handed over, not read by the worker: one killed during its start-up would read
     # the pid of whoever adopted it, and run its trials for nobody)
-    procs = [ctx.Process(target=_trial_worker, args=(k, make_study, open_store, trial_value, left, finished, errors,
-                                                     progress, os.getpid()),
-                         name=f"auvctl-tune-{k}") for k in range(workers)]
-    for proc in procs:
-        proc.start()
-    try:
-        for proc in procs:
-            proc.join()
-    finally:  # an interrupt here (Ctrl-C, SIGTERM): the workers fail the trial in hand, then leave
-        for proc in procs:
-            if proc.is_alive():
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(proc.pid, signal.SIGINT)
-        for proc in procs:
-            proc.join(timeout=30)
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
-    failed = [errors.get() for _ in range(sum(p.exitcode != 0 for p in procs)) if not errors.empty()]
-    if not failed and all(p.exitcode == 0 for p in procs):
+    names = [f"auvctl-tune-{k}" for k in range(workers)]
+    exits = run_forked(_trial_worker, [(k, make_study, open_store, trial_value, left, finished, errors, progress,
+                                        os.getpid()) for k in range(workers)], names)
+    failed = [errors.get() for _ in range(sum(code != 0 for code in exits)) if not errors.empty()]
+    if not failed and all(code == 0 for code in exits):
         return None
-    codes = ", ".join(f"{p.name} exit {p.exitcode}" for p in procs if p.exitcode != 0)
+    codes = ", ".join(f"{name} exit {code}" for name, code in zip(names, exits, strict=True) if code != 0)
     return f"tune worker failed ({codes}): {failed[0] if failed else 'killed'}"
 
 
@@ -357,46 +347,31 @@ class _TrialCounter:
 
 def run_ray_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
                     trial_value: Callable[[Any, Any], float], workers: int, n_trials: int,
-                    report_new: Callable[[], None]) -> str | None:
-    """:func:`run_workers` as Ray tasks on the cluster ``RAY_ADDRESS`` names (without it, a Ray
-    instance of this machine, ended after): each logs its trials' runs straight to the tracking
-    server; a shared counter (an actor) hands out exactly ``n_trials``; the trials are reported
-    here as they end (``report_new``, polled). An interrupt cancels the tasks (the caller then
-    fails their trials and ends their runs KILLED)."""
-    from auvctl.app.chunks import ray_session
+                    report_new: Callable[[], None], init: dict[str, Any] | None = None) -> str | None:
+    """:func:`run_workers` as Ray tasks on the cluster ``init`` (executor.ray: ray.init's keywords)
+    or ``RAY_ADDRESS`` names (without either, a Ray instance of this machine, ended after): each
+    logs its trials' runs straight to the tracking server; a shared counter (an actor) hands out
+    exactly ``n_trials``; the trials are reported here as they end (``report_new``, polled). An
+    interrupt cancels the tasks (the caller then fails their trials and ends their runs KILLED)."""
+    from auvctl.app.executors import ray_session
     from auvctl.app.launch import job_mlflow_env
 
-    with ray_session() as ray:
+    with ray_session(init) as ray:
         return _ray_workers(ray, job_mlflow_env(), make_study, open_store, trial_value, workers, n_trials, report_new)
 
 
 def _ray_workers(ray: Any, env: dict[str, str], make_study: Callable[[int], Any], open_store: Callable[[Any], None],
                  trial_value: Callable[[Any, Any], float], workers: int, n_trials: int,
                  report_new: Callable[[], None]) -> str | None:
-    pending: list[Any] = []
-    try:
-        counter = ray.remote(_TrialCounter).remote(n_trials)
-        task = ray.remote(num_cpus=1, max_retries=0)(_ray_trial_worker).options(runtime_env={"env_vars": env})
-        pending = [task.remote(make_study, open_store, trial_value, counter, k) for k in range(workers)]
-        errors: list[str] = []
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
-            for ref in done:
-                try:
-                    error = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001 - the worker itself died (Ray's error says how)
-                    error = f"{type(exc).__name__}: {(str(exc).strip().splitlines() or [''])[0]}"
-                if error:
-                    errors.append(error)
-            report_new()
-        return f"tune worker failed: {errors[0]}" if errors else None
-    except BaseException:
-        for ref in pending:
-            with contextlib.suppress(Exception):
-                ray.cancel(ref, force=True)
-        with contextlib.suppress(Exception):  # the tasks gone before their trials and runs are cleaned up
-            ray.wait(pending, num_returns=len(pending), timeout=CANCEL_WAIT_S)
-        raise
+    from auvctl.app.executors import ray_tasks
+
+    counter = ray.remote(_TrialCounter).remote(n_trials)
+    outcomes = ray_tasks(_ray_trial_worker, [(make_study, open_store, trial_value, counter, k) for k in range(workers)],
+                         env=env, poll=report_new, cancel_wait_s=CANCEL_WAIT_S)
+    errors = [outcome if isinstance(outcome, str) else  # (the worker itself died: Ray's error says how)
+              f"{type(outcome).__name__}: {(str(outcome).strip().splitlines() or [''])[0]}"
+              for outcome in outcomes if outcome is not None]
+    return f"tune worker failed: {errors[0]}" if errors else None
 
 
 def _ray_trial_worker(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
@@ -405,7 +380,7 @@ def _ray_trial_worker(make_study: Callable[[int], Any], open_store: Callable[[An
     import optuna
     import ray
 
-    from auvctl.app.chunks import writable
+    from auvctl.app.executors import writable
     from auvctl.tracking import Tracker
 
     trial_value = writable(trial_value, ray.cloudpickle.dumps)  # (its scenario: read-only arrays, as Ray hands them)

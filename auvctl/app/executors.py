@@ -1,15 +1,19 @@
-"""Where a chunked Monte-Carlo evaluation's chunks run (``eval.chunks``, ``eval.executor``).
+"""Where a command's parallel work runs: the ``executor`` group (conf/executor/), for a
+multirun's jobs (auvctl.app.launch), a chunked evaluation's chunks, a front's generation shares
+(``eval.chunks``) and tune's Ray workers; the one module of auvctl that starts processes
+elsewhere, beside :mod:`auvctl.processes` (liveness, watchers).
 
 ``local``: processes of this machine, started fresh ("spawn", not forked: numba's parallel
 layer then works in each) for this evaluation and ended with it (none is left holding the
 command's stdout); a chunk per process, at most one process per core. ``ray``: one
-Ray task per chunk on the cluster ``RAY_ADDRESS`` names (``ray start --head`` on this machine,
-or a cluster's head; without it Ray starts a local instance). ``slurm``: one job of a SLURM job
-array per chunk, submitted by submitit from this machine (a login node) with ``eval.submitit``'s
-parameters (partition, time, ...); ``local_submitit``: the same jobs as processes of this machine
-(submitit's local executor: the SLURM path without a cluster). Their pickles, logs and results
-lie in ``runs/submitit/<stamp>/``, a folder the nodes must share. Each returns the chunks' batch
-results in order; :func:`auvctl.evaluation.evaluate_chunked` merges them.
+Ray task per call on the cluster ``executor.ray.address`` or ``RAY_ADDRESS`` names (``ray start
+--head`` on this machine, or a cluster's head; without either Ray starts a local instance).
+``slurm``: one job of a SLURM job array per call, submitted by submitit from this machine (a
+login node) with ``executor.submitit``'s parameters (partition, time, ...); ``local_submitit``:
+the same jobs as processes of this machine (submitit's local executor: the SLURM path without a
+cluster). Their pickles, logs and results lie in ``runs/submitit/<stamp>/``, a folder the nodes
+must share. Each map returns the calls' results in order; :func:`auvctl.evaluation.evaluate_chunked`
+merges a chunked evaluation's.
 """
 
 from __future__ import annotations
@@ -85,9 +89,10 @@ def local_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
 
 @contextmanager
 def ray_session(init: dict[str, Any] | None = None) -> Iterator[Any]:
-    """Ray, joined to the cluster ``RAY_ADDRESS`` names (without it, a local instance, shut down
-    at the end of the block), or started with ``ray.init(**init)``; auvctl keeps its own SIGTERM
-    handler (ray.init replaces it with a sys.exit, which would end the runs FAILED, not KILLED)."""
+    """Ray for the block, started with ``ray.init(**init)`` (``executor.ray``): joined to the
+    cluster its ``address`` names, or ``RAY_ADDRESS``'s, else a local instance, shut down at the
+    end of the block; auvctl keeps its own SIGTERM handler (ray.init replaces it with a
+    sys.exit, which would end the runs FAILED, not KILLED)."""
     import signal
 
     try:
@@ -97,11 +102,10 @@ def ray_session(init: dict[str, Any] | None = None) -> Iterator[Any]:
     started = not ray.is_initialized()
     if started:
         ours = signal.getsignal(signal.SIGTERM)
+        settings = {"log_to_driver": False, "include_dashboard": False, **(init or {})}
+        settings["address"] = settings.get("address") or os.environ.get("RAY_ADDRESS") or None
         try:
-            if init is None:
-                ray.init(address=os.environ.get("RAY_ADDRESS") or None, log_to_driver=False, include_dashboard=False)
-            else:
-                ray.init(**init)
+            ray.init(**settings)
         finally:
             signal.signal(signal.SIGTERM, ours)
     try:
@@ -128,20 +132,106 @@ def _ray_chunk(fn: Callable[..., Any], *args: Any) -> Any:
     return fn(*writable(args))
 
 
-def ray_map(fn: Callable[..., Any], calls: Iterable[tuple]) -> list[Any]:
-    with ray_session() as ray:
-        task = ray.remote(num_cpus=1)(_ray_chunk)
-        refs = [task.remote(fn, *args) for args in calls]
-        try:
+def ray_map(fn: Callable[..., Any], calls: Iterable[tuple], settle: bool = False) -> list[Any]:
+    """The calls as Ray tasks of one CPU each, on the Ray this process has joined (see
+    :func:`ray_session`); their results in order. ``settle``: a call that fails (after Ray's
+    retries, a lost worker's included) has its exception in its place and the others run on
+    (a multirun's jobs); else the first failure cancels the rest (a chunked evaluation's)."""
+    import ray
+
+    task = ray.remote(num_cpus=1)(_ray_chunk)
+    refs = [task.remote(fn, *args) for args in calls]
+    try:
+        if not settle:
             return ray.get(refs)
-        except BaseException:  # (an interrupt or a chunk's error: the other chunks are not waited for)
-            for ref in refs:
-                with suppress(Exception):
-                    ray.cancel(ref, force=True)
-            raise
+        results = []
+        for ref in refs:
+            try:
+                results.append(ray.get(ref))
+            except Exception as exc:  # noqa: BLE001 - that call's failure, reported in its place
+                results.append(exc)
+        return results
+    except BaseException:  # (an interrupt or a chunk's error: the other calls are not waited for)
+        for ref in refs:
+            with suppress(Exception):
+                ray.cancel(ref, force=True)
+        raise
 
 
-# A chunk job's request unless eval.submitit sets it. Time: 100,000 seeds of 20 s in 8 chunks take
+def ray_tasks(fn: Callable[..., Any], calls: Iterable[tuple], *, env: dict[str, str], poll: Callable[[], None],
+              cancel_wait_s: float) -> list[Any]:
+    """Long-lived Ray tasks of one CPU each, one per call (tune's workers: no retries, a worker
+    holds its trial), with ``env`` set for them, ``poll`` called every second while they run;
+    each call's result or exception, in order. An interrupt cancels them and waits up to
+    ``cancel_wait_s`` for them to end (their trials and runs are then cleaned up)."""
+    import ray
+
+    task = ray.remote(num_cpus=1, max_retries=0)(fn).options(runtime_env={"env_vars": env})
+    refs = [task.remote(*args) for args in calls]
+    outcomes: list[Any] = [None] * len(refs)
+    pending = list(refs)
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            for ref in done:
+                try:
+                    outcomes[refs.index(ref)] = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - that task's failure, in its place
+                    outcomes[refs.index(ref)] = exc
+            poll()
+        return outcomes
+    except BaseException:
+        for ref in pending:
+            with suppress(Exception):
+                ray.cancel(ref, force=True)
+        with suppress(Exception):
+            ray.wait(pending, num_returns=len(pending), timeout=cancel_wait_s)
+        raise
+
+
+def fork_context() -> Any:
+    """multiprocessing's fork context: workers that share this process's state (tune's study
+    settings, counters made with this context before the fork)."""
+    import multiprocessing
+
+    return multiprocessing.get_context("fork")
+
+
+def run_forked(target: Callable[..., None], calls: list[tuple], names: list[str]) -> list[int | None]:
+    """``target(*call)`` in a process forked from this one per call, waited for; their exit codes.
+    An interrupt here (Ctrl-C, SIGTERM) asks each to stop (SIGINT: its handler ends its work
+    cleanly), then kills those still running 30 s later."""
+    import signal
+
+    procs = [fork_context().Process(target=target, args=call, name=name)
+             for call, name in zip(calls, names, strict=True)]
+    for proc in procs:
+        proc.start()
+    try:
+        for proc in procs:
+            proc.join()
+    finally:
+        for proc in procs:
+            if proc.is_alive():
+                with suppress(ProcessLookupError):
+                    os.kill(proc.pid, signal.SIGINT)
+        for proc in procs:
+            proc.join(timeout=30)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+    return [proc.exitcode for proc in procs]
+
+
+def joblib_map(fn: Callable[..., None], calls: list[tuple], processes: int) -> None:
+    """``fn(*call)`` for each call in ``processes`` of joblib's (loky's) reusable worker processes:
+    a multirun's jobs on executor=local with jobs > 1 (auvctl.app.launch ends the workers after)."""
+    from joblib import Parallel, delayed
+
+    Parallel(n_jobs=processes, backend="loky")(delayed(fn)(*call) for call in calls)
+
+
+# A submitit job's request unless executor.submitit sets it. Time: 100,000 seeds of 20 s in 8 chunks take
 # ~8 min on one core each. Memory: a chunk's peak resident set is bounded by the engine's blocks,
 # not its seed count (measured 2026-12-24, 20 s episodes: iismc and smc 255-330 MB at 100-5,000
 # seeds, diismc 504-541 MB at 1,000-4,000 seeds with torch loaded): 1 GB holds any, with room.
@@ -149,9 +239,9 @@ SUBMITIT_DEFAULTS = {"timeout_min": 60, "cpus_per_task": 1, "mem_gb": 1}
 
 
 def job_settings(parameters: dict[str, Any]) -> dict[str, Any]:
-    """The chunk jobs' submitit parameters: the defaults, ``parameters`` (eval.submitit) over them,
-    and a null dropping one (``+eval.submitit.mem_gb=null``: no --mem, for a node that declares no
-    memory)."""
+    """The jobs' submitit parameters: the defaults, ``parameters`` (executor.submitit) over them,
+    and a null dropping one (``executor.submitit.mem_gb=null``: no --mem, for a node that declares
+    no memory)."""
     return {k: v for k, v in {**SUBMITIT_DEFAULTS, **parameters}.items() if v is not None}
 
 
@@ -181,25 +271,30 @@ def _watch_submitter(submitter: int) -> None:
 
 
 def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str, parameters: dict[str, Any],
-                 folder: Path) -> list[Any]:
+                 folder: Path, settle: bool = False, name: str = "auvctl-chunk") -> list[Any]:
     """The calls as one submitit job array on ``cluster`` (slurm, local); their results in order.
-    An interrupt or a failed chunk cancels the jobs still queued or running."""
+    An interrupt cancels the jobs still queued or running; so does a failed call, unless
+    ``settle`` (a multirun's jobs: a job that ended without a result, killed or past its time,
+    has that exception in its place, and the others are waited for). A local job ends when this
+    process is gone: a chunk killed outright (nobody reads its result), a multirun's job
+    interrupted by its own watch (auvctl.app.launch: its run ends KILLED)."""
     import submitit
 
     calls = list(calls)
     settings = job_settings(parameters)
     if cluster == "local":  # the jobs share this machine's cores, and end with this process
-        threads, submitter = max(1, (os.cpu_count() or 1) // max(1, len(calls))), os.getpid()
+        threads = max(1, (os.cpu_count() or 1) // max(1, len(calls)))
+        submitter = None if settle else os.getpid()
     else:  # (on SLURM an interrupt cancels them below; after a kill -9, scancel them)
         threads, submitter = int(settings.get("cpus_per_task", 1)), None
     executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
-    executor.update_parameters(name="auvctl-chunk", **settings)
+    executor.update_parameters(name=name, **settings)
     n = len(calls)
     with _stderr_to(folder / "controllers.log") if cluster == "local" else nullcontext():
         jobs = executor.map_array(_in_submitit_job, [threads] * n, [submitter] * n, [fn] * n,
                                   *zip(*calls, strict=True))
     try:
-        results = [job.result() for job in jobs]
+        results = [_result(job, settle) for job in jobs]
     except BaseException:  # (the folder stays: the jobs' logs say what happened)
         for job in jobs:
             try:
@@ -210,6 +305,15 @@ def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str
     for pickle in [*folder.glob("*_submitted.pkl"), *folder.glob("*_result.pkl")]:
         pickle.unlink(missing_ok=True)  # the calls and their answers (a front's generations add up); logs stay
     return results
+
+
+def _result(job: Any, settle: bool) -> Any:
+    if not settle:
+        return job.result()
+    try:
+        return job.result()
+    except Exception as exc:  # noqa: BLE001 - that job's failure, reported in its place
+        return exc
 
 
 @contextmanager
@@ -229,58 +333,89 @@ def _stderr_to(log: Path) -> Iterator[None]:
         os.close(target)
 
 
-def check_submitit(cluster: str, parameters: dict[str, Any]) -> tuple[str, Any, str] | None:
-    """Why ``eval.executor=<slurm|local_submitit>`` with ``eval.submitit=parameters`` cannot run
-    here, as (key, value, rule), or None: submitit missing, no SLURM (srun) for slurm, or a
-    parameter submitit refuses."""
+def check_executor(executor: Any) -> tuple[str, Any, str] | None:
+    """Why ``executor`` (its config: executor.name, .submitit, .ray) cannot run work here, as
+    (key, value, rule), or None: Ray or submitit missing, no SLURM (srun) for slurm, a parameter
+    submitit or ray.init refuses. Imports submitit for its check (~0.1 s), not Ray."""
     import importlib.util
     import shutil
     import tempfile
 
-    executor = "slurm" if cluster == "slurm" else "local_submitit"
+    name, parameters = executor.name, dict(executor.submitit)
+    if name == "ray":
+        if importlib.util.find_spec("ray") is None:
+            return "executor.name", name, "needs Ray installed: pip install \"auvctl[ray]\""
+        unknown = sorted(k for k in executor.ray if k not in RAY_INIT_KEYS and not str(k).startswith("_"))
+        if unknown:
+            return (f"executor.ray.{unknown[0]}", executor.ray[unknown[0]],
+                    "is no keyword of ray.init (address, namespace, runtime_env, num_cpus, ...)")
+        return None
+    if name not in SUBMITIT_CLUSTERS:
+        return None
     if importlib.util.find_spec("submitit") is None:
-        return "eval.executor", executor, "needs submitit installed: pip install \"auvctl[slurm]\""
-    if cluster == "slurm" and shutil.which("srun") is None:
-        return ("eval.executor", executor, "needs a SLURM cluster: srun is not on PATH (run auvctl on a login "
-                "node; local_submitit runs the same jobs here)")
+        return "executor.name", name, "needs submitit installed: pip install \"auvctl[slurm]\""
+    if name == "slurm" and shutil.which("srun") is None:
+        return ("executor.name", name, "needs a SLURM cluster: srun is not on PATH (run auvctl on a login "
+                "node; executor=local_submitit runs the same jobs here)")
     import submitit
 
     if "name" in parameters:
-        return "eval.submitit.name", parameters["name"], "is auvctl's (its chunk jobs are named auvctl-chunk)"
+        return "executor.submitit.name", parameters["name"], "is auvctl's (its jobs are named auvctl-<command>)"
     timeout = parameters.get("timeout_min", 1)
     if isinstance(timeout, bool) or not isinstance(timeout, int) or timeout < 1:
-        return "eval.submitit.timeout_min", timeout, "must be a whole number of minutes >= 1"
+        return "executor.submitit.timeout_min", timeout, "must be a whole number of minutes >= 1"
     with tempfile.TemporaryDirectory() as folder:
         try:
             submitit.AutoExecutor(folder=folder, cluster="local").update_parameters(
                 **job_settings(parameters))
         except (NameError, ValueError, TypeError, AssertionError) as exc:  # (a wrong type: submitit asserts)
             why = (str(exc).splitlines() or [""])[0] or f"a value of the wrong type ({type(exc).__name__})"
-            return "eval.submitit", parameters, f"submitit refuses it: {why}"
+            return "executor.submitit", parameters, f"submitit refuses it: {why}"
     return None
 
 
+# ray.init's keywords (Ray 2.61's signature; its "_"-prefixed ones pass too), checked before Ray's import (~1 s)
+RAY_INIT_KEYS = frozenset({
+    "address", "cgroup_path", "configure_logging", "dashboard_host", "dashboard_port", "enable_resource_isolation",
+    "ignore_reinit_error", "include_dashboard", "job_config", "labels", "local_mode", "log_to_driver",
+    "logging_config", "logging_format", "logging_level", "namespace", "num_cpus", "num_gpus", "object_store_memory",
+    "proxy_server_url", "resources", "runtime_env", "system_reserved_cpu", "system_reserved_memory"})
+
 MapChunks = Callable[[Callable[..., Any], Iterable[tuple]], list[Any]]
-SUBMITIT_CLUSTERS = {"slurm": "slurm", "local_submitit": "local"}  # eval.executor -> submitit's cluster
+SUBMITIT_CLUSTERS = {"slurm": "slurm", "local_submitit": "local"}  # executor.name -> submitit's cluster
+
+
+def submitit_folder(runs_dir: Path) -> Path:
+    """A folder of its own for one map's submitit jobs, ``runs/submitit/<stamp>/``."""
+    import time
+    import uuid
+
+    return runs_dir.absolute() / "submitit" / (time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}")
+
+
+def ray_init(executor: Any) -> dict[str, Any]:
+    """``executor.ray`` as ray.init's keywords (plain values: OmegaConf's resolved)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    ray = executor.ray
+    return dict(OmegaConf.to_container(ray, resolve=True) if isinstance(ray, DictConfig) else ray)
 
 
 @contextmanager
-def chunk_map(name: str, parameters: dict[str, Any], runs_dir: Path, chunks: int) -> Iterator[MapChunks]:
-    """``eval.executor``'s map for a block of ``chunks``-way calls: the chunks' calls in, their
-    results out, in order. Local processes and a Ray connection are kept for the block."""
-    if name == "local":
+def chunk_map(executor: Any, runs_dir: Path, chunks: int) -> Iterator[MapChunks]:
+    """``executor``'s map (its config) for a block of ``chunks``-way calls: the chunks' calls in,
+    their results out, in order. Local processes and a Ray connection are kept for the block."""
+    import functools
+
+    if executor.name == "local":
         with LocalChunks(chunks) as pool:
             yield pool
-    elif name == "ray":
-        with ray_session():
+    elif executor.name == "ray":
+        with ray_session(ray_init(executor)):
             yield ray_map
     else:
-        import functools
-        import time
-        import uuid
-
-        folder = runs_dir.absolute() / "submitit" / (time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}")
-        yield functools.partial(submitit_map, cluster=SUBMITIT_CLUSTERS[name], parameters=parameters, folder=folder)
+        yield functools.partial(submitit_map, cluster=SUBMITIT_CLUSTERS[executor.name],
+                                parameters=dict(executor.submitit), folder=submitit_folder(runs_dir))
 
 
 def save_batch(path: Path, batch: Any, seeds: list[int], key: str = "") -> None:
