@@ -35,7 +35,7 @@ test: install
 	$(BIN)/python -m pytest -q -m "not live and not cluster"
 
 # The live tier (~18 min here): auvctl processes killed (-9), signalled and raced on a fresh store,
-# a full and a read-only disk, parallel workers and launchers (joblib, submitit, a live Ray head),
+# a full and a read-only disk, parallel workers and executors (joblib's workers, submitit, a live Ray head),
 # a live `mlflow server`, the MLflow UI in Chromium. Tests marked @pytest.mark.live (pyproject.toml).
 test-live: install
 	$(BIN)/python -m pytest -q -m "live and not cluster"

@@ -33,5 +33,5 @@ tune:
     beta: [0.01, 0.1]
     a: [0.01, 0.5]
   output_dir: runs/conf/controller   # the best gains, ready as controller=tuned_<study>
-  workers: 1              # trial processes on the study at once, where `executor` runs them (local, ray);
+  workers: 1              # trial processes on the study at once, where `executor` runs them;
                           # > 1: storage journal:///... or a database URL

@@ -535,6 +535,36 @@ def test_hydras_inspection_flags_show_the_checked_composition(cli, workdir, flag
     assert sorted((workdir / "runs").rglob("*")) == before
 
 
+@pytest.mark.parametrize(("flags", "said"), [
+    (["--cfg"], "--cfg: must be followed by one of job, hydra, all"),
+    (["--cfg", "jobs"], "--cfg jobs: must be followed by one of job, hydra, all"),
+    (["--cfg", "job", "-p"], "-p: needs a value"),
+    (["--cfg", "job", "--info"], "--cfg and --info: only one of them"),
+    (["--info", "plugin"], "--info plugin: must be one of all, config, defaults, searchpath, plugins"),
+    (["--cfg", "job", "-p", "nothing.here"], "--package nothing.here: not found in the config"),
+])
+def test_bad_inspection_flags_are_refused_in_one_line(cli, flags, said):
+    result = cli("eval", *flags)
+    assert result.exit_code == 2 and said in result.stderr and len(result.stderr.strip().splitlines()) == 1, \
+        result.output
+
+
+def test_cfg_hydra_is_hydras_node_without_its_help_texts(cli):
+    shown = cli("eval", "--cfg", "hydra").stdout
+    assert shown.startswith("hydra:\n") and "\n  help:" not in shown and "\n  hydra_help:" not in shown
+    assert "\n  runtime:" in shown and "\n  job:" in shown
+
+
+def test_a_multiruns_jobs_all_run_on_one_executor(cli, workdir):
+    """Sweeping the executor would run every job where job 0 says: refused, naming the field."""
+    before = sorted((workdir / "runs").rglob("*"))
+    for sweep, said in ((["executor=local,local_submitit"], "executor.name='local in job 0, local_submitit in job 1'"),
+                        (["executor.jobs=1,2"], "executor.jobs='1 in job 0, 2 in job 1'")):
+        result = cli("sweep", "controller.lam=2", *sweep, SHORT)
+        assert result.exit_code == 2 and said in result.stderr and "must be the same in every job" in result.stderr
+    assert sorted((workdir / "runs").rglob("*")) == before
+
+
 def test_inspection_redacts_a_password_and_resolves_on_request(cli):
     shown = cli("eval", "mlflow.tracking_uri=http://user:secret@127.0.0.1:1", "--cfg", "job", "-p", "mlflow").stdout
     assert "secret" not in shown and "user:***@" in shown

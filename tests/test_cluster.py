@@ -271,6 +271,36 @@ def test_a_front_on_slurm_chunks_equals_the_front_here(slurm, tmp_path):
     assert there["trials"] == here["trials"] and there["front"] == here["front"]
 
 
+def test_tune_workers_as_slurm_jobs_share_out_exactly_the_trials(slurm, tmp_path):
+    """tune --workers 2 executor=slurm: two SLURM jobs on one journal study (the single node's
+    file system is the shared one), 5 trials shared out 3 and 2, each a FINISHED child run on
+    the mlflow server; nothing RUNNING."""
+    pytest.importorskip("submitit", reason="pip install -e '.[slurm]'")
+    import mlflow
+    import optuna
+
+    from auvctl.app.jobs.studies import open_storage
+
+    started: list[subprocess.Popen] = []
+    try:
+        server = start_mlflow(tmp_path, started)
+        journal = tmp_path / "study.journal"
+        run = _auvctl(tmp_path / "tune", "tune", "--workers", "2", "--trials", "5", "--study", "on_slurm",
+                      "executor=slurm", f"tune.storage=journal:///{journal}", f"mlflow.tracking_uri={server}",
+                      "sim.duration=1", "eval.seeds=1", "mlflow.log_figures=false", env=slurm)["runs"][0]
+        study = optuna.load_study(study_name="on_slurm", storage=open_storage(f"journal:///{journal}"))
+        assert sorted(t.number for t in study.trials) == list(range(5))
+        assert run["tune"]["trials_now"] == 5
+        client = mlflow.MlflowClient(server)
+        parent = client.get_run(run["run_id"])
+        children = client.search_runs([parent.info.experiment_id], f"tags.mlflow.parentRunId = '{run['run_id']}'")
+        assert parent.info.status == "FINISHED" and sorted(c.info.status for c in children) == ["FINISHED"] * 5
+        assert {t.user_attrs["run_id"] for t in study.trials} == {c.info.run_id for c in children}
+    finally:
+        for proc in started:
+            stop_group(proc)
+
+
 def test_a_sweep_of_slurm_jobs_lands_on_the_server_as_the_local_sweep(slurm, tmp_path):
     """executor=slurm: a SLURM job per sweep job, its run on an mlflow server; the numbers of
     the same sweep run here."""

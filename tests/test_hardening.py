@@ -466,7 +466,7 @@ def test_a_tune_stopped_mid_trial_prints_no_optuna_traceback(tmp_path, how):
 @pytest.mark.live
 @pytest.mark.parametrize("to_group", [False, True])
 def test_stopping_submitit_chunks_prints_no_traceback(tmp_path, to_group):
-    """Item 12: SIGTERM mid-chunks (eval.executor=local_submitit): auvctl cancels the jobs, and
+    """Item 12: SIGTERM mid-chunks (executor=local_submitit): auvctl cancels the jobs, and
     each job's controller printed its KeyboardInterrupt's traceback (submitit starts it on
     auvctl's stderr; Ctrl-C to the group reaches it too). Its stderr is now the chunk folder's
     controllers.log; the terminal gets auvctl's one line, and no job outlives the command."""

@@ -169,7 +169,7 @@ def test_a_submitit_job_runs_the_composition_auvctl_checked(tmp_path, monkeypatc
     for run_id in report["run_ids"]:
         run = client.get_run(run_id)
         assert run.data.params["mlflow.log_timeseries"] == "False"
-        assert run.data.params["executor.name"] == "local"  # (its own chunks would run where it runs)
+        assert run.data.params["executor.name"] == "local_submitit"  # (what the sweep was given)
 
 
 def _ray_job_pids() -> set[int]:
@@ -365,8 +365,8 @@ def test_tune_workers_on_ray_need_a_tracking_server(tmp_path):
     done = subprocess.run([sys.executable, "-m", "auvctl", "tune", "--workers", "2", "--trials", "2",
                            "executor=ray", "tune.storage=journal:///runs/optuna.journal"], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and "executor.name='ray': Ray workers log their trials to a tracking server" in \
-        done.stderr, done.stderr
+    said = "executor.name='ray': tune's workers on other machines log their trials to a tracking server"
+    assert done.returncode == 2 and said in done.stderr, done.stderr
     assert not (tmp_path / "runs" / "mlflow.db").exists()
 
 

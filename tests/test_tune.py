@@ -121,14 +121,18 @@ def test_a_study_made_with_other_settings_is_refused(cli):
 
 
 @pytest.mark.live
-def test_two_workers_share_one_study_exactly_n_trials(cli, workdir):
+@pytest.mark.parametrize("executor", ["local", "local_submitit"])
+def test_two_workers_share_one_study_exactly_n_trials(cli, workdir, executor):
     """--workers 2 on a journal storage: the study gains exactly n_trials finished trials,
-    numbered without gaps or twins, each a FINISHED child run of the tune run; nothing RUNNING."""
+    numbered without gaps or twins, each a FINISHED child run of the tune run; nothing RUNNING.
+    Forked processes (a shared count), or two submitit jobs (no count shared: 3 trials each)."""
     import optuna
 
+    if executor != "local":
+        pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     storage = f"journal:///{workdir}/runs/two.journal"
     run = tuned(cli("tune", "--workers", "2", "--trials", "6", "--study", "two", f"tune.storage={storage}",
-                    "eval.seeds=2", "sim.duration=1", "--json"))
+                    "eval.seeds=2", "sim.duration=1", f"executor={executor}", "--json"))
     from auvctl.app.jobs.studies import open_storage
 
     study = optuna.load_study(study_name="two", storage=open_storage(storage))
@@ -174,3 +178,20 @@ def test_a_tune_worker_orphaned_during_its_start_up_runs_no_trial(monkeypatch):
     monkeypatch.setattr(os, "getppid", lambda: 1)  # gone before the worker began: nothing started at all
     monkeypatch.setattr(Tracker, "for_worker", staticmethod(lambda: pytest.fail("a tracker for nobody")))
     tune._trial_worker(0, None, None, None, left, finished, None, None, main=4242)
+
+
+def test_where_the_trials_ran_does_not_change_what_a_study_is():
+    """A study (tune's, front's) and a chunked eval's kept chunks may go on on another executor:
+    any gives the same numbers. The digests are those of before the executor group (a study made
+    then still matches: c06ec27ccc91b4c2 is tune's default at 9278757)."""
+    from auvctl.app.jobs import front, tune
+    from auvctl.app.jobs.evaluate import chunks_key, config_objects
+    from auvctl.compose import compose_config, compose_job
+
+    assert tune.study_identity(compose_config("tune", []))["config"] == "c06ec27ccc91b4c2"
+    for executor in ("ray", "local_submitit"):
+        other = [f"executor={executor}"]
+        assert tune.study_identity(compose_config("tune", other)) == tune.study_identity(compose_config("tune", []))
+        assert front.study_identity(compose_config("front", other)) == front.study_identity(compose_config("front", []))
+        keys = {chunks_key(config_objects(compose_job("eval", o)[0])[1]) for o in (other, [])}
+        assert len(keys) == 1

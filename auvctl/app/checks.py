@@ -264,8 +264,8 @@ def check_local_folders(cfg: Any) -> None:
 REMOTE_EXECUTORS = ("slurm", "ray")  # a multirun's jobs on other machines: their runs go to a tracking server
 
 
-def check_sweep_executor(cfg: Any, runs_dir: Any) -> None:
-    """Where a multirun's jobs run (``executor``, job 0's: the sweep's) can run them: Ray or
+def check_sweep_executor(configs: list[Any], runs_dir: Any) -> None:
+    """Where a multirun's jobs run (``executor``, the same in every job) can run them: Ray or
     submitit installed, SLURM here for slurm, parameters submitit takes, a folder for its files;
     on other machines (slurm, ray), a tracking server every node reaches."""
     from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
@@ -276,7 +276,14 @@ def check_sweep_executor(cfg: Any, runs_dir: Any) -> None:
 
         raise BadInput(str(ConfigError(key, value, rule)))
 
+    cfg = configs[0]
     executor = cfg.executor
+    other = next((k for k, c in enumerate(configs) if c.executor != executor), None)
+    if other is not None:
+        theirs = configs[other].executor
+        field = next(f for f in ("name", "jobs", "submitit", "ray") if getattr(theirs, f) != getattr(executor, f))
+        refuse(f"executor.{field}", f"{getattr(executor, field)} in job 0, {getattr(theirs, field)} in job {other}",
+               "must be the same in every job of a multirun (it says where the jobs run)")
     if (refused := check_executor(executor)) is not None:
         refuse(*refused)
     if executor.name in SUBMITIT_CLUSTERS and (why := unwritable(runs_dir / "submitit")) is not None:

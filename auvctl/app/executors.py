@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, nullcontext, suppress
 from pathlib import Path
@@ -132,16 +133,22 @@ def _ray_chunk(fn: Callable[..., Any], *args: Any) -> Any:
     return fn(*writable(args))
 
 
-def ray_map(fn: Callable[..., Any], calls: Iterable[tuple], settle: bool = False) -> list[Any]:
+def ray_map(fn: Callable[..., Any], calls: Iterable[tuple], settle: bool = False,
+            poll: Callable[[], None] | None = None) -> list[Any]:
     """The calls as Ray tasks of one CPU each, on the Ray this process has joined (see
     :func:`ray_session`); their results in order. ``settle``: a call that fails (after Ray's
     retries, a lost worker's included) has its exception in its place and the others run on
-    (a multirun's jobs); else the first failure cancels the rest (a chunked evaluation's)."""
+    (a multirun's jobs); else the first failure cancels the rest (a chunked evaluation's).
+    ``poll``: called every second while they run."""
     import ray
 
     task = ray.remote(num_cpus=1)(_ray_chunk)
     refs = [task.remote(fn, *args) for args in calls]
     try:
+        pending = refs if poll is not None else []
+        while pending:
+            _, pending = ray.wait(pending, num_returns=len(pending), timeout=1.0)
+            poll()
         if not settle:
             return ray.get(refs)
         results = []
@@ -225,10 +232,12 @@ def run_forked(target: Callable[..., None], calls: list[tuple], names: list[str]
 
 def joblib_map(fn: Callable[..., None], calls: list[tuple], processes: int) -> None:
     """``fn(*call)`` for each call in ``processes`` of joblib's (loky's) reusable worker processes:
-    a multirun's jobs on executor=local with jobs > 1 (auvctl.app.launch ends the workers after)."""
+    a multirun's jobs on executor=local with jobs > 1 (auvctl.app.launch ends the workers after).
+    No memory-mapping of large arguments (``max_nbytes=None``, as hydra-joblib-launcher set it):
+    they would arrive as read-only arrays, for which numba compiles new kernels (see writable)."""
     from joblib import Parallel, delayed
 
-    Parallel(n_jobs=processes, backend="loky")(delayed(fn)(*call) for call in calls)
+    Parallel(n_jobs=processes, backend="loky", max_nbytes=None)(delayed(fn)(*call) for call in calls)
 
 
 # A submitit job's request unless executor.submitit sets it. Time: 100,000 seeds of 20 s in 8 chunks take
@@ -271,20 +280,23 @@ def _watch_submitter(submitter: int) -> None:
 
 
 def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str, parameters: dict[str, Any],
-                 folder: Path, settle: bool = False, name: str = "auvctl-chunk") -> list[Any]:
+                 folder: Path, settle: bool = False, name: str = "auvctl-chunk",
+                 poll: Callable[[], None] | None = None, watched: bool = True) -> list[Any]:
     """The calls as one submitit job array on ``cluster`` (slurm, local); their results in order.
     An interrupt cancels the jobs still queued or running; so does a failed call, unless
     ``settle`` (a multirun's jobs: a job that ended without a result, killed or past its time,
-    has that exception in its place, and the others are waited for). A local job ends when this
-    process is gone: a chunk killed outright (nobody reads its result), a multirun's job
-    interrupted by its own watch (auvctl.app.launch: its run ends KILLED)."""
+    has that exception in its place, and the others are waited for); ``poll`` is called every
+    second while they run. A SLURM job that sacct has not known for FORGOTTEN_S has ended
+    (submitit would wait for it for ever). A local job is killed once this process is gone
+    (nobody reads its result; its tracking process ends its run KILLED), unless not ``watched``:
+    a multirun's job, which watches auvctl itself and ends its run KILLED (auvctl.app.launch)."""
     import submitit
 
     calls = list(calls)
     settings = job_settings(parameters)
     if cluster == "local":  # the jobs share this machine's cores, and end with this process
         threads = max(1, (os.cpu_count() or 1) // max(1, len(calls)))
-        submitter = None if settle else os.getpid()
+        submitter = os.getpid() if watched else None
     else:  # (on SLURM an interrupt cancels them below; after a kill -9, scancel them)
         threads, submitter = int(settings.get("cpus_per_task", 1)), None
     executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
@@ -294,7 +306,10 @@ def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str
         jobs = executor.map_array(_in_submitit_job, [threads] * n, [submitter] * n, [fn] * n,
                                   *zip(*calls, strict=True))
     try:
-        results = [_result(job, settle) for job in jobs]
+        forgotten = _wait_for(jobs, poll or (lambda: None), slurm=cluster == "slurm")
+        results = [forgotten[k] if k in forgotten else _result(job, settle) for k, job in enumerate(jobs)]
+        if forgotten and not settle:
+            raise next(iter(forgotten.values()))
     except BaseException:  # (the folder stays: the jobs' logs say what happened)
         for job in jobs:
             try:
@@ -305,6 +320,28 @@ def submitit_map(fn: Callable[..., Any], calls: Iterable[tuple], *, cluster: str
     for pickle in [*folder.glob("*_submitted.pkl"), *folder.glob("*_result.pkl")]:
         pickle.unlink(missing_ok=True)  # the calls and their answers (a front's generations add up); logs stay
     return results
+
+
+FORGOTTEN_S = 120.0  # a SLURM job unknown to sacct this long has ended (lost, or purged from the accounting)
+
+
+def _wait_for(jobs: list[Any], poll: Callable[[], None], slurm: bool) -> dict[int, BaseException]:
+    """Wait until every job is done, calling ``poll`` every second; the SLURM jobs that stayed
+    UNKNOWN to sacct for FORGOTTEN_S, each with the error that stands for its result."""
+    unknown_since: dict[int, float] = {}
+    forgotten: dict[int, BaseException] = {}
+    while pending := [k for k, job in enumerate(jobs) if k not in forgotten and not job.done()]:
+        now = time.monotonic()
+        for k in pending if slurm else ():
+            if jobs[k].state != "UNKNOWN":
+                unknown_since.pop(k, None)
+            elif now - unknown_since.setdefault(k, now) >= FORGOTTEN_S:
+                forgotten[k] = RuntimeError(f"SLURM job {jobs[k].job_id}: unknown to sacct for {FORGOTTEN_S:.0f} s "
+                                            "(lost with its node, or purged from the accounting): taken as ended")
+        poll()
+        time.sleep(1.0)
+    poll()
+    return forgotten
 
 
 def _result(job: Any, settle: bool) -> Any:
@@ -387,7 +424,6 @@ SUBMITIT_CLUSTERS = {"slurm": "slurm", "local_submitit": "local"}  # executor.na
 
 def submitit_folder(runs_dir: Path) -> Path:
     """A folder of its own for one map's submitit jobs, ``runs/submitit/<stamp>/``."""
-    import time
     import uuid
 
     return runs_dir.absolute() / "submitit" / (time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{uuid.uuid4().hex[:8]}")

@@ -25,6 +25,8 @@ def _values(flags: list[str]) -> dict[str, str | None]:
         flag = names.get(flags[k], flags[k])
         takes_value = flag != "--resolve"
         value = flags[k + 1] if takes_value and k + 1 < len(flags) and not flags[k + 1].startswith("-") else None
+        if takes_value and value is None and flag not in ("--info", "--cfg"):  # (those two say what they lack)
+            raise BadInput(f"{flags[k]}: needs a value (e.g. {flags[k]} controller)")
         given[flag] = value
         k += 2 if value is not None else 1
     return given
@@ -36,6 +38,8 @@ def show(job: Any, flags: list[str]) -> None:
     from omegaconf import Container, OmegaConf
 
     given = _values(flags)
+    if "--info" in given and "--cfg" in given:
+        raise BadInput("--cfg and --info: only one of them (as Hydra): --cfg prints the config, --info about it")
     if "--info" in given:
         part = given["--info"] or "all"
         if part not in INFO_PARTS:
@@ -44,8 +48,9 @@ def show(job: Any, flags: list[str]) -> None:
         return
     part = given.get("--cfg")
     if part not in CFG_PARTS:
-        raise BadInput(f"--cfg {part}: must be one of {', '.join(CFG_PARTS)}")
-    cfg = {"job": job.node, "hydra": OmegaConf.create({"hydra": job.hydra}), "all": job.whole}[part]
+        said = f"--cfg {part}" if part is not None else "--cfg"
+        raise BadInput(f"{said}: must be followed by one of {', '.join(CFG_PARTS)}")
+    cfg = {"job": job.node, "hydra": _sanitized_hydra(job.hydra), "all": job.whole}[part]
     package = given.get("--package")
     package = None if package in (None, "_global_") else package
     shown = cfg if package is None else OmegaConf.select(cfg, package)
@@ -57,6 +62,17 @@ def show(job: Any, flags: list[str]) -> None:
     shown = OmegaConf.create(OmegaConf.to_container(shown, resolve="--resolve" in given))
     heading = f"# @package {package}\n" if package is not None else ""
     typer.echo(redact_text(heading + OmegaConf.to_yaml(shown)), nl=False)
+
+
+def _sanitized_hydra(hydra: Any) -> Any:
+    """Hydra's node as Hydra's --cfg hydra shows it: without its --help texts."""
+    from omegaconf import OmegaConf, open_dict
+
+    node = OmegaConf.create({"hydra": OmegaConf.to_container(hydra, resolve=False)})
+    with open_dict(node):
+        for key in ("help", "hydra_help"):
+            node.hydra.pop(key, None)
+    return node
 
 
 def _info(job: Any, part: str) -> str:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import functools
 import json
 import os
@@ -58,7 +59,8 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
     ``multirun.yaml`` beside them), run on the compositions the checks passed, where ``executor``
     (job 0's ``executor``) says: one after the other in this process (local, jobs 1, as Hydra's
     basic launcher), in ``executor.jobs`` worker processes (joblib's), as Ray tasks or as a
-    submitit job array (each job's composition shipped to it: none is composed again there).
+    submitit job array (each job's composition shipped to it: none is composed again there, but
+    past KEPT_COMPOSITIONS jobs).
     ``env``: each job's environment (its parent run, the swept keys, the MLflow settings)."""
     from omegaconf import OmegaConf
 
@@ -68,8 +70,9 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
     whole.hydra.overrides.task = [o for o in overrides if not _is_hydras(o)]
     _add_env(whole.hydra, env)
     (sweep_dir / "multirun.yaml").write_text(redact_text(OmegaConf.to_yaml(whole)))
-    elsewhere = executor.name != "local"  # (a job there runs its own chunks and workers where it runs)
-    calls = [(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env, elsewhere)
+    if executor.name != "local":  # (a job there runs its own chunks and workers where it runs)
+        session = dataclasses.replace(session, within_job=True)
+    calls = [(session, job, [o for o in job_overrides if not _is_hydras(o)], sweep_dir / str(num), num, env)
              for num, (job, job_overrides) in enumerate(zip(checked, jobs, strict=True))]
     if executor.name == "local" and min(executor.jobs, len(calls)) == 1:
         for call in calls:
@@ -89,13 +92,22 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
         joblib_map(_run_checked, calls, min(executor.jobs, len(calls)))
         return
 
+    shown: set[int] = set()
+
+    def show_progress() -> None:  # (a job elsewhere says it in its own log: here, as its result lands)
+        for num in range(len(calls)):
+            if num not in shown and (sweep_dir / str(num) / "result.json").is_file():
+                with contextlib.suppress(OSError, ValueError):
+                    _progress(json.loads((sweep_dir / str(num) / "result.json").read_text()))
+                    shown.add(num)
+
     if executor.name == "ray":
         with ray_session(ray_init(executor)):
-            ended = ray_map(_run_checked, calls, settle=True)
+            ended = ray_map(_run_checked, calls, settle=True, poll=show_progress)
     else:
         ended = submitit_map(_run_checked, calls, cluster=SUBMITIT_CLUSTERS[executor.name],
                              parameters=dict(executor.submitit), folder=submitit_folder(session.runs_dir),
-                             settle=True, name=f"auvctl-{session.command}")
+                             settle=True, name=f"auvctl-{session.command}", poll=show_progress, watched=False)
     for num, outcome in enumerate(ended):  # (its result.json is missing: the report says the job wrote none)
         if isinstance(outcome, BaseException):
             typer.echo(redact_text(f"auvctl: job {num} ended without a result on executor={executor.name}: "
@@ -103,18 +115,14 @@ def _run_checked_sweep(session: Session, checked: list[CheckedJob], jobs: list[l
 
 
 def _run_checked(session: Session, job: CheckedJob, overrides: list[str], out: Path, job_num: int | None = None,
-                 env: dict[str, str] | None = None, elsewhere: bool = False) -> None:
+                 env: dict[str, str] | None = None) -> None:
     """A job on the composition its checks passed (no second composition, no hydra.main): Hydra's
     files of the job written as Hydra writes them (redacted), its ``hydra.job.env_set`` and
-    ``env`` set for the job, its result in ``out``. ``job_num``: its number in a multirun;
-    ``elsewhere``: a multirun's job on another executor (Ray, submitit), whose own chunks and
-    workers run in processes of where it runs (executor=local)."""
+    ``env`` set for the job, its result in ``out``. ``job_num``: its number in a multirun."""
     from omegaconf import OmegaConf
 
     if job.whole is None:  # (a sweep too large to keep every composition: see auvctl.app.checks.KEPT_COMPOSITIONS)
         job = job.composed()
-    if elsewhere:
-        job.node.executor.name = "local"
     hydra = job.hydra
     if job_num is None:
         hydra.run.dir, hydra.mode = str(out), "RUN"
@@ -332,7 +340,7 @@ def execute(command: str, args: list[str], options: dict[str, Any], multirun: bo
             objective = objective or Objective()
             check_objective(command, objective, configs)
             if multirun:
-                check_sweep_executor(configs[0], RUNS_DIR)
+                check_sweep_executor(configs, RUNS_DIR)
             here = not multirun or (configs[0].executor.name == "local" and configs[0].executor.jobs == 1)
             with _figure_server(draws_figures(command, jobs)) as figures:
                 session = Session(command, tracker, debug, figures=figures)

@@ -30,7 +30,7 @@ MAIN_PID_ENV = "AUVCTL_MAIN_PID"  # the auvctl process a multirun's local worker
 
 def is_local_worker() -> bool:
     """This process is a worker the auvctl process started for its multirun's jobs on this
-    machine (hydra/launcher=joblib; local_submitit, whose job is the child of a submitit
+    machine (executor=local with jobs > 1; local_submitit, whose job is the child of a submitit
     controller auvctl started), not the auvctl process itself, nor a worker on another machine
     (Ray, SLURM)."""
     main = os.environ.get(MAIN_PID_ENV, "")
@@ -53,9 +53,10 @@ class Session:
     show (``debug``), the working folder's ``runs/`` and the figure server (``figures``; None:
     the figures' renderers are forked from the job's process).
 
-    Hydra's launchers pickle the job function, and this with it, to worker processes: there it
+    A multirun's executor pickles each job, and this with it, to worker processes: there it
     arrives as a session of that worker (:func:`_worker_session`), with the worker's own tracker
-    and no figure server.
+    and no figure server. ``within_job``: a multirun's job that an executor runs elsewhere (Ray,
+    submitit), whose own chunks and workers run where it runs (:meth:`executor`).
     """
 
     command: str
@@ -63,6 +64,17 @@ class Session:
     debug: bool = False
     runs_dir: Path = RUNS_DIR
     figures: FigureServer | None = None
+    within_job: bool = False
+
+    def executor(self, cfg: Any) -> Any:
+        """Where this job's own parallel work (chunks, a front's shares, tune's workers) runs:
+        ``cfg.executor``, or, in a multirun's job run elsewhere, processes of where it runs (the
+        run's config still says what the sweep was given)."""
+        if not self.within_job:
+            return cfg.executor
+        from auvctl.config.app import ExecutorSettings
+
+        return ExecutorSettings()
 
     @property
     def interrupt(self) -> Interrupt:
@@ -106,12 +118,13 @@ class Session:
         return self.tracker.artifact_fetcher(store)
 
     def __reduce__(self) -> tuple[Any, tuple]:
-        return _worker_session, (self.command, self.debug, str(self.runs_dir))
+        return _worker_session, (self.command, self.debug, str(self.runs_dir), self.within_job)
 
 
-def _worker_session(command: str, debug: bool, runs_dir: str) -> Session:
+def _worker_session(command: str, debug: bool, runs_dir: str, within_job: bool = False) -> Session:
     """A session unpickled in a job's worker process: a local worker keeps a forked tracker for
     its life (its runs end even if it is SIGKILLed); a remote one tracks in-process."""
     from auvctl.tracking import Tracker
 
-    return Session(command, Tracker.for_worker() if is_local_worker() else Tracker(), debug, Path(runs_dir))
+    return Session(command, Tracker.for_worker() if is_local_worker() else Tracker(), debug, Path(runs_dir),
+                   within_job=within_job)

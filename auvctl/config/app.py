@@ -320,7 +320,7 @@ class TuneSettings:
     search: dict[str, list[float]] = MISSING  # tune.yaml: Table 3's DIISMC ranges
     output_dir: str = "runs/conf/controller"  # the best gains as controller=tuned_<study> (see README)
     # processes running trials at once on the study (needs a storage safe for them), where
-    # `executor` runs them: local (forked here) or ray (tasks on its cluster)
+    # `executor` runs them: local (forked here), ray (tasks), slurm or local_submitit (jobs)
     workers: int = 1
 
     def check(self) -> Iterator[Violation]:
@@ -360,17 +360,12 @@ class TuneConfig(EvalConfig):
         if self.tune.workers > 1 and self.executor.name == "local" and (
                 rule := check_local_processes(self.tune.workers)):
             yield "tune.workers", self.tune.workers, f"{rule}: each worker is a process of it"
-        elif self.tune.workers > 1 and self.executor.name not in TUNE_EXECUTORS:
-            yield ("tune.workers", self.tune.workers, f"> 1 runs on executor={' or '.join(TUNE_EXECUTORS)} "
-                   f"(each worker asks the study for trials: not a batch of jobs for executor={self.executor.name})")
         if self.tune.workers > 1 and self.executor.name == "ray":
             import importlib.util
 
             if importlib.util.find_spec("ray") is None:
                 yield "executor.name", "ray", "needs Ray installed: pip install \"auvctl[ray]\""
 
-
-TUNE_EXECUTORS = ("local", "ray")  # where tune.workers > 1 run (auvctl.app.jobs.tune)
 
 
 # The statistics a constant-gain front (`auvctl front`) trades off: two of them, both minimized.

@@ -211,6 +211,17 @@ def config_record(container: dict[str, Any]) -> RunRecord:
 RUN_ID = re.compile(r"[0-9a-f]{32}")
 
 
+def what_computes(cfg: Any, leave_out: tuple[str, ...]) -> dict[str, Any]:
+    """``cfg`` (its schema objects) as a dict of what its numbers depend on: ``leave_out`` and
+    where the work ran (``executor``: any gives the same numbers) aside. For the digests that
+    say whether stored trials compare, as they were before the executor group: eval's former
+    ``executor`` and ``submitit`` keys, at their defaults, so a study made then still matches."""
+    rest = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in (*leave_out, "executor")}
+    if isinstance(rest.get("eval"), dict):
+        rest["eval"] = {**rest["eval"], "executor": "local", "submitit": {}}
+    return rest
+
+
 def chunks_key(container: dict[str, Any]) -> str:
     """A digest of what computes a chunked eval's chunks: its config (less where it is logged and
     ``resume``) and auvctl's version. A kept chunk of another key is run again."""
@@ -219,7 +230,7 @@ def chunks_key(container: dict[str, Any]) -> str:
 
     from auvctl import __version__
 
-    what = {k: v for k, v in container.items() if k not in ("mlflow", "resume")}
+    what = {k: v for k, v in container.items() if k not in ("mlflow", "resume", "executor")}
     return hashlib.sha256(json.dumps([__version__, what], sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -367,7 +378,7 @@ def single_controller_job(session: Session, cfg_node: Any, overrides: list[str])
         kept: list[KeptChunks] = []
 
         def chunked() -> Any:  # (an executor that cannot start, e.g. Ray unreachable, fails the run too)
-            with chunk_map(cfg.executor, session.runs_dir, chunks) as map_chunks:
+            with chunk_map(session.executor(cfg), session.runs_dir, chunks) as map_chunks:
                 kept.append(KeptChunks(map_chunks, folder, key))
                 ev = evaluate_chunked(scenario, controller, seeds, name, chunks, kept[0])
             if kept[0].kept:  # (its rate is of the chunks run now, not of those a run before it ran)

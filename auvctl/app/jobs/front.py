@@ -179,9 +179,10 @@ def study_identity(cfg: Any) -> dict[str, Any]:
     """What makes a study's trials comparable: the law, objectives, search space, seeds and every
     other value of the config (the searched gains, the search's own settings, the references and
     the tracking store aside)."""
+    from auvctl.app.jobs.evaluate import what_computes
+
     space = search_space(cfg)
-    rest = {k: v for k, v in dataclasses.asdict(cfg).items()
-            if k not in ("front", "n_trials", "mlflow", "references", "policy")}
+    rest = what_computes(cfg, ("front", "n_trials", "mlflow", "references", "policy"))
     searched = {k.split(".")[-1] for k in space} | {"phases"}  # (per-DOF and phase parameters by their gain)
     rest["controller"] = {k: v for k, v in rest["controller"].items() if k not in space and k not in searched}
     digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()[:16]
@@ -516,7 +517,7 @@ def front_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str
             if cfg.eval.chunks > 1:  # each generation split over the executor's workers
                 from auvctl.app.executors import chunk_map
 
-                with chunk_map(cfg.executor, session.runs_dir, cfg.eval.chunks) as map_chunks:
+                with chunk_map(session.executor(cfg), session.runs_dir, cfg.eval.chunks) as map_chunks:
                     run_search(map_chunks)
             else:
                 run_search()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import math
 import os
 from collections.abc import Callable
@@ -25,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
-from auvctl.app.jobs.evaluate import config_objects, config_record, evaluation_record, open_job_run
+from auvctl.app.jobs.evaluate import config_objects, config_record, evaluation_record, open_job_run, what_computes
 from auvctl.app.jobs.studies import load_stored_study, local_file, open_storage
 from auvctl.config.rules import validate
 from auvctl.control import build_controller
@@ -51,7 +52,7 @@ def study_identity(cfg: Any) -> dict[str, Any]:
     import json
 
     space = search_space(cfg)
-    rest = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("tune", "n_trials", "mlflow")}
+    rest = what_computes(cfg, ("tune", "n_trials", "mlflow"))
     rest["controller"] = {k: v for k, v in rest["controller"].items() if k not in space}
     digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return {"controller": cfg.controller.name, "objective": cfg.tune.objective,
@@ -71,15 +72,23 @@ def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
     from auvctl.errors import ConfigError
 
     url, name = cfg.tune.storage, study_name(cfg)
-    if cfg.tune.workers > 1 and cfg.executor.name == "ray":
-        from auvctl.app.executors import check_executor
+    if cfg.tune.workers > 1 and cfg.executor.name != "local":
+        from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
 
         if (refused := check_executor(cfg.executor)) is not None:
             raise ConfigError(*refused)
         uri = tracking_uri(cfg.mlflow.tracking_uri)
-        if not uri.startswith(("http://", "https://")):
-            raise ConfigError("executor.name", "ray", f"Ray workers log their trials to a tracking server every node "
+        if cfg.executor.name in ("ray", "slurm") and not uri.startswith(("http://", "https://")):
+            raise ConfigError("executor.name", cfg.executor.name,
+                              f"tune's workers on other machines log their trials to a tracking server every node "
                               f"reaches, not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000")
+        if cfg.executor.name in SUBMITIT_CLUSTERS:
+            from auvctl.app.checks import unwritable
+            from auvctl.app.session import RUNS_DIR
+
+            if (why := unwritable(RUNS_DIR / "submitit")) is not None:
+                raise ConfigError("executor.name", cfg.executor.name,
+                                  f"writes its jobs' pickles and logs in {RUNS_DIR / 'submitit'}/: {why}")
     study = load_stored_study("tune.storage", url, name)
     if study is None:
         return  # no store yet, or no such study: it is new
@@ -231,22 +240,27 @@ def tune_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str,
             def open_store(tracker: Any) -> None:  # (each worker's tracking process opens it under its lock)
                 tracker.open_experiment(uri, cfg.mlflow.experiment, cfg.mlflow.artifact_root)
 
-            if cfg.executor.name == "ray":
-                from auvctl.app.executors import ray_init
-
+            executor = session.executor(cfg)
+            if executor.name == "local":
+                worker_error = run_workers(worker_study, open_store, trial_value, workers, cfg.n_trials,
+                                           progress)
+            else:
                 report_new = _new_trials_reporter(study, before, cfg.n_trials, objective, console)
                 try:
-                    worker_error = run_ray_workers(worker_study, open_store, trial_value, workers,
-                                                   cfg.n_trials, report_new, ray_init(cfg.executor))
-                finally:  # a task Ray killed mid-trial (a dead worker, or cancelled on an interrupt) left it open
+                    if executor.name == "ray":
+                        from auvctl.app.executors import ray_init
+
+                        worker_error = run_ray_workers(worker_study, open_store, trial_value, workers,
+                                                       cfg.n_trials, report_new, ray_init(executor))
+                    else:
+                        worker_error = run_submitit_workers(worker_study, open_store, trial_value, workers,
+                                                            cfg.n_trials, report_new, executor, session.runs_dir)
+                finally:  # a worker lost mid-trial (dead, or cancelled on an interrupt) left its trial open
                     lost = fail_abandoned_trials(study, parent_id)  # (a later tune cannot: its owner is elsewhere)
                     ended = session.tracker.end_unfinished_children(uri, parent_id)
                     if lost or ended:
                         console.print(f"auvctl: failed {len(lost)} trial(s) and ended {len(ended)} trial run(s) as "
-                                      "KILLED that a lost Ray worker left RUNNING", soft_wrap=True)
-            else:
-                worker_error = run_workers(worker_study, open_store, trial_value, workers, cfg.n_trials,
-                                           progress)
+                                      f"KILLED that a lost {executor.name} worker left RUNNING", soft_wrap=True)
             study = optuna.load_study(study_name=name, storage=open_storage(cfg.tune.storage))  # (fresh: not cached)
         trials = _trials_table(study, space)
         parent.log_table(trials, "tables/trials")
@@ -374,10 +388,43 @@ def _ray_workers(ray: Any, env: dict[str, str], make_study: Callable[[int], Any]
     return f"tune worker failed: {errors[0]}" if errors else None
 
 
+def run_submitit_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                         trial_value: Callable[[Any, Any], float], workers: int, n_trials: int,
+                         report_new: Callable[[], None], executor: Any, runs_dir: Path) -> str | None:
+    """:func:`run_workers` as one submitit job array (executor=slurm, local_submitit). Jobs share
+    no counter (no Ray actor, no memory in common), so the trials are shared out beforehand:
+    worker k runs n_trials // workers of them, one more for the first n_trials % workers, exactly
+    n_trials in all; a worker lost takes its share's remaining trials with it (the others are not
+    given them). Trials are reported here as they end (``report_new``, polled)."""
+    from auvctl.app.executors import SUBMITIT_CLUSTERS, submitit_folder, submitit_map
+
+    shares = [n_trials // workers + (k < n_trials % workers) for k in range(workers)]
+    outcomes = submitit_map(_trials_in_job, [(make_study, open_store, trial_value, share, k)
+                                             for k, share in enumerate(shares)],
+                            cluster=SUBMITIT_CLUSTERS[executor.name], parameters=dict(executor.submitit),
+                            folder=submitit_folder(runs_dir), settle=True, name="auvctl-tune", poll=report_new)
+    errors = [outcome if isinstance(outcome, str) else  # (the job itself died: submitit's error says how)
+              f"{type(outcome).__name__}: {(str(outcome).strip().splitlines() or [''])[0]}"
+              for outcome in outcomes if outcome is not None]
+    return f"tune worker failed: {errors[0]}" if errors else None
+
+
+def _trials_in_job(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
+                   trial_value: Callable[[Any, Any], float], share: int, k: int) -> str | None:
+    """A submitit job: ``share`` trials of the study; what failed, or None. A local job tracks
+    through a forked tracker (killed with auvctl, its trial's run ends KILLED), a SLURM job in-process."""
+    from auvctl.app.session import is_local_worker
+    from auvctl.tracking import Tracker
+
+    tracker = Tracker.for_worker() if is_local_worker() else Tracker()
+    open_store(tracker)
+    study = make_study(k)
+    return _ask_and_tell(study, trial_value, tracker, itertools.repeat(True, share))
+
+
 def _ray_trial_worker(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
                       trial_value: Callable[[Any, Any], float], counter: Any, k: int) -> str | None:
     """A Ray task: trials of the study while the counter hands them out; what failed, or None."""
-    import optuna
     import ray
 
     from auvctl.app.executors import writable
@@ -387,13 +434,21 @@ def _ray_trial_worker(make_study: Callable[[int], Any], open_store: Callable[[An
     tracker = Tracker()  # in-process: the task's MLflow client, straight to the server
     open_store(tracker)
     study = make_study(k)
-    while ray.get(counter.take.remote()):
+    return _ask_and_tell(study, trial_value, tracker, iter(lambda: ray.get(counter.take.remote()), False))
+
+
+def _ask_and_tell(study: Any, trial_value: Callable[[Any, Any], float], tracker: Any, go_on: Any) -> str | None:
+    """Trials of ``study`` while ``go_on`` yields True; what failed (this worker then stops; the
+    others go on), or None."""
+    import optuna
+
+    for _ in go_on:
         trial = study.ask()
         try:
             value = trial_value(trial, tracker)
         except optuna.TrialPruned:
             study.tell(trial, state=optuna.trial.TrialState.PRUNED)
-        except Exception as exc:  # noqa: BLE001 - this worker stops; the others go on
+        except Exception as exc:  # noqa: BLE001 - see the docstring
             with contextlib.suppress(Exception):
                 study.tell(trial, state=optuna.trial.TrialState.FAIL)
             return f"trial {trial.number}: {type(exc).__name__}: {exc}"
