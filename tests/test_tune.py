@@ -131,11 +131,11 @@ def test_two_workers_share_one_study_exactly_n_trials(cli, workdir, executor):
     if executor != "local":
         pytest.importorskip("submitit", reason="no submitit (pip install -e '.[slurm]')")
     storage = f"journal:///{workdir}/runs/two.journal"
-    run = tuned(cli("tune", "--workers", "2", "--trials", "6", "--study", "two", f"tune.storage={storage}",
+    run = tuned(cli("tune", "--workers", "2", "--trials", "6", "--study", f"two_{executor}", f"tune.storage={storage}",
                     "eval.seeds=2", "sim.duration=1", f"executor={executor}", "--json"))
     from auvctl.app.jobs.studies import open_storage
 
-    study = optuna.load_study(study_name="two", storage=open_storage(storage))
+    study = optuna.load_study(study_name=f"two_{executor}", storage=open_storage(storage))
     numbers = sorted(t.number for t in study.trials)
     assert numbers == list(range(6))
     assert all(t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED) for t in study.trials)
