@@ -98,7 +98,7 @@ def test_eval_on_submitit_jobs_from_the_cli(cli, workdir):
     (("eval.chunks=2", "executor=local_submitit", "executor.submitit.timeout_min=ten"),
      "executor.submitit.timeout_min='ten': must be a whole number of minutes >= 1"),
     (("eval.chunks=2", "executor=local_submitit", "+executor.submitit.mem_gb=lots"),
-     "executor.submitit={'timeout_min': 1440, 'mem_gb': 'lots'}: submitit refuses it"),
+     "executor.submitit.mem_gb='lots': must be a number > 0"),
     (("eval.chunks=2", "executor=local_submitit", "+executor.submitit.name=mine"),
      "executor.submitit.name='mine': is auvctl's"),
     (("executor.name=dask",), "executor.name='dask': must be one of local, ray, slurm, local_submitit"),

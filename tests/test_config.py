@@ -222,6 +222,14 @@ def test_the_executors_settings_are_checked_before_any_job():
     assert key == "executor.submitit" and "submitit refuses" in rule
     named = compose_config("eval", ["executor=local_submitit", "+executor.submitit.name=x"]).executor
     assert check_executor(named)[0] == "executor.submitit.name"
+    for bad, key in (("+executor.submitit.tasks_per_node=2", "tasks_per_node"),  # (each job would run twice)
+                     ("+executor.submitit.cpus_per_task=0", "cpus_per_task"),
+                     ("+executor.submitit.mem_gb=-1", "mem_gb")):
+        assert check_executor(compose_config("eval", ["executor=local_submitit", bad]).executor)[0] == \
+            f"executor.submitit.{key}"
+    fine = compose_config("eval", ["executor=local_submitit", "executor.submitit.timeout_min=null",
+                                   "+executor.submitit.mem_gb=null", "+executor.submitit.gpus_per_node=0"])
+    assert check_executor(fine.executor) is None  # (a null drops a parameter)
     if importlib.util.find_spec("ray") is not None:
         ray = compose_config("eval", ["executor=ray", "+executor.ray.adress=auto"]).executor
         assert check_executor(ray)[:2] == ("executor.ray.adress", "auto")

@@ -399,8 +399,19 @@ def check_executor(executor: Any) -> tuple[str, Any, str] | None:
     if "name" in parameters:
         return "executor.submitit.name", parameters["name"], "is auvctl's (its jobs are named auvctl-<command>)"
     timeout = parameters.get("timeout_min", 1)
-    if isinstance(timeout, bool) or not isinstance(timeout, int) or timeout < 1:
-        return "executor.submitit.timeout_min", timeout, "must be a whole number of minutes >= 1"
+    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, int) or timeout < 1):
+        return "executor.submitit.timeout_min", timeout, "must be a whole number of minutes >= 1 (or null: submitit's)"
+    for key in ("tasks_per_node", "slurm_ntasks_per_node"):
+        if parameters.get(key) not in (None, 1):
+            return (f"executor.submitit.{key}", parameters[key],
+                    "must be 1: a job is one process (more would run each job that many times over)")
+    for key in ("cpus_per_task", "mem_gb", "slurm_cpus_per_gpu", "slurm_mem_per_cpu",
+                "slurm_mem_per_gpu"):
+        value = parameters.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0
+                                  or (key == "cpus_per_task" and not isinstance(value, int))):
+            rule = "a whole number >= 1" if key == "cpus_per_task" else "a number > 0"
+            return f"executor.submitit.{key}", value, f"must be {rule} (or null: none asked for)"
     with tempfile.TemporaryDirectory() as folder:
         try:
             submitit.AutoExecutor(folder=folder, cluster="local").update_parameters(
