@@ -268,9 +268,6 @@ def check_sweep_executor(configs: list[Any], runs_dir: Any) -> None:
     """Where a multirun's jobs run (``executor``, the same in every job) can run them: Ray or
     submitit installed, SLURM here for slurm, parameters submitit takes, a folder for its files;
     on other machines (slurm, ray), a tracking server every node reaches."""
-    from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
-    from auvctl.tracking import tracking_uri
-
     def refuse(key: str, value: Any, rule: str) -> None:
         from auvctl.errors import ConfigError
 
@@ -284,16 +281,30 @@ def check_sweep_executor(configs: list[Any], runs_dir: Any) -> None:
         field = next(f for f in ("name", "jobs", "submitit", "ray") if getattr(theirs, f) != getattr(executor, f))
         refuse(f"executor.{field}", f"{getattr(executor, field)} in job 0, {getattr(theirs, field)} in job {other}",
                "must be the same in every job of a multirun (it says where the jobs run)")
-    if (refused := check_executor(executor)) is not None:
+    refused = executor_refusal(cfg, runs_dir, "runs a multirun's jobs on other machines, which need a tracking "
+                               "server they all reach")
+    if refused is not None:
         refuse(*refused)
+
+
+def executor_refusal(cfg: Any, runs_dir: Path, remote_need: str | None = None) -> tuple[str, Any, str] | None:
+    """Why ``cfg.executor`` cannot run work here, as (key, value, rule), or None: what
+    :func:`auvctl.app.executors.check_executor` says, a submitit folder auvctl cannot write and,
+    where the work logs runs from other machines (``remote_need``, said in the rule), a store
+    that is no tracking server (ray, slurm)."""
+    from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
+    from auvctl.tracking import tracking_uri
+
+    executor = cfg.executor
+    if (refused := check_executor(executor)) is not None:
+        return refused
     if executor.name in SUBMITIT_CLUSTERS and (why := unwritable(runs_dir / "submitit")) is not None:
-        refuse("executor.name", executor.name, f"writes its jobs' pickles and logs in {runs_dir / 'submitit'}/: {why}")
+        return "executor.name", executor.name, f"writes its jobs' pickles and logs in {runs_dir / 'submitit'}/: {why}"
     uri = tracking_uri(cfg.mlflow.tracking_uri)
-    if executor.name in REMOTE_EXECUTORS and not uri.startswith(("http://", "https://")):
-        refuse("executor.name", executor.name,
-               f"runs a multirun's jobs on other machines, which need a tracking server they all reach, not "
-               f"{uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000 (sqlite on a shared "
-               "file system is unsafe)")
+    if remote_need and executor.name in REMOTE_EXECUTORS and not uri.startswith(("http://", "https://")):
+        return ("executor.name", executor.name, f"{remote_need}, not {uri}: start `mlflow server` and set "
+                "mlflow.tracking_uri=http://HOST:5000 (sqlite on a shared file system is unsafe)")
+    return None
 
 
 def check_objective(command: str, objective: Objective, configs: list[Any]) -> None:

@@ -323,7 +323,6 @@ def check_chunks(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
     """eval.chunks > 1 on an executor that can run here (Ray or submitit installed, SLURM here for
     slurm, parameters submitit takes, a folder for submitit's files); --resume names a chunked
     eval that kept its chunks here (ConfigError otherwise). Creates nothing."""
-    from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
     from auvctl.app.session import RUNS_DIR
     from auvctl.errors import ConfigError
 
@@ -338,14 +337,11 @@ def check_chunks(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
                 raise ConfigError("--resume", cfg.resume, RUNNING_RULE)
         cfg = OmegaConf.to_object(resumed)
         validate(cfg)
-    if cfg.eval.chunks > 1 and (refused := check_executor(cfg.executor)) is not None:
-        raise ConfigError(*refused)
-    if cfg.eval.chunks > 1 and cfg.executor.name in SUBMITIT_CLUSTERS:
-        from auvctl.app.checks import unwritable
+    if cfg.eval.chunks > 1:  # (a chunk returns its statistics here: any store works)
+        from auvctl.app.checks import executor_refusal
 
-        if (why := unwritable(RUNS_DIR / "submitit")) is not None:  # (else submitit's OSError, the run FAILED)
-            raise ConfigError("executor.name", cfg.executor.name,
-                              f"writes its jobs' pickles and logs in {RUNS_DIR / 'submitit'}/: {why}")
+        if (refused := executor_refusal(cfg, RUNS_DIR)) is not None:
+            raise ConfigError(*refused)
 
 
 def single_controller_job(session: Session, cfg_node: Any, overrides: list[str]) -> dict[str, Any]:

@@ -73,22 +73,13 @@ def check_tuning(cfg: Any, scenario: Any = None, fetch: Any = None) -> None:
 
     url, name = cfg.tune.storage, study_name(cfg)
     if cfg.tune.workers > 1 and cfg.executor.name != "local":
-        from auvctl.app.executors import SUBMITIT_CLUSTERS, check_executor
+        from auvctl.app.checks import executor_refusal
+        from auvctl.app.session import RUNS_DIR
 
-        if (refused := check_executor(cfg.executor)) is not None:
+        refused = executor_refusal(cfg, RUNS_DIR, "tune's workers on other machines log their trials to a tracking "
+                                                  "server every node reaches")
+        if refused is not None:
             raise ConfigError(*refused)
-        uri = tracking_uri(cfg.mlflow.tracking_uri)
-        if cfg.executor.name in ("ray", "slurm") and not uri.startswith(("http://", "https://")):
-            raise ConfigError("executor.name", cfg.executor.name,
-                              f"tune's workers on other machines log their trials to a tracking server every node "
-                              f"reaches, not {uri}: start `mlflow server` and set mlflow.tracking_uri=http://HOST:5000")
-        if cfg.executor.name in SUBMITIT_CLUSTERS:
-            from auvctl.app.checks import unwritable
-            from auvctl.app.session import RUNS_DIR
-
-            if (why := unwritable(RUNS_DIR / "submitit")) is not None:
-                raise ConfigError("executor.name", cfg.executor.name,
-                                  f"writes its jobs' pickles and logs in {RUNS_DIR / 'submitit'}/: {why}")
     study = load_stored_study("tune.storage", url, name)
     if study is None:
         return  # no store yet, or no such study: it is new
@@ -382,10 +373,7 @@ def _ray_workers(ray: Any, env: dict[str, str], make_study: Callable[[int], Any]
     counter = ray.remote(_TrialCounter).remote(n_trials)
     outcomes = ray_tasks(_ray_trial_worker, [(make_study, open_store, trial_value, counter, k) for k in range(workers)],
                          env=env, poll=report_new, cancel_wait_s=CANCEL_WAIT_S)
-    errors = [outcome if isinstance(outcome, str) else  # (the worker itself died: Ray's error says how)
-              f"{type(outcome).__name__}: {(str(outcome).strip().splitlines() or [''])[0]}"
-              for outcome in outcomes if outcome is not None]
-    return f"tune worker failed: {errors[0]}" if errors else None
+    return _first_failure(outcomes)
 
 
 def run_submitit_workers(make_study: Callable[[int], Any], open_store: Callable[[Any], None],
@@ -403,7 +391,13 @@ def run_submitit_workers(make_study: Callable[[int], Any], open_store: Callable[
                                              for k, share in enumerate(shares)],
                             cluster=SUBMITIT_CLUSTERS[executor.name], parameters=dict(executor.submitit),
                             folder=submitit_folder(runs_dir), settle=True, name="auvctl-tune", poll=report_new)
-    errors = [outcome if isinstance(outcome, str) else  # (the job itself died: submitit's error says how)
+    return _first_failure(outcomes)
+
+
+def _first_failure(outcomes: list[Any]) -> str | None:
+    """What the first failed worker said (its own words, or, where it died, its executor's
+    error), or None: each worker's outcome is None, what failed, or the exception of its death."""
+    errors = [outcome if isinstance(outcome, str) else
               f"{type(outcome).__name__}: {(str(outcome).strip().splitlines() or [''])[0]}"
               for outcome in outcomes if outcome is not None]
     return f"tune worker failed: {errors[0]}" if errors else None
